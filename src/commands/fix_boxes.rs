@@ -1,0 +1,372 @@
+//! `kitti-prep fix-boxes`: replace the annotated 2D boxes by the 2D boxes
+//! of the projected 3D boxes (the seed paper's Sec. 3.4), written as a
+//! drop-in `label_2` folder.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use rayon::prelude::*;
+
+use super::frame::load_frame;
+use super::Outcome;
+use crate::cli::{ClipArg, ImageSizeArgs, ProjectionArgs};
+use crate::geometry::iou::iou_2d;
+use crate::geometry::projection::{project_box, ClipMode, Divisor, ProjectionStatus};
+use crate::geometry::Rect;
+use crate::io::{same_dir, write_atomic};
+use crate::kitti::label::{format_coord, rewrite_boxes};
+use crate::kitti::{Dataset, Label};
+use crate::problem::{Problem, Severity};
+
+/// Replace misaligned 2D annotations by the 2D boxes of the projected 3D
+/// boxes, written as a drop-in label_2 folder.
+///
+/// Only the four box fields of object lines change (two decimals); every
+/// other byte, DontCare lines included, is copied as read. Exit status 1
+/// when some frames could not be rewritten (the others are still written).
+#[derive(Debug, Clone, Args)]
+pub struct FixBoxesArgs {
+    /// Dataset root: a folder with label_2/, calib/, image_2/, or one
+    /// holding training/ (and ImageSets/).
+    pub root: PathBuf,
+
+    /// Output folder for the rewritten label files (created if needed;
+    /// never one of the input folders).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+
+    /// Split to rewrite: a name (reads ImageSets/NAME.txt) or a file of
+    /// ids. Default: every frame in label_2/.
+    #[arg(long, value_name = "SPLIT")]
+    pub split: Option<String>,
+
+    /// How the projected box is fitted into the image.
+    #[arg(long, value_enum, default_value_t = ClipArg::Hull)]
+    pub clip: ClipArg,
+
+    /// Write one CSV row per object: frame, line, class, truncation,
+    /// occlusion, depth, annotated box, new box, IoU, clip status.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+
+    /// Print no summary table.
+    #[arg(long, short)]
+    pub quiet: bool,
+
+    #[command(flatten)]
+    pub sizes: ImageSizeArgs,
+
+    #[command(flatten)]
+    pub projection: ProjectionArgs,
+}
+
+/// What happened to one object line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectFix {
+    pub frame: String,
+    pub line: usize,
+    pub class: String,
+    pub truncated: f64,
+    pub occluded: i32,
+    pub depth: f64,
+    pub annotated: Rect,
+    /// The box as written (rounded to two decimals), `None` when kept.
+    pub new: Option<Rect>,
+    pub status: &'static str,
+    pub near_clipped: bool,
+}
+
+impl ObjectFix {
+    pub fn iou(&self) -> Option<f64> {
+        self.new.map(|n| iou_2d(&self.annotated, &n))
+    }
+}
+
+fn round2(v: f64) -> f64 {
+    format_coord(v).parse().unwrap()
+}
+
+/// The new box of one object, or why it is kept as annotated.
+pub fn fix_object(
+    label: &Label,
+    cam: &crate::geometry::Camera,
+    image: (u32, u32),
+    mode: ClipMode,
+    near: f64,
+) -> (Option<Rect>, &'static str, bool) {
+    if label.h <= 0.0 || label.w <= 0.0 || label.l <= 0.0 {
+        return (None, "kept_invalid_box", false);
+    }
+    let pb = project_box(&label.box3d(), cam, image.0, image.1, mode, near);
+    match (pb.rect, pb.status) {
+        (Some(r), status) => {
+            let r = Rect::new(round2(r.x1), round2(r.y1), round2(r.x2), round2(r.y2));
+            (Some(r), status.as_str(), pb.near_clipped)
+        }
+        (None, ProjectionStatus::BehindCamera) => (None, "kept_behind_camera", pb.near_clipped),
+        (None, _) => (None, "kept_outside_image", pb.near_clipped),
+    }
+}
+
+pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
+    let ds = Dataset::open(&args.root)?;
+    for input in [&ds.label_dir, &ds.calib_dir, &ds.image_dir] {
+        if same_dir(&args.out, input) {
+            return Err(format!(
+                "--out {} is the input folder {}: fix-boxes never modifies its inputs",
+                args.out.display(),
+                input.display()
+            ));
+        }
+    }
+    let split = ds.split(args.split.as_deref())?;
+    let sizes = args.sizes.load()?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
+    let divisor: Divisor = args.projection.projection.into();
+    let mode: ClipMode = args.clip.into();
+    let near = args.projection.near;
+
+    let results: Vec<Result<Vec<ObjectFix>, Vec<Problem>>> = split
+        .ids
+        .par_iter()
+        .map(|id| {
+            let frame = load_frame(&ds, id, &sizes);
+            let errors: Vec<Problem> = frame
+                .problems
+                .iter()
+                .filter(|p| p.severity == Severity::Error)
+                .cloned()
+                .collect();
+            let (Some(labels), Some(calib), Some((size, _)), true) =
+                (&frame.labels, &frame.calib, frame.size, errors.is_empty())
+            else {
+                return Err(errors);
+            };
+            let cam = calib
+                .camera(divisor)
+                .expect("parse_calib returns calibs with P2");
+            let mut fixes = Vec::new();
+            let mut boxes = Vec::new();
+            for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
+                let (new, status, near_clipped) = fix_object(label, &cam, size, mode, near);
+                if let Some(r) = new {
+                    boxes.push((line, r));
+                }
+                fixes.push(ObjectFix {
+                    frame: id.clone(),
+                    line,
+                    class: label.class_name.clone(),
+                    truncated: label.truncated,
+                    occluded: label.occluded,
+                    depth: label.z,
+                    annotated: label.bbox,
+                    new,
+                    status,
+                    near_clipped,
+                });
+            }
+            let out = args.out.join(format!("{id}.txt"));
+            write_atomic(&out, &rewrite_boxes(labels, &boxes)).map_err(|e| {
+                vec![Problem::new(
+                    Severity::Error,
+                    "io",
+                    Some(&out),
+                    format!("cannot write: {e}"),
+                )]
+            })?;
+            Ok(fixes)
+        })
+        .collect();
+
+    let mut fixes = Vec::new();
+    let mut failed = 0;
+    for r in results {
+        match r {
+            Ok(f) => fixes.extend(f),
+            Err(problems) => {
+                failed += 1;
+                for p in problems {
+                    eprintln!("{p}");
+                }
+            }
+        }
+    }
+    if let Some(path) = &args.report {
+        write_report(path, &fixes)?;
+    }
+    if !args.quiet {
+        print!("{}", summary(&fixes));
+        println!(
+            "\nwrote {} of {} frames to {}{}",
+            split.ids.len() - failed,
+            split.ids.len(),
+            args.out.display(),
+            if failed > 0 {
+                format!("; {failed} frames failed (see above) and were not written")
+            } else {
+                String::new()
+            }
+        );
+    } else if failed > 0 {
+        eprintln!(
+            "kitti-prep: {failed} of {} frames failed and were not written",
+            split.ids.len()
+        );
+    }
+    Ok(if failed == 0 {
+        Outcome::Success
+    } else {
+        Outcome::DataErrors
+    })
+}
+
+fn write_report(path: &Path, fixes: &[ObjectFix]) -> Result<(), String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let err = |e: csv::Error| e.to_string();
+    w.write_record([
+        "frame",
+        "line",
+        "class",
+        "truncated",
+        "occluded",
+        "depth",
+        "ann_x1",
+        "ann_y1",
+        "ann_x2",
+        "ann_y2",
+        "new_x1",
+        "new_y1",
+        "new_x2",
+        "new_y2",
+        "iou",
+        "status",
+        "near_clipped",
+    ])
+    .map_err(err)?;
+    for f in fixes {
+        let a = f.annotated;
+        let n = f.new.unwrap_or(a);
+        let mut rec: Vec<String> = vec![
+            f.frame.clone(),
+            f.line.to_string(),
+            f.class.clone(),
+            f.truncated.to_string(),
+            f.occluded.to_string(),
+            f.depth.to_string(),
+        ];
+        rec.extend(
+            [a.x1, a.y1, a.x2, a.y2, n.x1, n.y1, n.x2, n.y2]
+                .iter()
+                .map(|v| format_coord(*v)),
+        );
+        rec.push(f.iou().map(|v| format!("{v:.4}")).unwrap_or_default());
+        rec.push(f.status.to_string());
+        rec.push(f.near_clipped.to_string());
+        w.write_record(&rec).map_err(err)?;
+    }
+    let bytes = w.into_inner().map_err(|e| e.to_string())?;
+    write_atomic(path, &bytes).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+/// Depth bins of the summary, in metres.
+pub const DEPTH_BINS: [(f64, f64, &str); 5] = [
+    (f64::NEG_INFINITY, 10.0, "0-10 m"),
+    (10.0, 20.0, "10-20 m"),
+    (20.0, 30.0, "20-30 m"),
+    (30.0, 40.0, "30-40 m"),
+    (40.0, f64::INFINITY, "40+ m"),
+];
+
+/// Truncation levels of the summary; the upper bounds are the devkit's
+/// difficulty limits.
+pub const TRUNCATION_LEVELS: [(f64, &str); 5] = [
+    (0.0, "0"),
+    (0.15, "(0, 0.15]"),
+    (0.3, "(0.15, 0.3]"),
+    (0.5, "(0.3, 0.5]"),
+    (f64::INFINITY, "> 0.5"),
+];
+
+/// Edge shift beyond which an object counts as moved.
+pub const MOVED_PX: f64 = 2.0;
+
+#[derive(Debug, Default, Clone, Copy)]
+struct Acc {
+    n: usize,
+    iou: f64,
+    moved: usize,
+}
+
+impl Acc {
+    fn add(&mut self, f: &ObjectFix) {
+        if let (Some(iou), Some(new)) = (f.iou(), f.new) {
+            self.n += 1;
+            self.iou += iou;
+            self.moved += usize::from(new.max_edge_shift(&f.annotated) > MOVED_PX);
+        }
+    }
+}
+
+/// The summary table: mean IoU of annotated and new boxes and the share of
+/// objects moved by more than 2 px, by depth bin and by truncation level.
+pub fn summary(fixes: &[ObjectFix]) -> String {
+    let mut by_depth = [Acc::default(); 5];
+    let mut by_trunc = [Acc::default(); 5];
+    let mut all = Acc::default();
+    let mut kept: std::collections::BTreeMap<&str, usize> = Default::default();
+    for f in fixes {
+        if f.new.is_none() {
+            *kept.entry(f.status).or_default() += 1;
+            continue;
+        }
+        all.add(f);
+        by_depth[DEPTH_BINS
+            .iter()
+            .position(|(lo, hi, _)| f.depth >= *lo && f.depth < *hi)
+            .unwrap_or(4)]
+        .add(f);
+        by_trunc[TRUNCATION_LEVELS
+            .iter()
+            .position(|(hi, _)| f.truncated <= *hi)
+            .unwrap_or(4)]
+        .add(f);
+    }
+    let mut s = String::new();
+    let row = |s: &mut String, name: &str, a: &Acc| {
+        if a.n == 0 {
+            let _ = writeln!(s, "| {name} | 0 | - | - |");
+        } else {
+            let _ = writeln!(
+                s,
+                "| {name} | {} | {:.3} | {:.1}% |",
+                a.n,
+                a.iou / a.n as f64,
+                100.0 * a.moved as f64 / a.n as f64
+            );
+        }
+    };
+    let _ = writeln!(
+        s,
+        "| depth | objects | mean IoU | moved > {MOVED_PX} px |\n|---|---:|---:|---:|"
+    );
+    for (acc, (_, _, name)) in by_depth.iter().zip(DEPTH_BINS) {
+        row(&mut s, name, acc);
+    }
+    row(&mut s, "all", &all);
+    let _ = writeln!(
+        s,
+        "\n| truncation | objects | mean IoU | moved > {MOVED_PX} px |\n|---|---:|---:|---:|"
+    );
+    for (acc, (_, name)) in by_trunc.iter().zip(TRUNCATION_LEVELS) {
+        row(&mut s, name, acc);
+    }
+    if !kept.is_empty() {
+        let _ = writeln!(s, "\n| kept as annotated | objects |\n|---|---:|");
+        for (reason, n) in kept {
+            let _ = writeln!(s, "| {reason} | {n} |");
+        }
+    }
+    s
+}

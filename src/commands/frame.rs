@@ -1,0 +1,104 @@
+//! Reading one frame (label, calib, image size) with every problem located,
+//! shared by the subcommands. One frame's failure never stops the others.
+
+use crate::kitti::calib::parse_calib;
+use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::{Calib, Dataset, ImageSizeSource, ImageSizes, LabelFile};
+use crate::problem::{Problem, Severity};
+
+#[derive(Debug)]
+pub struct LoadedFrame {
+    pub id: String,
+    pub labels: Option<LabelFile>,
+    pub calib: Option<Calib>,
+    pub size: Option<((u32, u32), ImageSizeSource)>,
+    pub problems: Vec<Problem>,
+}
+
+impl LoadedFrame {
+    pub fn has_errors(&self) -> bool {
+        self.problems.iter().any(|p| p.severity == Severity::Error)
+    }
+}
+
+/// Reads and parses the label, calib and image size of frame `id`.
+pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
+    let mut problems = Vec::new();
+    let label_path = ds.label_path(id);
+    let labels = match std::fs::read(&label_path) {
+        Ok(bytes) => {
+            let f = parse_labels(bytes, ScoreField::Optional);
+            problems.extend(
+                f.problems
+                    .iter()
+                    .cloned()
+                    .map(|p| p.in_file(&label_path, Some(id))),
+            );
+            Some(f)
+        }
+        Err(e) => {
+            problems.push(located(
+                Severity::Error,
+                "missing_file",
+                &label_path,
+                id,
+                io_message("label file", &e),
+            ));
+            None
+        }
+    };
+    let calib_path = ds.calib_path(id);
+    let calib = match std::fs::read(&calib_path) {
+        Ok(bytes) => {
+            let (c, ps) = parse_calib(&bytes);
+            problems.extend(ps.into_iter().map(|p| p.in_file(&calib_path, Some(id))));
+            c
+        }
+        Err(e) => {
+            problems.push(located(
+                Severity::Error,
+                "missing_file",
+                &calib_path,
+                id,
+                io_message("calib file", &e),
+            ));
+            None
+        }
+    };
+    let size = match sizes.size_of(ds, id) {
+        Ok(s) => Some(s),
+        Err(msg) => {
+            let mut p = Problem::new(Severity::Error, "image", Some(&ds.image_path(id)), msg);
+            p.frame = Some(id.to_string());
+            problems.push(p);
+            None
+        }
+    };
+    LoadedFrame {
+        id: id.to_string(),
+        labels,
+        calib,
+        size,
+        problems,
+    }
+}
+
+fn io_message(what: &str, e: &std::io::Error) -> String {
+    if e.kind() == std::io::ErrorKind::NotFound {
+        format!("{what} does not exist")
+    } else {
+        format!("cannot read {what}: {e}")
+    }
+}
+
+fn located(
+    severity: Severity,
+    check: &'static str,
+    path: &std::path::Path,
+    id: &str,
+    msg: String,
+) -> Problem {
+    let mut p = Problem::new(severity, check, Some(path), msg);
+    p.frame = Some(id.to_string());
+    p
+}

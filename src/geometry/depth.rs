@@ -1,0 +1,215 @@
+//! The paper's geometric depth (Eq. 1 to 3 of the seed paper) and an exact,
+//! case-aware solution of the same projection equations.
+//!
+//! Notation: `fv` the vertical focal length, `h` the height in pixels of
+//! the *projected* 3D box, `big_h` the 3D height `H`, `dz` the box's
+//! [`dz_max`](super::dz_max), `t = tan(beta) = (v_o - cv) / fv` with `v_o`
+//! the projected bottom centre. Depths are of the bottom centre, in the
+//! frame of the projection centre (for KITTI's P2 that frame sits about
+//! 5 mm behind the rectified camera frame; see `Calib::p2_offset`).
+
+/// `tan(beta)`: the slope of the ray to the projected bottom centre.
+pub fn tan_beta(v_bottom: f64, cv: f64, fv: f64) -> f64 {
+    (v_bottom - cv) / fv
+}
+
+/// `b = fv / h * (2 t dz + H)`, the first term of Eq. 1 and all of Eq. 3.
+fn b_term(fv: f64, h: f64, big_h: f64, dz: f64, t: f64) -> f64 {
+    fv / h * (2.0 * t * dz + big_h)
+}
+
+/// Eq. 1, the holistic formula: `z = b/2 + sqrt(b^2 + 4(-H fv dz / h + dz^2)) / 2`.
+/// `None` when `h <= 0` or the root is imaginary.
+pub fn depth_full(fv: f64, h: f64, big_h: f64, dz: f64, t: f64) -> Option<f64> {
+    if h <= 0.0 {
+        return None;
+    }
+    let b = b_term(fv, h, big_h, dz, t);
+    let disc = b * b + 4.0 * (-big_h * fv * dz / h + dz * dz);
+    (disc >= 0.0).then(|| b / 2.0 + disc.sqrt() / 2.0)
+}
+
+/// Eq. 3 (the paper's "v1"): `z = fv / h * (2 t dz + H)`.
+pub fn depth_v1(fv: f64, h: f64, big_h: f64, dz: f64, t: f64) -> Option<f64> {
+    (h > 0.0).then(|| b_term(fv, h, big_h, dz, t))
+}
+
+/// Eq. 2 (the paper's "v2", the classic pinhole ratio): `z = fv H / h`.
+pub fn depth_v2(fv: f64, h: f64, big_h: f64) -> Option<f64> {
+    (h > 0.0).then(|| fv * big_h / h)
+}
+
+/// Which corners make the top and bottom of the projected box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum GeometricCase {
+    /// Top face below the camera (most cars): the lowest image point is a
+    /// near bottom corner, the highest a far top corner. Eq. 1 is exact.
+    TopBelowCamera,
+    /// Bottom below and top above the camera (pedestrians, vans, trucks):
+    /// both extremes come from the nearest corners. Eq. 1 is biased.
+    TopAboveCamera,
+    /// Whole box above the camera (objects uphill): the lowest image point
+    /// is a *far* bottom corner.
+    BottomAboveCamera,
+}
+
+impl GeometricCase {
+    /// The case of a labelled box from its bottom `y` and height `H`.
+    pub fn of_box(y: f64, big_h: f64) -> Self {
+        if y < 0.0 {
+            GeometricCase::BottomAboveCamera
+        } else if y - big_h < 0.0 {
+            GeometricCase::TopAboveCamera
+        } else {
+            GeometricCase::TopBelowCamera
+        }
+    }
+
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            GeometricCase::TopBelowCamera => "top_below_camera",
+            GeometricCase::TopAboveCamera => "top_above_camera",
+            GeometricCase::BottomAboveCamera => "bottom_above_camera",
+        }
+    }
+}
+
+/// Solves `h / fv = y / (z - sb dz) - (y - H) / (z + st dz)` with `y = z t`,
+/// where `sb`, `st` are +1 or -1 by case, for the positive root.
+fn solve_case(fv: f64, h: f64, big_h: f64, dz: f64, t: f64, case: GeometricCase) -> Option<f64> {
+    let k = fv / h;
+    match case {
+        GeometricCase::TopBelowCamera => depth_full(fv, h, big_h, dz, t),
+        // Both extremes at depth z - dz: h = fv H / (z - dz).
+        GeometricCase::TopAboveCamera => Some(k * big_h + dz),
+        // z^2 - k (H - 2 t dz) z - (k H dz + dz^2) = 0, roots of opposite sign.
+        GeometricCase::BottomAboveCamera => {
+            let b = k * (big_h - 2.0 * t * dz);
+            let c = k * big_h * dz + dz * dz;
+            Some((b + (b * b + 4.0 * c).sqrt()) / 2.0)
+        }
+    }
+}
+
+/// The exact depth for the pinhole model behind Eq. 1 in every case: picks
+/// the case consistent with its own solution (the sign of `t` settles the
+/// bottom, the solved `y - H = z t - H` the top). `None` when `h <= 0`.
+pub fn depth_exact(fv: f64, h: f64, big_h: f64, dz: f64, t: f64) -> Option<(f64, GeometricCase)> {
+    if h <= 0.0 {
+        return None;
+    }
+    if t < 0.0 {
+        let case = GeometricCase::BottomAboveCamera;
+        return solve_case(fv, h, big_h, dz, t, case).map(|z| (z, case));
+    }
+    if let Some(z) = solve_case(fv, h, big_h, dz, t, GeometricCase::TopBelowCamera) {
+        if z * t - big_h >= 0.0 {
+            return Some((z, GeometricCase::TopBelowCamera));
+        }
+    }
+    let case = GeometricCase::TopAboveCamera;
+    solve_case(fv, h, big_h, dz, t, case).map(|z| (z, case))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::box3d::{box_corners, dz_max, Box3d};
+
+    const FV: f64 = 721.5377;
+    const CV: f64 = 172.854;
+
+    /// h and tan(beta) of a box under a pure pinhole K (no P2 translation),
+    /// computed from its corners, i.e. independently of the formulas.
+    fn observe(b: &Box3d) -> (f64, f64) {
+        let vs: Vec<f64> = box_corners(b).iter().map(|c| CV + FV * c.y / c.z).collect();
+        let h = vs.iter().cloned().fold(f64::MIN, f64::max)
+            - vs.iter().cloned().fold(f64::MAX, f64::min);
+        (h, tan_beta(CV + FV * b.y / b.z, CV, FV))
+    }
+
+    #[test]
+    fn eq1_recovers_z_exactly_for_a_car_whose_top_is_below_the_camera() {
+        let car = Box3d {
+            h: 1.52,
+            w: 1.63,
+            l: 3.88,
+            x: 2.5,
+            y: 1.75,
+            z: 11.0,
+            ry: 0.6,
+        };
+        assert_eq!(
+            GeometricCase::of_box(car.y, car.h),
+            GeometricCase::TopBelowCamera
+        );
+        let (h, t) = observe(&car);
+        let dz = dz_max(car.l, car.w, car.ry);
+        let z = depth_full(FV, h, car.h, dz, t).unwrap();
+        assert!((z - car.z).abs() < 1e-9, "Eq. 1 gave {z}");
+        // The simplified variants are off for such a near car.
+        assert!((depth_v1(FV, h, car.h, dz, t).unwrap() - car.z).abs() > 0.1);
+        assert!((depth_v2(FV, h, car.h).unwrap() - car.z).abs() > 0.5);
+        let (ze, case) = depth_exact(FV, h, car.h, dz, t).unwrap();
+        assert_eq!(case, GeometricCase::TopBelowCamera);
+        assert!((ze - car.z).abs() < 1e-9);
+    }
+
+    #[test]
+    fn exact_variant_handles_an_object_whose_top_is_above_the_camera() {
+        let van = Box3d {
+            h: 2.3,
+            w: 1.9,
+            l: 5.1,
+            x: -3.0,
+            y: 1.7,
+            z: 9.0,
+            ry: -0.9,
+        };
+        assert_eq!(
+            GeometricCase::of_box(van.y, van.h),
+            GeometricCase::TopAboveCamera
+        );
+        let (h, t) = observe(&van);
+        let dz = dz_max(van.l, van.w, van.ry);
+        let (z, case) = depth_exact(FV, h, van.h, dz, t).unwrap();
+        assert_eq!(case, GeometricCase::TopAboveCamera);
+        assert!((z - van.z).abs() < 1e-9, "exact gave {z}");
+        // Eq. 1 assumes the far top corner and is biased here.
+        assert!((depth_full(FV, h, van.h, dz, t).unwrap() - van.z).abs() > 0.05);
+    }
+
+    #[test]
+    fn exact_variant_handles_a_box_above_the_camera() {
+        let b = Box3d {
+            h: 1.5,
+            w: 1.6,
+            l: 4.0,
+            x: 1.0,
+            y: -0.4,
+            z: 14.0,
+            ry: 2.2,
+        };
+        let (h, t) = observe(&b);
+        let (z, case) = depth_exact(FV, h, b.h, dz_max(b.l, b.w, b.ry), t).unwrap();
+        assert_eq!(case, GeometricCase::BottomAboveCamera);
+        assert!((z - b.z).abs() < 1e-9);
+    }
+
+    #[test]
+    fn all_variants_reduce_to_the_pinhole_ratio_when_dz_is_zero() {
+        let (h, big_h, t) = (40.0, 1.5, 0.08);
+        let v2 = depth_v2(FV, h, big_h).unwrap();
+        assert!((depth_full(FV, h, big_h, 0.0, t).unwrap() - v2).abs() < 1e-12);
+        assert!((depth_v1(FV, h, big_h, 0.0, t).unwrap() - v2).abs() < 1e-12);
+        assert!((depth_exact(FV, h, big_h, 0.0, t).unwrap().0 - v2).abs() < 1e-12);
+        assert!((v2 - FV * 1.5 / 40.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn degenerate_heights_give_none() {
+        assert!(depth_full(FV, 0.0, 1.5, 1.0, 0.1).is_none());
+        assert!(depth_v2(FV, -1.0, 1.5).is_none());
+        assert!(depth_exact(FV, 0.0, 1.5, 1.0, 0.1).is_none());
+    }
+}

@@ -1,0 +1,302 @@
+//! A KITTI object dataset on disk: its folders, its splits and where each
+//! frame's image size comes from.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::png::read_png_size;
+
+/// The size used for a frame with no PNG, no table row and no
+/// `--image-size`: the most common KITTI size (recording day 2011_09_26).
+pub const DEFAULT_IMAGE_SIZE: (u32, u32) = (1242, 375);
+
+/// The folders of one KITTI split directory (`training/` or `testing/`).
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// The folder holding `label_2/`, `calib/` and `image_2/`.
+    pub data_dir: PathBuf,
+    pub label_dir: PathBuf,
+    pub calib_dir: PathBuf,
+    pub image_dir: PathBuf,
+    /// Where named splits (`ImageSets/NAME.txt`) are looked up, if found.
+    pub imagesets_dir: Option<PathBuf>,
+}
+
+impl Dataset {
+    /// Accepts a folder with `label_2/`, `calib/`, `image_2/` or one with a
+    /// `training/` folder (and optionally `ImageSets/`).
+    pub fn open(root: &Path) -> Result<Dataset, String> {
+        if !root.is_dir() {
+            return Err(format!("{}: not a directory", root.display()));
+        }
+        let has_data = |d: &Path| d.join("label_2").is_dir() || d.join("calib").is_dir();
+        let (data_dir, imagesets_candidates) = if has_data(root) {
+            let mut c = vec![root.join("ImageSets")];
+            if let Some(parent) = root.parent() {
+                c.push(parent.join("ImageSets"));
+            }
+            (root.to_path_buf(), c)
+        } else if has_data(&root.join("training")) {
+            (
+                root.join("training"),
+                vec![
+                    root.join("ImageSets"),
+                    root.join("training").join("ImageSets"),
+                ],
+            )
+        } else {
+            return Err(format!(
+                "{}: not a KITTI object dataset (expected label_2/ and calib/, or training/ holding them)",
+                root.display()
+            ));
+        };
+        Ok(Dataset {
+            label_dir: data_dir.join("label_2"),
+            calib_dir: data_dir.join("calib"),
+            image_dir: data_dir.join("image_2"),
+            imagesets_dir: imagesets_candidates.into_iter().find(|p| p.is_dir()),
+            data_dir,
+        })
+    }
+
+    pub fn label_path(&self, id: &str) -> PathBuf {
+        self.label_dir.join(format!("{id}.txt"))
+    }
+    pub fn calib_path(&self, id: &str) -> PathBuf {
+        self.calib_dir.join(format!("{id}.txt"))
+    }
+    pub fn image_path(&self, id: &str) -> PathBuf {
+        self.image_dir.join(format!("{id}.png"))
+    }
+
+    /// Frame ids (file stems) of `*.txt` files in `label_2/`, or in `calib/`
+    /// when there are no labels (a test split), sorted.
+    pub fn frame_ids_on_disk(&self) -> Vec<String> {
+        let dir = if self.label_dir.is_dir() {
+            &self.label_dir
+        } else {
+            &self.calib_dir
+        };
+        list_stems(dir, "txt")
+    }
+
+    /// Resolves `--split`: `None` means every frame on disk; a name is looked
+    /// up as `ImageSets/NAME.txt`; anything else is read as a split file.
+    pub fn split(&self, spec: Option<&str>) -> Result<Split, String> {
+        let Some(spec) = spec else {
+            return Ok(Split {
+                name: "all".into(),
+                file: None,
+                ids: self.frame_ids_on_disk(),
+            });
+        };
+        let as_path = PathBuf::from(spec);
+        let file = if as_path.is_file() {
+            as_path
+        } else if let Some(p) = self
+            .imagesets_dir
+            .as_ref()
+            .map(|d| d.join(format!("{spec}.txt")))
+            .filter(|p| p.is_file())
+        {
+            p
+        } else {
+            let known = self
+                .imagesets_dir
+                .as_ref()
+                .map(|d| list_stems(d, "txt").join(", "))
+                .filter(|s| !s.is_empty())
+                .unwrap_or_else(|| "none found".into());
+            return Err(format!(
+                "split '{spec}': no such file and no ImageSets/{spec}.txt (named splits: {known})"
+            ));
+        };
+        let text = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+        let text = String::from_utf8(text)
+            .map_err(|_| format!("{}: split file is not UTF-8 text", file.display()))?;
+        let ids = text.split_whitespace().map(str::to_owned).collect();
+        let name = file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| spec.into());
+        Ok(Split {
+            name,
+            file: Some(file),
+            ids,
+        })
+    }
+}
+
+/// Sorted stems of the files with extension `ext` directly in `dir`.
+pub fn list_stems(dir: &Path, ext: &str) -> Vec<String> {
+    let mut ids: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let p = e.path();
+            (p.extension()? == ext).then(|| p.file_stem()?.to_str().map(str::to_owned))?
+        })
+        .collect();
+    ids.sort();
+    ids
+}
+
+/// A list of frame ids, in the order given.
+#[derive(Debug, Clone)]
+pub struct Split {
+    pub name: String,
+    pub file: Option<PathBuf>,
+    pub ids: Vec<String>,
+}
+
+/// Where a frame's image size was taken from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ImageSizeSource {
+    Png,
+    Table,
+    Flag,
+    Default,
+}
+
+impl ImageSizeSource {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ImageSizeSource::Png => "png",
+            ImageSizeSource::Table => "table",
+            ImageSizeSource::Flag => "flag",
+            ImageSizeSource::Default => "default",
+        }
+    }
+}
+
+/// Image sizes for frames without a PNG: `--image-sizes FILE` rows, then a
+/// blanket `--image-size WxH`, then [`DEFAULT_IMAGE_SIZE`].
+#[derive(Debug, Clone, Default)]
+pub struct ImageSizes {
+    pub table: HashMap<String, (u32, u32)>,
+    pub flag: Option<(u32, u32)>,
+}
+
+impl ImageSizes {
+    /// The size of frame `id`: from its PNG header when the PNG exists, else
+    /// the most specific fallback. A PNG that exists but cannot be read is
+    /// an error, never silently replaced by a fallback.
+    pub fn size_of(
+        &self,
+        dataset: &Dataset,
+        id: &str,
+    ) -> Result<((u32, u32), ImageSizeSource), String> {
+        let png = dataset.image_path(id);
+        if png.exists() {
+            return read_png_size(&png).map(|s| (s, ImageSizeSource::Png));
+        }
+        Ok(self.fallback(id))
+    }
+
+    pub fn fallback(&self, id: &str) -> ((u32, u32), ImageSizeSource) {
+        if let Some(&s) = self.table.get(id) {
+            (s, ImageSizeSource::Table)
+        } else if let Some(s) = self.flag {
+            (s, ImageSizeSource::Flag)
+        } else {
+            (DEFAULT_IMAGE_SIZE, ImageSizeSource::Default)
+        }
+    }
+}
+
+/// Parses `WxH`, as in `1242x375`.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{s}' is not WIDTHxHEIGHT"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': width is not a positive integer"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': height is not a positive integer"))?;
+    if w == 0 || h == 0 {
+        return Err(format!("'{s}': sizes must be positive"));
+    }
+    Ok((w, h))
+}
+
+/// Reads a size table: whitespace- or tab-separated rows whose columns are
+/// named by a header line (`frame ... width height`, optionally behind `#`,
+/// as in `image_sizes_derived.tsv`); without a header, `frame width height`.
+/// Other `#` lines are comments.
+pub fn parse_size_table(text: &str, file: &Path) -> Result<HashMap<String, (u32, u32)>, String> {
+    let mut cols: Option<(usize, usize, usize)> = None;
+    let mut table = HashMap::new();
+    for (i, line) in text.lines().enumerate() {
+        let body = line.trim_start_matches('#');
+        let toks: Vec<&str> = body.split_whitespace().collect();
+        if toks.is_empty() {
+            continue;
+        }
+        let pos = |name: &str| toks.iter().position(|t| t.eq_ignore_ascii_case(name));
+        if cols.is_none() {
+            if let (Some(f), Some(w), Some(h)) =
+                (pos("frame").or(pos("id")), pos("width"), pos("height"))
+            {
+                cols = Some((f, w, h));
+                continue;
+            }
+        }
+        if line.starts_with('#') {
+            continue;
+        }
+        let (f, w, h) = cols.unwrap_or((0, 1, 2));
+        let get = |k: usize, what: &str| -> Result<&str, String> {
+            toks.get(k)
+                .copied()
+                .ok_or_else(|| format!("{}:{}: field {what}: missing", file.display(), i + 1))
+        };
+        let num = |k: usize, what: &str| -> Result<u32, String> {
+            let t = get(k, what)?;
+            t.parse::<u32>().ok().filter(|v| *v > 0).ok_or_else(|| {
+                format!(
+                    "{}:{}: field {what}: '{t}' is not a positive integer",
+                    file.display(),
+                    i + 1
+                )
+            })
+        };
+        table.insert(
+            get(f, "frame")?.to_string(),
+            (num(w, "width")?, num(h, "height")?),
+        );
+    }
+    Ok(table)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn size_table_with_commented_header() {
+        let text = "# frame\tdate\tdrive\traw_frame\twidth\theight\n# a comment\n000000\t2011_09_28\td\t48\t1224\t370\n000001\t2011_09_26\td\t1\t1242\t375\n";
+        let t = parse_size_table(text, Path::new("sizes.tsv")).unwrap();
+        assert_eq!(t["000000"], (1224, 370));
+        assert_eq!(t["000001"], (1242, 375));
+    }
+
+    #[test]
+    fn size_table_without_header_and_bad_rows() {
+        let t = parse_size_table("000007 1241 376\n", Path::new("s")).unwrap();
+        assert_eq!(t["000007"], (1241, 376));
+        let e = parse_size_table("000007 12x1 376\n", Path::new("s")).unwrap_err();
+        assert!(e.contains("s:1: field width"), "{e}");
+    }
+
+    #[test]
+    fn parses_sizes() {
+        assert_eq!(parse_size("1242x375"), Ok((1242, 375)));
+        assert!(parse_size("1242").is_err());
+        assert!(parse_size("0x375").is_err());
+    }
+}

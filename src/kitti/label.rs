@@ -1,0 +1,526 @@
+//! KITTI label files (`label_2/NNNNNN.txt`) and result files (the same
+//! with a 16th score field).
+//!
+//! The parser keeps the original bytes and the byte span of every token so
+//! a rewrite can change the four box fields and leave everything else
+//! (other tokens, spacing, line endings, DontCare lines) byte-identical.
+
+use crate::geometry::{Box3d, Rect};
+use crate::problem::LineProblem;
+
+/// The classes of the KITTI object benchmark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ObjectClass {
+    Car,
+    Van,
+    Truck,
+    Pedestrian,
+    PersonSitting,
+    Cyclist,
+    Tram,
+    Misc,
+    DontCare,
+}
+
+impl ObjectClass {
+    pub const ALL: [ObjectClass; 9] = [
+        ObjectClass::Car,
+        ObjectClass::Van,
+        ObjectClass::Truck,
+        ObjectClass::Pedestrian,
+        ObjectClass::PersonSitting,
+        ObjectClass::Cyclist,
+        ObjectClass::Tram,
+        ObjectClass::Misc,
+        ObjectClass::DontCare,
+    ];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            ObjectClass::Car => "Car",
+            ObjectClass::Van => "Van",
+            ObjectClass::Truck => "Truck",
+            ObjectClass::Pedestrian => "Pedestrian",
+            ObjectClass::PersonSitting => "Person_sitting",
+            ObjectClass::Cyclist => "Cyclist",
+            ObjectClass::Tram => "Tram",
+            ObjectClass::Misc => "Misc",
+            ObjectClass::DontCare => "DontCare",
+        }
+    }
+
+    /// Exact, case-sensitive KITTI spelling.
+    pub fn from_name(name: &str) -> Option<ObjectClass> {
+        ObjectClass::ALL.iter().copied().find(|c| c.name() == name)
+    }
+}
+
+/// Field names in file order, as the devkit's readme names them.
+pub const FIELD_NAMES: [&str; 16] = [
+    "type",
+    "truncated",
+    "occluded",
+    "alpha",
+    "x1",
+    "y1",
+    "x2",
+    "y2",
+    "h",
+    "w",
+    "l",
+    "x",
+    "y",
+    "z",
+    "rotation_y",
+    "score",
+];
+
+/// Index of the first of the four 2D box tokens (`x1 y1 x2 y2`).
+pub const BOX_FIELD: usize = 4;
+
+/// One object line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Label {
+    /// The type as written; `class` is `None` when it is not a KITTI class.
+    pub class_name: String,
+    pub class: Option<ObjectClass>,
+    pub truncated: f64,
+    pub occluded: i32,
+    pub alpha: f64,
+    pub bbox: Rect,
+    pub h: f64,
+    pub w: f64,
+    pub l: f64,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub ry: f64,
+    pub score: Option<f64>,
+}
+
+impl Label {
+    pub fn is_dontcare(&self) -> bool {
+        self.class == Some(ObjectClass::DontCare)
+    }
+
+    pub fn box3d(&self) -> Box3d {
+        Box3d {
+            h: self.h,
+            w: self.w,
+            l: self.l,
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            ry: self.ry,
+        }
+    }
+}
+
+/// A line of a label file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelLine {
+    /// 1-based line number.
+    pub number: usize,
+    /// Byte range of the line in the file, without its terminator.
+    pub start: usize,
+    pub end: usize,
+    pub content: LineContent,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum LineContent {
+    /// Empty or whitespace only.
+    Blank,
+    /// A parsed object; `spans` are the byte ranges of its tokens.
+    Object {
+        label: Label,
+        spans: Vec<(usize, usize)>,
+    },
+    /// A line that could not be parsed; its problems are in `LabelFile::problems`.
+    Invalid,
+}
+
+/// A parsed label file with its original bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelFile {
+    pub bytes: Vec<u8>,
+    pub lines: Vec<LabelLine>,
+    pub problems: Vec<LineProblem>,
+}
+
+impl LabelFile {
+    /// The objects in file order, with their line numbers.
+    pub fn objects(&self) -> impl Iterator<Item = (usize, &Label)> {
+        self.lines.iter().filter_map(|l| match &l.content {
+            LineContent::Object { label, .. } => Some((l.number, label)),
+            _ => None,
+        })
+    }
+
+    pub fn has_errors(&self) -> bool {
+        self.problems
+            .iter()
+            .any(|p| p.severity == crate::problem::Severity::Error)
+    }
+}
+
+fn is_ws(b: u8) -> bool {
+    matches!(b, b' ' | b'\t' | b'\x0b' | b'\x0c' | b'\r')
+}
+
+/// Byte spans of the whitespace-separated tokens of `line[start..end]`.
+fn token_spans(bytes: &[u8], start: usize, end: usize) -> Vec<(usize, usize)> {
+    let mut spans = Vec::with_capacity(16);
+    let mut i = start;
+    while i < end {
+        while i < end && is_ws(bytes[i]) {
+            i += 1;
+        }
+        let s = i;
+        while i < end && !is_ws(bytes[i]) {
+            i += 1;
+        }
+        if i > s {
+            spans.push((s, i));
+        }
+    }
+    spans
+}
+
+/// Parses a finite number; `nan` and `inf` are rejected since no KITTI field
+/// may hold them.
+pub fn parse_finite(token: &str) -> Result<f64, String> {
+    match token.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(format!("'{token}' is not a finite number")),
+        Err(_) => Err(format!("'{token}' is not a number")),
+    }
+}
+
+fn looks_like_int(s: &str) -> bool {
+    let s = s.strip_prefix('-').unwrap_or(s);
+    !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit())
+}
+
+/// Options for [`parse_labels`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScoreField {
+    /// Ground truth: 15 fields, a 16th score tolerated.
+    Optional,
+    /// Detector results: the 16th field is required.
+    Required,
+}
+
+/// Parses a label or result file. Never fails: lines that cannot be read
+/// become [`LineContent::Invalid`] with a problem naming line and field.
+pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
+    let mut lines = Vec::new();
+    let mut problems = Vec::new();
+    if bytes.contains(&0) {
+        problems.push(LineProblem::error(
+            "binary_file",
+            None,
+            None,
+            "file holds NUL bytes: this is not a text label file",
+        ));
+        return LabelFile {
+            bytes,
+            lines,
+            problems,
+        };
+    }
+    let mut start = 0;
+    let mut number = 0;
+    while start < bytes.len() {
+        number += 1;
+        let nl = bytes[start..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|p| start + p);
+        let mut end = nl.unwrap_or(bytes.len());
+        let next = nl.map(|p| p + 1).unwrap_or(bytes.len());
+        if end > start && bytes[end - 1] == b'\r' {
+            end -= 1;
+        }
+        let content = parse_line(&bytes, start, end, number, score, &mut problems);
+        lines.push(LabelLine {
+            number,
+            start,
+            end,
+            content,
+        });
+        start = next;
+    }
+    LabelFile {
+        bytes,
+        lines,
+        problems,
+    }
+}
+
+fn parse_line(
+    bytes: &[u8],
+    start: usize,
+    end: usize,
+    number: usize,
+    score: ScoreField,
+    problems: &mut Vec<LineProblem>,
+) -> LineContent {
+    let line = Some(number);
+    let text = match std::str::from_utf8(&bytes[start..end]) {
+        Ok(t) => t,
+        Err(e) => {
+            problems.push(LineProblem::error(
+                "encoding",
+                line,
+                None,
+                format!(
+                    "line is not UTF-8 text (invalid byte at column {})",
+                    e.valid_up_to() + 1
+                ),
+            ));
+            return LineContent::Invalid;
+        }
+    };
+    let spans = token_spans(bytes, start, end);
+    if spans.is_empty() {
+        return LineContent::Blank;
+    }
+    let tok = |i: usize| &text[spans[i].0 - start..spans[i].1 - start];
+    let n = spans.len();
+    let wanted = match score {
+        ScoreField::Optional => "15 (or 16 with a score)",
+        ScoreField::Required => "16 (15 label fields and a score)",
+    };
+    let count_ok = match score {
+        ScoreField::Optional => n == 15 || n == 16,
+        ScoreField::Required => n == 16,
+    };
+    if !count_ok {
+        let hint = if n == 17
+            && looks_like_int(tok(0))
+            && looks_like_int(tok(1))
+            && ObjectClass::from_name(tok(2)).is_some()
+        {
+            ": this looks like a KITTI *tracking* label (frame, track_id, type, ...); \
+             kitti-prep reads object-detection labels (type, truncated, occluded, ...)"
+                .to_string()
+        } else if n == 15 && score == ScoreField::Required {
+            ": result files need a 16th field, the detection score".to_string()
+        } else {
+            String::new()
+        };
+        problems.push(LineProblem::error(
+            "field_count",
+            line,
+            None,
+            format!("{n} fields, expected {wanted}{hint}"),
+        ));
+        return LineContent::Invalid;
+    }
+    let class_name = tok(0).to_string();
+    let class = ObjectClass::from_name(&class_name);
+    if class.is_none() {
+        problems.push(LineProblem::error(
+            "class",
+            line,
+            Some("type"),
+            format!(
+                "unknown class '{class_name}' (KITTI classes: {})",
+                ObjectClass::ALL
+                    .iter()
+                    .map(|c| c.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    let mut values = [0.0f64; 16];
+    let mut ok = true;
+    for i in 1..n {
+        match parse_finite(tok(i)) {
+            Ok(v) => values[i] = v,
+            Err(msg) => {
+                problems.push(LineProblem::error(
+                    "number",
+                    line,
+                    Some(FIELD_NAMES[i]),
+                    msg,
+                ));
+                ok = false;
+            }
+        }
+    }
+    if !ok {
+        return LineContent::Invalid;
+    }
+    let occluded = values[2];
+    if occluded.fract() != 0.0 {
+        problems.push(LineProblem::error(
+            "number",
+            line,
+            Some("occluded"),
+            format!("'{}' is not an integer occlusion state", tok(2)),
+        ));
+        return LineContent::Invalid;
+    }
+    let label = Label {
+        class_name,
+        class,
+        truncated: values[1],
+        occluded: occluded as i32,
+        alpha: values[3],
+        bbox: Rect::new(values[4], values[5], values[6], values[7]),
+        h: values[8],
+        w: values[9],
+        l: values[10],
+        x: values[11],
+        y: values[12],
+        z: values[13],
+        ry: values[14],
+        score: (n == 16).then_some(values[15]),
+    };
+    LineContent::Object { label, spans }
+}
+
+/// Formats a box coordinate with two decimals, as KITTI writes them; never
+/// writes `-0.00`.
+pub fn format_coord(v: f64) -> String {
+    let s = format!("{v:.2}");
+    if s == "-0.00" {
+        "0.00".into()
+    } else {
+        s
+    }
+}
+
+/// The file's bytes with the 2D boxes of some object lines replaced; `boxes`
+/// maps a line number to its new box. All other bytes are copied unchanged.
+pub fn rewrite_boxes(file: &LabelFile, boxes: &[(usize, Rect)]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(file.bytes.len() + 16);
+    let mut copied = 0;
+    for (number, rect) in boxes {
+        let Some(LabelLine {
+            content: LineContent::Object { spans, .. },
+            ..
+        }) = file.lines.get(number - 1)
+        else {
+            continue;
+        };
+        let coords = [rect.x1, rect.y1, rect.x2, rect.y2];
+        for (k, coord) in coords.iter().enumerate() {
+            let (s, e) = spans[BOX_FIELD + k];
+            out.extend_from_slice(&file.bytes[copied..s]);
+            out.extend_from_slice(format_coord(*coord).as_bytes());
+            copied = e;
+        }
+    }
+    out.extend_from_slice(&file.bytes[copied..]);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FRAME_000000: &str =
+        "Pedestrian 0.00 0 -0.20 712.40 143.00 810.73 307.92 1.89 0.48 1.20 1.84 1.47 8.41 0.01\n";
+
+    #[test]
+    fn parses_a_real_line() {
+        let f = parse_labels(FRAME_000000.as_bytes().to_vec(), ScoreField::Optional);
+        assert!(f.problems.is_empty());
+        let (n, l) = f.objects().next().unwrap();
+        assert_eq!(n, 1);
+        assert_eq!(l.class, Some(ObjectClass::Pedestrian));
+        assert_eq!(l.bbox, Rect::new(712.40, 143.00, 810.73, 307.92));
+        assert_eq!(
+            (l.h, l.w, l.l, l.x, l.y, l.z, l.ry),
+            (1.89, 0.48, 1.20, 1.84, 1.47, 8.41, 0.01)
+        );
+        assert_eq!(l.score, None);
+    }
+
+    #[test]
+    fn tolerates_whitespace_crlf_blank_lines_and_no_final_newline() {
+        let text = "\r\n  Car  0.00\t0 1.85 387.63 181.54 423.81 203.12 1.67 1.87 3.69 -16.53 2.39 58.49 1.57  \r\n\n\
+                    DontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 -1000 -10\r\n\
+                    Van 0 1 0.1 1 2 3 4 1 1 1 0 1 10 0.2";
+        let f = parse_labels(text.as_bytes().to_vec(), ScoreField::Optional);
+        assert!(f.problems.is_empty(), "{:?}", f.problems);
+        let objs: Vec<_> = f.objects().map(|(n, l)| (n, l.class.unwrap())).collect();
+        assert_eq!(
+            objs,
+            vec![
+                (2, ObjectClass::Car),
+                (4, ObjectClass::DontCare),
+                (5, ObjectClass::Van)
+            ]
+        );
+        assert_eq!(f.objects().last().unwrap().1.ry, 0.2);
+    }
+
+    #[test]
+    fn reports_field_count_numbers_and_classes_with_line_and_field() {
+        let text = "Car 0 0 0 1 2 3 4 1 1 1 0 1 10\nCar 0 0 0 1 2 abc 4 1 1 1 0 1 10 0\nCar 0 0 0 1 2 3 4 nan 1 1 0 1 10 0\nBus 0 0 0 1 2 3 4 1 1 1 0 1 10 0\n";
+        let f = parse_labels(text.as_bytes().to_vec(), ScoreField::Optional);
+        let got: Vec<_> = f
+            .problems
+            .iter()
+            .map(|p| (p.check, p.line, p.field.clone()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                ("field_count", Some(1), None),
+                ("number", Some(2), Some("x2".to_string())),
+                ("number", Some(3), Some("h".to_string())),
+                ("class", Some(4), Some("type".to_string())),
+            ]
+        );
+        assert!(f.problems[2].message.contains("not a finite number"));
+        // The unknown class is reported but the line is still read.
+        assert_eq!(f.objects().count(), 1);
+    }
+
+    #[test]
+    fn recognises_tracking_labels() {
+        let text =
+            "0 2 Car 0 0 -1.79 296.74 161.75 455.23 292.25 2.00 1.82 4.43 -4.55 1.65 13.41 -2.12\n";
+        let f = parse_labels(text.as_bytes().to_vec(), ScoreField::Optional);
+        assert!(f.problems[0].message.contains("tracking"));
+    }
+
+    #[test]
+    fn result_files_need_a_score() {
+        let f = parse_labels(FRAME_000000.as_bytes().to_vec(), ScoreField::Required);
+        assert!(f.problems[0].message.contains("score"));
+        let with = FRAME_000000.replace('\n', " 0.93 \n");
+        let f = parse_labels(with.into_bytes(), ScoreField::Required);
+        assert_eq!(f.objects().next().unwrap().1.score, Some(0.93));
+    }
+
+    #[test]
+    fn non_utf8_and_binary_are_errors() {
+        let f = parse_labels(
+            b"Car 0 0 0 1 2 3 4 1 1 1 0 1 10 0\nCar \xff\xfe 0\n".to_vec(),
+            ScoreField::Optional,
+        );
+        assert_eq!(f.problems.len(), 1);
+        assert_eq!(
+            (f.problems[0].check, f.problems[0].line),
+            ("encoding", Some(2))
+        );
+        let f = parse_labels(b"\x89PNG\r\n\x1a\n\0\0\0".to_vec(), ScoreField::Optional);
+        assert_eq!(f.problems[0].check, "binary_file");
+    }
+
+    #[test]
+    fn rewrite_changes_only_the_box_tokens() {
+        let text = "Car  0.00 0 1.85 387.63 181.54 423.81 203.12 1.67 1.87 3.69 -16.53 2.39 58.49 1.57\r\nDontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 -1000 -10";
+        let f = parse_labels(text.as_bytes().to_vec(), ScoreField::Optional);
+        let out = rewrite_boxes(&f, &[(1, Rect::new(1.0, 2.346, 1000.0, -0.001))]);
+        let expected = "Car  0.00 0 1.85 1.00 2.35 1000.00 0.00 1.67 1.87 3.69 -16.53 2.39 58.49 1.57\r\nDontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 -1000 -10";
+        assert_eq!(String::from_utf8(out).unwrap(), expected);
+    }
+}

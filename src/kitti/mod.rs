@@ -1,0 +1,12 @@
+//! The KITTI object-detection file formats: labels, calibrations, PNG
+//! headers and the dataset layout with its splits. Parsers take bytes and
+//! return values plus located problems; only `dataset` touches the disk.
+
+pub mod calib;
+pub mod dataset;
+pub mod label;
+pub mod png;
+
+pub use calib::Calib;
+pub use dataset::{Dataset, ImageSizeSource, ImageSizes, Split};
+pub use label::{Label, LabelFile, ObjectClass};

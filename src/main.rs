@@ -1,0 +1,8 @@
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = kitti_prep::cli::Cli::parse();
+    kitti_prep::commands::run(cli.command)
+}
