@@ -10,4 +10,5 @@ pub mod commands;
 pub mod geometry;
 pub mod io;
 pub mod kitti;
+pub mod plot;
 pub mod problem;
