@@ -108,3 +108,30 @@ pub enum ReportFormat {
     Text,
     Json,
 }
+
+/// The CLI reference in Markdown, rendered from the same clap definitions
+/// as `--help`, so `docs/cli.md` cannot drift from the binary (a test
+/// compares them; `KITTI_PREP_UPDATE_DOCS=1 cargo test` rewrites it).
+pub fn markdown_reference() -> String {
+    use clap::CommandFactory;
+    let mut cmd = Cli::command().term_width(100);
+    cmd.build();
+    let mut out = String::from(
+        "# Command-line reference\n\n\
+         Generated from the clap definitions in `src/` (the same text as `--help`);\n\
+         do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test docs`.\n\n",
+    );
+    out.push_str("## kitti-prep\n\n```text\n");
+    out.push_str(&cmd.render_long_help().to_string());
+    out.push_str("```\n");
+    for sub in cmd.get_subcommands_mut() {
+        let name = sub.get_name().to_string();
+        if name == "help" {
+            continue;
+        }
+        out.push_str(&format!("\n## kitti-prep {name}\n\n```text\n"));
+        out.push_str(&sub.render_long_help().to_string());
+        out.push_str("```\n");
+    }
+    out
+}

@@ -25,7 +25,7 @@ impl LoadedFrame {
 pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
     let mut problems = Vec::new();
     let label_path = ds.label_path(id);
-    let labels = match std::fs::read(&label_path) {
+    let labels = match crate::io::read_small(&label_path) {
         Ok(bytes) => {
             let f = parse_labels(bytes, ScoreField::Optional);
             problems.extend(
@@ -48,7 +48,7 @@ pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
         }
     };
     let calib_path = ds.calib_path(id);
-    let calib = match std::fs::read(&calib_path) {
+    let calib = match crate::io::read_small(&calib_path) {
         Ok(bytes) => {
             let (c, ps) = parse_calib(&bytes);
             problems.extend(ps.into_iter().map(|p| p.in_file(&calib_path, Some(id))));

@@ -20,6 +20,9 @@ pub struct Dataset {
     pub image_dir: PathBuf,
     /// Where named splits (`ImageSets/NAME.txt`) are looked up, if found.
     pub imagesets_dir: Option<PathBuf>,
+    /// Stems of the PNGs in `image_2/`, listed once: one directory read
+    /// instead of a failed `stat` per frame when most images are absent.
+    pub pngs: std::collections::HashSet<String>,
 }
 
 impl Dataset {
@@ -50,10 +53,12 @@ impl Dataset {
                 root.display()
             ));
         };
+        let image_dir = data_dir.join("image_2");
         Ok(Dataset {
+            pngs: list_stems(&image_dir, "png").into_iter().collect(),
+            image_dir,
             label_dir: data_dir.join("label_2"),
             calib_dir: data_dir.join("calib"),
-            image_dir: data_dir.join("image_2"),
             imagesets_dir: imagesets_candidates.into_iter().find(|p| p.is_dir()),
             data_dir,
         })
@@ -187,9 +192,8 @@ impl ImageSizes {
         dataset: &Dataset,
         id: &str,
     ) -> Result<((u32, u32), ImageSizeSource), String> {
-        let png = dataset.image_path(id);
-        if png.exists() {
-            return read_png_size(&png).map(|s| (s, ImageSizeSource::Png));
+        if dataset.pngs.contains(id) {
+            return read_png_size(&dataset.image_path(id)).map(|s| (s, ImageSizeSource::Png));
         }
         Ok(self.fallback(id))
     }
