@@ -4,6 +4,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Writes `bytes` to `path` atomically (temp file in the same folder, then
 /// rename).
@@ -22,14 +23,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
-/// `dir/.name.tmp.PID`: hidden, unique per process, in the target folder so
-/// the rename never crosses file systems.
+/// `dir/.name.tmp.PID.N`: hidden, in the target folder so the rename never
+/// crosses file systems, and unique per call (N counts calls) so that two
+/// threads writing the same path (a frame listed twice in a split) never
+/// share a temp file and rename it from under each other.
 pub fn temp_path(path: &Path) -> PathBuf {
+    static CALLS: AtomicUsize = AtomicUsize::new(0);
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp.{}", std::process::id()))
+    let n = CALLS.fetch_add(1, Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.tmp.{}.{n}", std::process::id()))
 }
 
 /// Whether two paths name the same existing folder.

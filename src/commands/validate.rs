@@ -13,8 +13,8 @@ use crate::cli::{ImageSizeArgs, ProjectionArgs, ReportFormat};
 use crate::geometry::angles::{alpha_from_ry, angle_diff};
 use crate::geometry::box_corners;
 use crate::geometry::iou::iou_2d;
-use crate::geometry::projection::{project_box, Camera, ClipMode, Divisor};
-use crate::kitti::{Dataset, ImageSizeSource, Label};
+use crate::geometry::projection::{project_box, Camera, ClipMode, Divisor, ProjectionStatus};
+use crate::kitti::{Dataset, ImageSizeSource, Label, Split};
 use crate::problem::{LineProblem, Problem, Severity};
 
 /// Check every frame of a KITTI dataset and report each problem with its
@@ -237,6 +237,14 @@ pub fn check_object(
                         ),
                     ));
                 }
+            } else if projected.status == ProjectionStatus::OutsideImage {
+                // No overlap at all: IoU 0, the worst misalignment there is.
+                out.push(LineProblem::warning(
+                    "misaligned",
+                    l,
+                    Some("x1..y2"),
+                    "the projected 3D box lies entirely outside the image (IoU 0 with the annotated box)",
+                ));
             }
         }
     }
@@ -277,7 +285,7 @@ pub fn run(args: &ValidateArgs) -> Result<Outcome, String> {
         near: args.projection.near,
     };
 
-    let mut problems = check_layout(&ds, &split.ids);
+    let mut problems = check_layout(&ds, &split);
 
     let per_frame: Vec<(Vec<Problem>, usize, Option<ImageSizeSource>)> = split
         .ids
@@ -382,7 +390,7 @@ pub fn run(args: &ValidateArgs) -> Result<Outcome, String> {
 
 /// Dataset-level checks: folders exist, split ids have files, the standard
 /// splits are consistent (train and val disjoint, trainval their union).
-fn check_layout(ds: &Dataset, ids: &[String]) -> Vec<Problem> {
+fn check_layout(ds: &Dataset, split: &Split) -> Vec<Problem> {
     let mut out = Vec::new();
     for dir in [&ds.label_dir, &ds.calib_dir] {
         if !dir.is_dir() {
@@ -403,12 +411,12 @@ fn check_layout(ds: &Dataset, ids: &[String]) -> Vec<Problem> {
         ));
     }
     let mut seen = HashSet::new();
-    for id in ids {
+    for id in &split.ids {
         if !seen.insert(id.as_str()) {
             out.push(Problem::new(
                 Severity::Warning,
                 "split",
-                None,
+                split.file.as_deref(),
                 format!("frame {id} is listed twice"),
             ));
         }

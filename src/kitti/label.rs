@@ -164,6 +164,8 @@ impl LabelFile {
     }
 }
 
+const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
+
 fn is_ws(b: u8) -> bool {
     matches!(b, b' ' | b'\t' | b'\x0b' | b'\x0c' | b'\r')
 }
@@ -217,17 +219,37 @@ pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
     let mut lines = Vec::new();
     let mut problems = Vec::new();
     if bytes.contains(&0) {
-        problems.push(LineProblem::error(
-            "binary_file",
-            None,
-            None,
-            "file holds NUL bytes: this is not a text label file",
-        ));
+        // PowerShell's `>` writes UTF-16 with a byte-order mark: text to the
+        // user, NUL bytes to every KITTI reader.
+        let (check, msg) = if bytes.starts_with(b"\xff\xfe") || bytes.starts_with(b"\xfe\xff") {
+            (
+                "encoding",
+                "file is UTF-16 text (it starts with a UTF-16 byte-order mark); \
+                 KITTI readers need ASCII/UTF-8: re-save it as UTF-8",
+            )
+        } else {
+            (
+                "binary_file",
+                "file holds NUL bytes: this is not a text label file",
+            )
+        };
+        problems.push(LineProblem::error(check, None, None, msg));
         return LabelFile {
             bytes,
             lines,
             problems,
         };
+    }
+    if bytes.starts_with(UTF8_BOM) {
+        // Windows editors add it; Python loaders then read the first type
+        // as "\u{feff}Car" and drop the object as an unknown class.
+        problems.push(LineProblem::error(
+            "encoding",
+            Some(1),
+            None,
+            "file starts with a UTF-8 byte-order mark (bytes EF BB BF), which KITTI loaders \
+             read as part of the first type name; save the file without it",
+        ));
     }
     let mut start = 0;
     let mut number = 0;
@@ -513,6 +535,21 @@ mod tests {
         );
         let f = parse_labels(b"\x89PNG\r\n\x1a\n\0\0\0".to_vec(), ScoreField::Optional);
         assert_eq!(f.problems[0].check, "binary_file");
+        let f = parse_labels(b"\xff\xfeC\0a\0r\0".to_vec(), ScoreField::Optional);
+        assert!(f.problems[0].message.contains("UTF-16"));
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_named() {
+        let f = parse_labels(
+            format!("\u{feff}{FRAME_000000}").into_bytes(),
+            ScoreField::Optional,
+        );
+        assert_eq!(
+            (f.problems[0].check, f.problems[0].line),
+            ("encoding", Some(1))
+        );
+        assert!(f.problems[0].message.contains("byte-order mark"));
     }
 
     #[test]
