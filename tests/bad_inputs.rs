@@ -48,7 +48,12 @@ fn rows() -> Vec<Row> {
             continue;
         }
         let cells: Vec<&str> = line.trim().trim_matches('|').split('|').collect();
-        assert_eq!(cells.len(), 9, "README row with {} cells: {line}", cells.len());
+        assert_eq!(
+            cells.len(),
+            9,
+            "README row with {} cells: {line}",
+            cells.len()
+        );
         let c: Vec<String> = cells.iter().map(|s| cell(s)).collect();
         let at = (!c[3].is_empty()).then(|| match c[3].rsplit_once(':') {
             Some((f, n)) if n.bytes().all(|b| b.is_ascii_digit()) => {
@@ -73,8 +78,12 @@ fn rows() -> Vec<Row> {
             field: (!c[4].is_empty()).then(|| c[4].clone()),
             severity_check,
             fragment: c[6].clone(),
-            validate: c[7].parse().unwrap_or_else(|_| panic!("exit code {:?}", c[7])),
-            fix_boxes: c[8].parse().unwrap_or_else(|_| panic!("exit code {:?}", c[8])),
+            validate: c[7]
+                .parse()
+                .unwrap_or_else(|_| panic!("exit code {:?}", c[7])),
+            fix_boxes: c[8]
+                .parse()
+                .unwrap_or_else(|_| panic!("exit code {:?}", c[8])),
         });
     }
     rows
@@ -225,7 +234,10 @@ fn check_case(case: &str, rows: &[Row]) -> Result<(), String> {
         let report = v.json();
         let problems = report["problems"].as_array().unwrap();
         if report["passed"].as_bool() != Some(first.validate == 0) {
-            return Err(format!("passed = {} with exit {}", report["passed"], v.code));
+            return Err(format!(
+                "passed = {} with exit {}",
+                report["passed"], v.code
+            ));
         }
         let valid = first.severity_check.is_none();
         if valid && !problems.is_empty() {
@@ -275,15 +287,20 @@ fn check_case(case: &str, rows: &[Row]) -> Result<(), String> {
 
         // validate --strict fails on warnings only.
         if first.validate == 0 {
-            let has_warning = rows
-                .iter()
-                .any(|r| r.severity_check.as_ref().is_some_and(|(s, _)| s == "warning"));
+            let has_warning = rows.iter().any(|r| {
+                r.severity_check
+                    .as_ref()
+                    .is_some_and(|(s, _)| s == "warning")
+            });
             let mut strict_args = args.clone();
             strict_args.push("--strict".into());
             let s = run(&strict_args);
             let want = i32::from(has_warning);
             if s.code != want {
-                return Err(format!("validate --strict exited {} instead of {want}", s.code));
+                return Err(format!(
+                    "validate --strict exited {} instead of {want}",
+                    s.code
+                ));
             }
         }
     }
@@ -387,6 +404,10 @@ fn the_corpus_is_big_enough_and_the_table_lists_every_file() {
         );
     }
     for l in &listed {
-        assert!(l.exists(), "README lists {} which does not exist", l.display());
+        assert!(
+            l.exists(),
+            "README lists {} which does not exist",
+            l.display()
+        );
     }
 }

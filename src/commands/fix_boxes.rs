@@ -46,7 +46,8 @@ pub struct FixBoxesArgs {
     pub clip: ClipArg,
 
     /// Write one CSV row per object: frame, line, class, truncation,
-    /// occlusion, depth, annotated box, new box, IoU, clip status.
+    /// occlusion, depth, annotated box, new box, IoU, clip status (never
+    /// into one of the input folders).
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
 
@@ -111,11 +112,24 @@ pub fn fix_object(
 
 pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
     let ds = Dataset::open(&args.root)?;
+    // The report's folder too: a report written into label_2/ would
+    // overwrite a label file or add a file that is not one.
+    let report_dir = args.report.as_deref().map(|r| match r.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    });
     for input in [&ds.label_dir, &ds.calib_dir, &ds.image_dir] {
         if same_dir(&args.out, input) {
             return Err(format!(
                 "--out {} is the input folder {}: fix-boxes never modifies its inputs",
                 args.out.display(),
+                input.display()
+            ));
+        }
+        if report_dir.is_some_and(|d| same_dir(d, input)) {
+            return Err(format!(
+                "--report {} is in the input folder {}: fix-boxes never modifies its inputs",
+                args.report.as_ref().unwrap().display(),
                 input.display()
             ));
         }
