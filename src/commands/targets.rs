@@ -15,8 +15,8 @@ use crate::io::write_atomic;
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::Severity;
 use crate::targets::encode::{
-    dense_maps, draw_gaussian, encode_frame, heatmap_channel, AffineResize, BoxSource, CenterMode, MeanSizes,
-    ObjectTarget, TargetConfig,
+    dense_maps, draw_gaussian, encode_frame, heatmap_channel, AffineResize, BoxSource, CenterMode,
+    MeanSizes, ObjectTarget, TargetConfig,
 };
 use crate::targets::npy::{Dtype, NpyWriter, PutLe};
 
@@ -128,9 +128,17 @@ fn parse_class(s: &str) -> Result<ObjectClass, String> {
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s.split_once(',').ok_or_else(|| format!("'{s}' is not MIN,MAX"))?;
-    let a: f64 = a.trim().parse().map_err(|_| format!("'{s}': MIN is not a number"))?;
-    let b: f64 = b.trim().parse().map_err(|_| format!("'{s}': MAX is not a number"))?;
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("'{s}' is not MIN,MAX"))?;
+    let a: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': MIN is not a number"))?;
+    let b: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': MAX is not a number"))?;
     if a > b {
         return Err(format!("'{s}': MIN is above MAX"));
     }
@@ -150,43 +158,193 @@ fn array_specs(cfg: &TargetConfig, maps: bool) -> Vec<ArraySpec> {
     let (w, h) = cfg.output_size();
     let m = cfg.max_objects;
     let c = cfg.classes.len();
-    let a = |name, dtype, frame_shape: Vec<usize>, meaning| ArraySpec { name, dtype, frame_shape, meaning };
+    let a = |name, dtype, frame_shape: Vec<usize>, meaning| ArraySpec {
+        name,
+        dtype,
+        frame_shape,
+        meaning,
+    };
     let mut v = vec![
-        a("heatmap", Dtype::F32, vec![c, h, w], "class heatmaps at output resolution, Gaussian peaks of 1 at the heatmap centres"),
-        a("indices", Dtype::I64, vec![m], "heatmap cell of each slot: row * W_out + col"),
-        a("mask", Dtype::U8, vec![m], "1 where the slot holds an object"),
-        a("cls_ids", Dtype::I64, vec![m], "class id (heatmap channel) of each slot"),
-        a("offset_2d", Dtype::F32, vec![m, 2], "2D box centre minus the heatmap cell, output cells (x, y)"),
-        a("size_2d", Dtype::F32, vec![m, 2], "2D box width and height, output cells"),
-        a("box_2d", Dtype::F32, vec![m, 4], "2D ground-truth box x1, y1, x2, y2, output cells"),
-        a("offset_3d", Dtype::F32, vec![m, 2], "projected 3D centre minus the heatmap cell, output cells (x, y)"),
-        a("depth", Dtype::F32, vec![m], "labelled depth z of the bottom centre, metres"),
+        a(
+            "heatmap",
+            Dtype::F32,
+            vec![c, h, w],
+            "class heatmaps at output resolution, Gaussian peaks of 1 at the heatmap centres",
+        ),
+        a(
+            "indices",
+            Dtype::I64,
+            vec![m],
+            "heatmap cell of each slot: row * W_out + col",
+        ),
+        a(
+            "mask",
+            Dtype::U8,
+            vec![m],
+            "1 where the slot holds an object",
+        ),
+        a(
+            "cls_ids",
+            Dtype::I64,
+            vec![m],
+            "class id (heatmap channel) of each slot",
+        ),
+        a(
+            "offset_2d",
+            Dtype::F32,
+            vec![m, 2],
+            "2D box centre minus the heatmap cell, output cells (x, y)",
+        ),
+        a(
+            "size_2d",
+            Dtype::F32,
+            vec![m, 2],
+            "2D box width and height, output cells",
+        ),
+        a(
+            "box_2d",
+            Dtype::F32,
+            vec![m, 4],
+            "2D ground-truth box x1, y1, x2, y2, output cells",
+        ),
+        a(
+            "offset_3d",
+            Dtype::F32,
+            vec![m, 2],
+            "projected 3D centre minus the heatmap cell, output cells (x, y)",
+        ),
+        a(
+            "depth",
+            Dtype::F32,
+            vec![m],
+            "labelled depth z of the bottom centre, metres",
+        ),
         a("size_3d", Dtype::F32, vec![m, 3], "3D size h, w, l, metres"),
-        a("size_3d_residual", Dtype::F32, vec![m, 3], "3D size minus the class mean size (h, w, l)"),
-        a("heading_bin", Dtype::I64, vec![m], "alpha's bin of 12 (bin k centred on k pi/6)"),
-        a("heading_res", Dtype::F32, vec![m], "alpha minus its bin centre, radians"),
-        a("rotation_y", Dtype::F32, vec![m], "rotation_y of the label, radians"),
+        a(
+            "size_3d_residual",
+            Dtype::F32,
+            vec![m, 3],
+            "3D size minus the class mean size (h, w, l)",
+        ),
+        a(
+            "heading_bin",
+            Dtype::I64,
+            vec![m],
+            "alpha's bin of 12 (bin k centred on k pi/6)",
+        ),
+        a(
+            "heading_res",
+            Dtype::F32,
+            vec![m],
+            "alpha minus its bin centre, radians",
+        ),
+        a(
+            "rotation_y",
+            Dtype::F32,
+            vec![m],
+            "rotation_y of the label, radians",
+        ),
         a("alpha", Dtype::F32, vec![m], "alpha of the label, radians"),
-        a("dz_max", Dtype::F32, vec![m], "(l |sin ry| + w |cos ry|) / 2, metres"),
-        a("tan_beta", Dtype::F32, vec![m], "(v_bottom - c_v) / f_v of the projected bottom centre"),
-        a("box_h", Dtype::F32, vec![m], "height of the 2D ground-truth box, image pixels (the h of Eq. 1)"),
-        a("depth_eq1", Dtype::F32, vec![m], "geometric depth by the paper's Eq. 1 (full), metres"),
-        a("depth_v1", Dtype::F32, vec![m], "geometric depth by Eq. 3 (v1), metres"),
-        a("depth_v2", Dtype::F32, vec![m], "geometric depth by Eq. 2 (v2, f_v H / h), metres"),
-        a("depth_exact", Dtype::F32, vec![m], "geometric depth by the exact case-aware solution, metres"),
-        a("geo_case", Dtype::U8, vec![m], "0 top below camera, 1 top above camera, 2 bottom above camera"),
-        a("calib", Dtype::F32, vec![3, 4], "P2 of the frame (original image pixels)"),
-        a("affine", Dtype::F32, vec![2, 3], "image pixel to network input pixel: [[s, 0, tx], [0, s, ty]]"),
-        a("image_size", Dtype::I64, vec![2], "original image width, height"),
+        a(
+            "dz_max",
+            Dtype::F32,
+            vec![m],
+            "(l |sin ry| + w |cos ry|) / 2, metres",
+        ),
+        a(
+            "tan_beta",
+            Dtype::F32,
+            vec![m],
+            "(v_bottom - c_v) / f_v of the projected bottom centre",
+        ),
+        a(
+            "box_h",
+            Dtype::F32,
+            vec![m],
+            "height of the 2D ground-truth box, image pixels (the h of Eq. 1)",
+        ),
+        a(
+            "depth_eq1",
+            Dtype::F32,
+            vec![m],
+            "geometric depth by the paper's Eq. 1 (full), metres",
+        ),
+        a(
+            "depth_v1",
+            Dtype::F32,
+            vec![m],
+            "geometric depth by Eq. 3 (v1), metres",
+        ),
+        a(
+            "depth_v2",
+            Dtype::F32,
+            vec![m],
+            "geometric depth by Eq. 2 (v2, f_v H / h), metres",
+        ),
+        a(
+            "depth_exact",
+            Dtype::F32,
+            vec![m],
+            "geometric depth by the exact case-aware solution, metres",
+        ),
+        a(
+            "geo_case",
+            Dtype::U8,
+            vec![m],
+            "0 top below camera, 1 top above camera, 2 bottom above camera",
+        ),
+        a(
+            "calib",
+            Dtype::F32,
+            vec![3, 4],
+            "P2 of the frame (original image pixels)",
+        ),
+        a(
+            "affine",
+            Dtype::F32,
+            vec![2, 3],
+            "image pixel to network input pixel: [[s, 0, tx], [0, s, ty]]",
+        ),
+        a(
+            "image_size",
+            Dtype::I64,
+            vec![2],
+            "original image width, height",
+        ),
         a("num_objects", Dtype::I64, vec![], "slots used"),
     ];
     if maps {
         v.extend([
-            a("depth_map", Dtype::F32, vec![h, w], "Eq. 1 depth of the object owning each cell, 0 where none"),
-            a("dz_map", Dtype::F32, vec![h, w], "dz_max of the object owning each cell, 0 where none"),
-            a("xyz_map", Dtype::F32, vec![3, h, w], "cell centre back-projected at depth_map: x, y, z in metres"),
-            a("object_map", Dtype::I16, vec![h, w], "slot of the object owning each cell (nearest wins), -1 where none"),
-            a("map_mask", Dtype::U8, vec![h, w], "1 where a cell is covered by an object"),
+            a(
+                "depth_map",
+                Dtype::F32,
+                vec![h, w],
+                "Eq. 1 depth of the object owning each cell, 0 where none",
+            ),
+            a(
+                "dz_map",
+                Dtype::F32,
+                vec![h, w],
+                "dz_max of the object owning each cell, 0 where none",
+            ),
+            a(
+                "xyz_map",
+                Dtype::F32,
+                vec![3, h, w],
+                "cell centre back-projected at depth_map: x, y, z in metres",
+            ),
+            a(
+                "object_map",
+                Dtype::I16,
+                vec![h, w],
+                "slot of the object owning each cell (nearest wins), -1 where none",
+            ),
+            a(
+                "map_mask",
+                Dtype::U8,
+                vec![h, w],
+                "1 where a cell is covered by an object",
+            ),
         ]);
     }
     v
@@ -203,7 +361,13 @@ fn case_code(t: &ObjectTarget) -> u8 {
 
 /// Fills one frame's slabs (in `array_specs` order) and returns its
 /// encoded objects.
-fn encode_into(frame: &LoadedFrame, cfg: &TargetConfig, cam: &Camera, maps: bool, slabs: &mut [&mut [u8]]) -> Vec<ObjectTarget> {
+fn encode_into(
+    frame: &LoadedFrame,
+    cfg: &TargetConfig,
+    cam: &Camera,
+    maps: bool,
+    slabs: &mut [&mut [u8]],
+) -> Vec<ObjectTarget> {
     let labels = frame.labels.as_ref().expect("frames with labels only");
     let calib = frame.calib.as_ref().expect("frames with calibs only");
     let (size, _) = frame.size.expect("frames with sizes only");
@@ -214,7 +378,14 @@ fn encode_into(frame: &LoadedFrame, cfg: &TargetConfig, cam: &Camera, maps: bool
     let mut heat = vec![0f32; cfg.classes.len() * w * h];
     for (t, (_, label)) in targets.iter().zip(&objects) {
         if let Some(ch) = heatmap_channel(t, label.class, cfg) {
-            draw_gaussian(&mut heat[ch * w * h..(ch + 1) * w * h], w, h, t.cell.0 as usize, t.cell.1 as usize, t.radius);
+            draw_gaussian(
+                &mut heat[ch * w * h..(ch + 1) * w * h],
+                w,
+                h,
+                t.cell.0 as usize,
+                t.cell.1 as usize,
+                t.radius,
+            );
         }
     }
     let kept: Vec<(&ObjectTarget, f64, f64)> = targets
@@ -249,7 +420,12 @@ fn encode_into(frame: &LoadedFrame, cfg: &TargetConfig, cam: &Camera, maps: bool
     let affine = AffineResize::new(size, cfg.input);
     let s = cfg.stride as f64;
     let p2: Vec<f32> = calib.p[2].unwrap().iter().map(|v| *v as f32).collect();
-    let aff: Vec<f32> = affine.matrix().iter().flatten().map(|v| *v as f32).collect();
+    let aff: Vec<f32> = affine
+        .matrix()
+        .iter()
+        .flatten()
+        .map(|v| *v as f32)
+        .collect();
     let mut i = 0;
     let mut put = |data: &dyn Fn(&mut [u8])| {
         data(slabs[i]);
@@ -337,7 +513,10 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
     let sizes = args.sizes.load()?;
-    if args.stride == 0 || args.resolution.0 % args.stride != 0 || args.resolution.1 % args.stride != 0 {
+    if args.stride == 0
+        || args.resolution.0 % args.stride != 0
+        || args.resolution.1 % args.stride != 0
+    {
         return Err(format!(
             "--resolution {}x{} is not a multiple of --stride {}",
             args.resolution.0, args.resolution.1, args.stride
@@ -376,22 +555,35 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         near: args.near,
     };
     let out_dir = args.out.join(&split.name);
-    std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: cannot create: {e}", out_dir.display()))?;
+    std::fs::create_dir_all(&out_dir)
+        .map_err(|e| format!("{}: cannot create: {e}", out_dir.display()))?;
 
     // Pass 1: read every frame (small), so the arrays can be sized to the
     // frames that can be encoded.
-    let loaded: Vec<LoadedFrame> = split.ids.par_iter().map(|id| load_frame(&ds, id, &sizes)).collect();
+    let loaded: Vec<LoadedFrame> = split
+        .ids
+        .par_iter()
+        .map(|id| load_frame(&ds, id, &sizes))
+        .collect();
     let mut failed = Vec::new();
     let mut frames = Vec::new();
     for f in loaded {
-        let errors: Vec<String> = f.problems.iter().filter(|p| p.severity == Severity::Error).map(|p| p.to_string()).collect();
+        let errors: Vec<String> = f
+            .problems
+            .iter()
+            .filter(|p| p.severity == Severity::Error)
+            .map(|p| p.to_string())
+            .collect();
         if errors.is_empty() && f.labels.is_some() && f.calib.is_some() && f.size.is_some() {
             frames.push(f);
         } else {
             for e in &errors {
                 eprintln!("{e}");
             }
-            failed.push(FailedFrame { frame: f.id.clone(), problems: errors });
+            failed.push(FailedFrame {
+                frame: f.id.clone(),
+                problems: errors,
+            });
         }
     }
 
@@ -402,7 +594,10 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         let mut shape = vec![n];
         shape.extend(&s.frame_shape);
         let path = out_dir.join(format!("{}.npy", s.name));
-        writers.push(NpyWriter::create(&path, s.dtype, &shape).map_err(|e| format!("{}: {e}", path.display()))?);
+        writers.push(
+            NpyWriter::create(&path, s.dtype, &shape)
+                .map_err(|e| format!("{}: {e}", path.display()))?,
+        );
     }
 
     // Pass 2: encode slab by slab straight into the memory maps.
@@ -417,7 +612,9 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     let batch = args.batch.max(1);
     for start in (0..n).step_by(batch) {
         let end = (start + batch).min(n);
-        let mut per_frame: Vec<Vec<&mut [u8]>> = (start..end).map(|_| Vec::with_capacity(specs.len())).collect();
+        let mut per_frame: Vec<Vec<&mut [u8]>> = (start..end)
+            .map(|_| Vec::with_capacity(specs.len()))
+            .collect();
         for w in writers.iter_mut() {
             for (k, slab) in w.slabs(start, end).into_iter().enumerate() {
                 per_frame[k].push(slab);
@@ -427,7 +624,12 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
             .into_par_iter()
             .zip(&frames[start..end])
             .map(|(mut slabs, frame)| {
-                let cam = frame.calib.as_ref().unwrap().camera(Divisor::Homogeneous).unwrap();
+                let cam = frame
+                    .calib
+                    .as_ref()
+                    .unwrap()
+                    .camera(Divisor::Homogeneous)
+                    .unwrap();
                 encode_into(frame, &cfg, &cam, args.maps, &mut slabs)
             })
             .collect();
@@ -449,7 +651,9 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
 
     let mut skipped = std::collections::BTreeMap::new();
     for t in encoded.iter().flatten() {
-        *skipped.entry(t.skip.map(|s| s.as_str()).unwrap_or("kept")).or_insert(0) += 1;
+        *skipped
+            .entry(t.skip.map(|s| s.as_str()).unwrap_or("kept"))
+            .or_insert(0) += 1;
     }
     let manifest = Manifest {
         schema: "kitti-prep/targets/1",
@@ -489,7 +693,13 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
             .map(|s| {
                 let mut shape = vec![n];
                 shape.extend(&s.frame_shape);
-                ArrayRecord { name: s.name, file: format!("{}.npy", s.name), dtype: s.dtype.name(), shape, meaning: s.meaning }
+                ArrayRecord {
+                    name: s.name,
+                    file: format!("{}.npy", s.name),
+                    dtype: s.dtype.name(),
+                    shape,
+                    meaning: s.meaning,
+                }
             })
             .collect(),
         objects_csv: "objects.csv",
@@ -505,23 +715,88 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         kept,
         out_dir.display()
     );
-    Ok(if manifest.failed_frames.is_empty() { Outcome::Success } else { Outcome::DataErrors })
+    Ok(if manifest.failed_frames.is_empty() {
+        Outcome::Success
+    } else {
+        Outcome::DataErrors
+    })
 }
 
 /// Columns of objects.csv, in order.
 pub const OBJECT_COLUMNS: [&str; 58] = [
-    "frame_index", "frame", "line", "class", "class_id", "slot", "skip_reason", "difficulty", "truncated", "occluded",
-    "alpha", "x1", "y1", "x2", "y2", "h", "w", "l", "x", "y", "z", "rotation_y", "box_x1", "box_y1", "box_x2",
-    "box_y2", "box_status", "center_2d_u", "center_2d_v", "center_3d_u", "center_3d_v", "cell_col", "cell_row",
-    "index", "radius", "offset_2d_x", "offset_2d_y", "size_2d_w", "size_2d_h", "offset_3d_x", "offset_3d_y",
-    "depth", "size_3d_res_h", "size_3d_res_w", "size_3d_res_l", "heading_bin", "heading_res", "dz_max", "tan_beta",
-    "box_h", "depth_eq1", "depth_v1", "depth_v2", "depth_exact", "geo_case", "image_w", "image_h", "score",
+    "frame_index",
+    "frame",
+    "line",
+    "class",
+    "class_id",
+    "slot",
+    "skip_reason",
+    "difficulty",
+    "truncated",
+    "occluded",
+    "alpha",
+    "x1",
+    "y1",
+    "x2",
+    "y2",
+    "h",
+    "w",
+    "l",
+    "x",
+    "y",
+    "z",
+    "rotation_y",
+    "box_x1",
+    "box_y1",
+    "box_x2",
+    "box_y2",
+    "box_status",
+    "center_2d_u",
+    "center_2d_v",
+    "center_3d_u",
+    "center_3d_v",
+    "cell_col",
+    "cell_row",
+    "index",
+    "radius",
+    "offset_2d_x",
+    "offset_2d_y",
+    "size_2d_w",
+    "size_2d_h",
+    "offset_3d_x",
+    "offset_3d_y",
+    "depth",
+    "size_3d_res_h",
+    "size_3d_res_w",
+    "size_3d_res_l",
+    "heading_bin",
+    "heading_res",
+    "dz_max",
+    "tan_beta",
+    "box_h",
+    "depth_eq1",
+    "depth_v1",
+    "depth_v2",
+    "depth_exact",
+    "geo_case",
+    "image_w",
+    "image_h",
+    "score",
 ];
 
-fn objects_csv(frames: &[LoadedFrame], encoded: &[Vec<ObjectTarget>]) -> Result<Vec<u8>, csv::Error> {
+fn objects_csv(
+    frames: &[LoadedFrame],
+    encoded: &[Vec<ObjectTarget>],
+) -> Result<Vec<u8>, csv::Error> {
     let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(OBJECT_COLUMNS)?;
-    let f6 = |v: f64| if v.is_finite() { format!("{v:.6}") } else { String::new() };
+    let f6 = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.6}")
+        } else {
+            String::new()
+        }
+    };
     for (fi, (frame, targets)) in frames.iter().zip(encoded).enumerate() {
         let objects: Vec<_> = frame.labels.as_ref().unwrap().objects().collect();
         let (size, _) = frame.size.unwrap();
@@ -532,7 +807,9 @@ fn objects_csv(frames: &[LoadedFrame], encoded: &[Vec<ObjectTarget>]) -> Result<
                 frame.id.clone(),
                 t.line.to_string(),
                 l.class_name.clone(),
-                t.class_id.map(|c| c.to_string()).unwrap_or_else(|| "-1".into()),
+                t.class_id
+                    .map(|c| c.to_string())
+                    .unwrap_or_else(|| "-1".into()),
                 t.slot.map(|s| s.to_string()).unwrap_or_else(|| "-1".into()),
                 t.skip.map(|s| s.as_str().to_string()).unwrap_or_default(),
                 t.difficulty.as_str().into(),

@@ -54,7 +54,10 @@ mod tests {
     use crate::kitti::label::{parse_labels, ScoreField};
 
     fn label(trunc: f64, occ: i32, height: f64) -> Label {
-        let line = format!("Car {trunc} {occ} 0 100 100 200 {} 1.5 1.6 4 0 1.6 20 0", 100.0 + height);
+        let line = format!(
+            "Car {trunc} {occ} 0 100 100 200 {} 1.5 1.6 4 0 1.6 20 0",
+            100.0 + height
+        );
         let f = parse_labels(line.into_bytes(), ScoreField::Optional);
         let label = f.objects().next().unwrap().1.clone();
         label
@@ -62,15 +65,42 @@ mod tests {
 
     #[test]
     fn devkit_levels_at_their_bounds() {
-        assert_eq!(difficulty(&label(0.15, 0, 40.0), HeightRule::Devkit), Difficulty::Easy);
-        assert_eq!(difficulty(&label(0.16, 0, 40.0), HeightRule::Devkit), Difficulty::Moderate);
-        assert_eq!(difficulty(&label(0.0, 0, 39.9), HeightRule::Devkit), Difficulty::Moderate);
-        assert_eq!(difficulty(&label(0.3, 1, 25.0), HeightRule::Devkit), Difficulty::Moderate);
-        assert_eq!(difficulty(&label(0.5, 2, 25.0), HeightRule::Devkit), Difficulty::Hard);
-        assert_eq!(difficulty(&label(0.51, 2, 25.0), HeightRule::Devkit), Difficulty::Unknown);
-        assert_eq!(difficulty(&label(0.0, 3, 100.0), HeightRule::Devkit), Difficulty::Unknown);
-        assert_eq!(difficulty(&label(0.0, 0, 24.5), HeightRule::Devkit), Difficulty::Unknown);
+        assert_eq!(
+            difficulty(&label(0.15, 0, 40.0), HeightRule::Devkit),
+            Difficulty::Easy
+        );
+        assert_eq!(
+            difficulty(&label(0.16, 0, 40.0), HeightRule::Devkit),
+            Difficulty::Moderate
+        );
+        assert_eq!(
+            difficulty(&label(0.0, 0, 39.9), HeightRule::Devkit),
+            Difficulty::Moderate
+        );
+        assert_eq!(
+            difficulty(&label(0.3, 1, 25.0), HeightRule::Devkit),
+            Difficulty::Moderate
+        );
+        assert_eq!(
+            difficulty(&label(0.5, 2, 25.0), HeightRule::Devkit),
+            Difficulty::Hard
+        );
+        assert_eq!(
+            difficulty(&label(0.51, 2, 25.0), HeightRule::Devkit),
+            Difficulty::Unknown
+        );
+        assert_eq!(
+            difficulty(&label(0.0, 3, 100.0), HeightRule::Devkit),
+            Difficulty::Unknown
+        );
+        assert_eq!(
+            difficulty(&label(0.0, 0, 24.5), HeightRule::Devkit),
+            Difficulty::Unknown
+        );
         // MonoDLE's +1 makes that 24.5 px box 25.5 px: moderate.
-        assert_eq!(difficulty(&label(0.0, 0, 24.5), HeightRule::PlusOne), Difficulty::Moderate);
+        assert_eq!(
+            difficulty(&label(0.0, 0, 24.5), HeightRule::PlusOne),
+            Difficulty::Moderate
+        );
     }
 }

@@ -2,7 +2,9 @@
 //! the per-object regression targets and the dense geometry maps.
 
 use crate::geometry::angles::heading_bin;
-use crate::geometry::depth::{depth_exact, depth_full, depth_v1, depth_v2, tan_beta, GeometricCase};
+use crate::geometry::depth::{
+    depth_exact, depth_full, depth_v1, depth_v2, tan_beta, GeometricCase,
+};
 use crate::geometry::projection::{project_box, Camera, ClipMode};
 use crate::geometry::{dz_max, Rect};
 use crate::kitti::difficulty::{difficulty, Difficulty, HeightRule};
@@ -19,7 +21,11 @@ pub struct AffineResize {
 
 impl AffineResize {
     pub fn new(src: (u32, u32), dst: (u32, u32)) -> Self {
-        AffineResize { scale: dst.0 as f64 / src.0 as f64, src, dst }
+        AffineResize {
+            scale: dst.0 as f64 / src.0 as f64,
+            src,
+            dst,
+        }
     }
 
     /// Image pixel to network-input pixel.
@@ -50,11 +56,19 @@ impl AffineResize {
 /// (including its historical quirks: the three roots are not the tight
 /// bounds, and the smallest, usually the third, wins).
 pub fn gaussian_radius(w: f64, h: f64, min_overlap: f64) -> f64 {
-    let (a1, b1, c1) = (1.0, h + w, w * h * (1.0 - min_overlap) / (1.0 + min_overlap));
+    let (a1, b1, c1) = (
+        1.0,
+        h + w,
+        w * h * (1.0 - min_overlap) / (1.0 + min_overlap),
+    );
     let r1 = (b1 + (b1 * b1 - 4.0 * a1 * c1).sqrt()) / 2.0;
     let (a2, b2, c2) = (4.0, 2.0 * (h + w), (1.0 - min_overlap) * w * h);
     let r2 = (b2 + (b2 * b2 - 4.0 * a2 * c2).sqrt()) / 2.0;
-    let (a3, b3, c3) = (4.0 * min_overlap, -2.0 * min_overlap * (h + w), (min_overlap - 1.0) * w * h);
+    let (a3, b3, c3) = (
+        4.0 * min_overlap,
+        -2.0 * min_overlap * (h + w),
+        (min_overlap - 1.0) * w * h,
+    );
     let r3 = (b3 + (b3 * b3 - 4.0 * a3 * c3).sqrt()) / 2.0;
     r1.min(r2).min(r3)
 }
@@ -72,7 +86,14 @@ pub fn heatmap_radius(w: f64, h: f64) -> usize {
 /// Draws a Gaussian of the given radius (diameter `2r+1`, sigma
 /// `diameter/6`, values below machine epsilon dropped) centred on cell
 /// `(cx, cy)` into a `width x height` channel, merging with max.
-pub fn draw_gaussian(channel: &mut [f32], width: usize, height: usize, cx: usize, cy: usize, radius: usize) {
+pub fn draw_gaussian(
+    channel: &mut [f32],
+    width: usize,
+    height: usize,
+    cx: usize,
+    cy: usize,
+    radius: usize,
+) {
     let r = radius as i64;
     let sigma = (2 * r + 1) as f64 / 6.0;
     let (cx, cy) = (cx as i64, cy as i64);
@@ -102,13 +123,17 @@ impl MeanSizes {
         match (class, self) {
             (ObjectClass::Pedestrian, _) => [1.76255119, 0.66068622, 0.84422524],
             (ObjectClass::Cyclist, _) => [1.73698127, 0.59706367, 1.76282397],
-            (ObjectClass::Car, MeanSizes::Monodle) => [1.52563191462, 1.62856739989, 3.52588311640418],
+            (ObjectClass::Car, MeanSizes::Monodle) => {
+                [1.52563191462, 1.62856739989, 3.52588311640418]
+            }
             (ObjectClass::Car, MeanSizes::Gupnet) => [1.52563191462, 1.62856739989, 3.88311640418],
             (ObjectClass::Van, _) => [2.20532825, 1.9007158, 5.06763659],
             (ObjectClass::Truck, _) => [3.2520595, 2.58549199, 10.13586957],
             (ObjectClass::PersonSitting, _) => [1.27450867, 0.5983815, 0.80057803],
             (ObjectClass::Tram, _) => [3.53079012, 2.53246914, 16.17150617],
-            (ObjectClass::Misc, _) | (ObjectClass::DontCare, _) => [1.92320313, 1.54298177, 3.64300781],
+            (ObjectClass::Misc, _) | (ObjectClass::DontCare, _) => {
+                [1.92320313, 1.54298177, 3.64300781]
+            }
         }
     }
 }
@@ -152,7 +177,10 @@ pub struct TargetConfig {
 
 impl TargetConfig {
     pub fn output_size(&self) -> (usize, usize) {
-        ((self.input.0 / self.stride) as usize, (self.input.1 / self.stride) as usize)
+        (
+            (self.input.0 / self.stride) as usize,
+            (self.input.1 / self.stride) as usize,
+        )
     }
 }
 
@@ -252,13 +280,21 @@ pub fn object_geometry(label: &Label, cam: &Camera, calib: &Calib, box_h: f64) -
         depth_v1: shift(depth_v1(fv, box_h, label.h, dz, t)),
         depth_v2: shift(depth_v2(fv, box_h, label.h)),
         depth_exact: shift(exact.map(|e| e.0)),
-        case: exact.map(|e| e.1).unwrap_or(GeometricCase::of_box(label.y, label.h)),
+        case: exact
+            .map(|e| e.1)
+            .unwrap_or(GeometricCase::of_box(label.y, label.h)),
     }
 }
 
 /// Encodes every label line of a frame. Objects with a slot come first in
 /// label order; `slot` numbers them `0..`.
-pub fn encode_frame(labels: &[(usize, &Label)], cam: &Camera, calib: &Calib, image: (u32, u32), cfg: &TargetConfig) -> Vec<ObjectTarget> {
+pub fn encode_frame(
+    labels: &[(usize, &Label)],
+    cam: &Camera,
+    calib: &Calib,
+    image: (u32, u32),
+    cfg: &TargetConfig,
+) -> Vec<ObjectTarget> {
     let (out_w, out_h) = cfg.output_size();
     let affine = AffineResize::new(image, cfg.input);
     let stride = cfg.stride as f64;
@@ -269,8 +305,12 @@ pub fn encode_frame(labels: &[(usize, &Label)], cam: &Camera, calib: &Calib, ima
     let mut next_slot = 0;
     let mut out = Vec::with_capacity(labels.len());
     for &(line, label) in labels {
-        let class_id = label.class.and_then(|c| cfg.classes.iter().position(|k| *k == c));
-        let merged = label.class.and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1));
+        let class_id = label
+            .class
+            .and_then(|c| cfg.classes.iter().position(|k| *k == c));
+        let merged = label
+            .class
+            .and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1));
         let diff = difficulty(label, HeightRule::PlusOne);
         let projected = if label.h > 0.0 && label.w > 0.0 && label.l > 0.0 {
             let pb = project_box(&label.box3d(), cam, image.0, image.1, cfg.clip, cfg.near);
@@ -287,7 +327,11 @@ pub fn encode_frame(labels: &[(usize, &Label)], cam: &Camera, calib: &Calib, ima
         };
         let b = box_2d.unwrap_or(label.bbox);
         let center_2d = ((b.x1 + b.x2) / 2.0, (b.y1 + b.y2) / 2.0);
-        let center_3d = if label.z > 0.0 { cam.project(&label.box3d().centre()) } else { [f64::NAN, f64::NAN] };
+        let center_3d = if label.z > 0.0 {
+            cam.project(&label.box3d().centre())
+        } else {
+            [f64::NAN, f64::NAN]
+        };
         let center_3d = (center_3d[0], center_3d[1]);
         let heat_center = match cfg.center {
             CenterMode::Projected3d => center_3d,
@@ -300,11 +344,15 @@ pub fn encode_frame(labels: &[(usize, &Label)], cam: &Camera, calib: &Calib, ima
         let (bx1, by1) = to_cells(b.x1, b.y1);
         let (bx2, by2) = to_cells(b.x2, b.y2);
         let size_2d = (bx2 - bx1, by2 - by1);
-        let mean = label.class.map(|c| cfg.mean_sizes.of(c)).unwrap_or([0.0; 3]);
+        let mean = label
+            .class
+            .map(|c| cfg.mean_sizes.of(c))
+            .unwrap_or([0.0; 3]);
         let size_3d = [label.h, label.w, label.l];
         let (heading_bin, heading_res) = heading_bin(label.alpha);
         let geometry = object_geometry(label, cam, calib, b.height());
-        let inside = cell.0 >= 0 && cell.1 >= 0 && (cell.0 as usize) < out_w && (cell.1 as usize) < out_h;
+        let inside =
+            cell.0 >= 0 && cell.1 >= 0 && (cell.0 as usize) < out_w && (cell.1 as usize) < out_h;
         let skip = if label.is_dontcare() {
             Some(SkipReason::DontCare)
         } else if class_id.is_none() && merged.is_none() {
@@ -346,7 +394,11 @@ pub fn encode_frame(labels: &[(usize, &Label)], cam: &Camera, calib: &Calib, ima
             offset_3d: (c3x - cell.0 as f64, c3y - cell.1 as f64),
             depth: label.z,
             size_3d,
-            size_3d_residual: [size_3d[0] - mean[0], size_3d[1] - mean[1], size_3d[2] - mean[2]],
+            size_3d_residual: [
+                size_3d[0] - mean[0],
+                size_3d[1] - mean[1],
+                size_3d[2] - mean[2],
+            ],
             heading_bin,
             heading_res,
             geometry,
@@ -356,10 +408,16 @@ pub fn encode_frame(labels: &[(usize, &Label)], cam: &Camera, calib: &Calib, ima
 }
 
 /// The heatmap channel an encoded object is drawn on, if any.
-pub fn heatmap_channel(t: &ObjectTarget, class: Option<ObjectClass>, cfg: &TargetConfig) -> Option<usize> {
+pub fn heatmap_channel(
+    t: &ObjectTarget,
+    class: Option<ObjectClass>,
+    cfg: &TargetConfig,
+) -> Option<usize> {
     match t.skip {
         None => t.class_id,
-        Some(SkipReason::MergedHeatmapOnly) => class.and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1)),
+        Some(SkipReason::MergedHeatmapOnly) => {
+            class.and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1))
+        }
         _ => None,
     }
 }
@@ -380,15 +438,28 @@ pub struct DenseMaps {
 /// with a slot), the object's Eq. 1 depth and `dz_max`, and the 3D point at
 /// that depth through the cell centre. The nearest object (smallest label
 /// z) wins where boxes overlap.
-pub fn dense_maps(targets: &[ObjectTarget], cam: &Camera, image: (u32, u32), cfg: &TargetConfig) -> DenseMaps {
+pub fn dense_maps(
+    targets: &[ObjectTarget],
+    cam: &Camera,
+    image: (u32, u32),
+    cfg: &TargetConfig,
+) -> DenseMaps {
     let (w, h) = cfg.output_size();
     let n = w * h;
-    let mut maps = DenseMaps { depth: vec![0.0; n], dz_max: vec![0.0; n], xyz: vec![0.0; 3 * n], object: vec![-1; n], mask: vec![0; n] };
+    let mut maps = DenseMaps {
+        depth: vec![0.0; n],
+        dz_max: vec![0.0; n],
+        xyz: vec![0.0; 3 * n],
+        object: vec![-1; n],
+        mask: vec![0; n],
+    };
     let mut owner_z = vec![f64::INFINITY; n];
     let affine = AffineResize::new(image, cfg.input);
     let stride = cfg.stride as f64;
     for t in targets {
-        let (Some(slot), depth) = (t.slot, t.geometry.depth_eq1) else { continue };
+        let (Some(slot), depth) = (t.slot, t.geometry.depth_eq1) else {
+            continue;
+        };
         if !depth.is_finite() {
             continue;
         }
@@ -434,7 +505,12 @@ mod tests {
 
     #[test]
     fn gaussian_radius_vectors_from_the_conventions_doc() {
-        for (w, h, r) in [(10.0, 5.0, 1), (20.0, 10.0, 3), (40.0, 20.0, 7), (3.0, 3.0, 0)] {
+        for (w, h, r) in [
+            (10.0, 5.0, 1),
+            (20.0, 10.0, 3),
+            (40.0, 20.0, 7),
+            (3.0, 3.0, 0),
+        ] {
             assert_eq!(heatmap_radius(w, h), r, "({w}, {h})");
         }
     }
@@ -470,7 +546,11 @@ mod tests {
         TargetConfig {
             input: (1280, 384),
             stride: 4,
-            classes: vec![ObjectClass::Pedestrian, ObjectClass::Car, ObjectClass::Cyclist],
+            classes: vec![
+                ObjectClass::Pedestrian,
+                ObjectClass::Car,
+                ObjectClass::Cyclist,
+            ],
             merged: vec![],
             center: CenterMode::Projected3d,
             boxes: BoxSource::Projected,
@@ -548,23 +628,38 @@ mod tests {
         let cfg = config();
         let image = (1224, 370);
         let affine = AffineResize::new(image, cfg.input);
-        for (t, (_, label)) in encode_frame(&labels, &cam, &calib, image, &cfg).iter().zip(&labels) {
+        for (t, (_, label)) in encode_frame(&labels, &cam, &calib, image, &cfg)
+            .iter()
+            .zip(&labels)
+        {
             // centre cell + offset -> input px -> image px -> 3D at the depth.
-            let (cu, cv) = affine.invert((t.cell.0 as f64 + t.offset_3d.0) * 4.0, (t.cell.1 as f64 + t.offset_3d.1) * 4.0);
+            let (cu, cv) = affine.invert(
+                (t.cell.0 as f64 + t.offset_3d.0) * 4.0,
+                (t.cell.1 as f64 + t.offset_3d.1) * 4.0,
+            );
             let centre = cam.back_project(cu, cv, t.depth);
             let mean = cfg.mean_sizes.of(ObjectClass::Car);
             let size: Vec<f64> = (0..3).map(|k| t.size_3d_residual[k] + mean[k]).collect();
             let alpha = heading_from_bin(t.heading_bin, t.heading_res);
             let ry = crate::geometry::angles::ry_from_alpha(alpha, centre.x, centre.z);
             let bottom_y = centre.y + size[0] / 2.0;
-            assert!((centre.x - label.x).abs() < 1e-6, "x {} vs {}", centre.x, label.x);
+            assert!(
+                (centre.x - label.x).abs() < 1e-6,
+                "x {} vs {}",
+                centre.x,
+                label.x
+            );
             assert!((bottom_y - label.y).abs() < 1e-6);
             assert!((centre.z - label.z).abs() < 1e-12);
             for (got, want) in size.iter().zip([label.h, label.w, label.l]) {
                 assert!((got - want).abs() < 1e-12);
             }
             // alpha in the label is rounded to 2 decimals; ry follows from it.
-            assert!(crate::geometry::angles::angle_diff(ry, label.ry) < 0.02, "ry {ry} vs {}", label.ry);
+            assert!(
+                crate::geometry::angles::angle_diff(ry, label.ry) < 0.02,
+                "ry {ry} vs {}",
+                label.ry
+            );
         }
     }
 
@@ -580,7 +675,10 @@ mod tests {
                     DontCare -1 -1 -10 1 1 20 20 -1 -1 -1 -1000 -1000 -1000 -10\n";
         let f = parse_labels(text.as_bytes().to_vec(), ScoreField::Optional);
         let labels: Vec<_> = f.objects().collect();
-        let got: Vec<_> = encode_frame(&labels, &cam, &calib, (1280, 384), &config()).iter().map(|t| t.skip).collect();
+        let got: Vec<_> = encode_frame(&labels, &cam, &calib, (1280, 384), &config())
+            .iter()
+            .map(|t| t.skip)
+            .collect();
         assert_eq!(
             got,
             vec![
@@ -594,7 +692,10 @@ mod tests {
         let mut cfg = config();
         cfg.merged = vec![(ObjectClass::Van, 1)];
         cfg.max_objects = 0;
-        let got: Vec<_> = encode_frame(&labels[..1], &cam, &calib, (1280, 384), &cfg).iter().map(|t| t.skip).collect();
+        let got: Vec<_> = encode_frame(&labels[..1], &cam, &calib, (1280, 384), &cfg)
+            .iter()
+            .map(|t| t.skip)
+            .collect();
         assert_eq!(got, vec![Some(SkipReason::MergedHeatmapOnly)]);
     }
 
@@ -612,7 +713,11 @@ mod tests {
         let b = targets[0].box_2d;
         let covered = maps.mask.iter().filter(|m| **m == 1).count();
         // Cells whose centre (c + 0.5) * 4 lies in the box.
-        let count = |a: f64, z: f64| (0..320).filter(|c| ((*c as f64 + 0.5) * 4.0 >= a) && ((*c as f64 + 0.5) * 4.0 <= z)).count();
+        let count = |a: f64, z: f64| {
+            (0..320)
+                .filter(|c| ((*c as f64 + 0.5) * 4.0 >= a) && ((*c as f64 + 0.5) * 4.0 <= z))
+                .count()
+        };
         assert_eq!(covered, count(b.x1, b.x2) * count(b.y1, b.y2));
         let i = targets[0].cell.1 as usize * w + targets[0].cell.0 as usize;
         assert_eq!(maps.object[i], 0);

@@ -50,8 +50,16 @@ impl Dtype {
 /// 64-byte boundary (numpy's own alignment).
 pub fn npy_header(dtype: Dtype, shape: &[usize]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_txt = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut dict = format!("{{'descr': '{}', 'fortran_order': False, 'shape': {}, }}", dtype.descr(), shape_txt);
+    let shape_txt = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut dict = format!(
+        "{{'descr': '{}', 'fortran_order': False, 'shape': {}, }}",
+        dtype.descr(),
+        shape_txt
+    );
     let unpadded = 10 + dict.len() + 1;
     dict.push_str(&" ".repeat((64 - unpadded % 64) % 64));
     dict.push('\n');
@@ -79,19 +87,34 @@ impl NpyWriter {
         let frame_bytes = frame_len * dtype.size();
         let total = header.len() + shape[0] * frame_bytes;
         let tmp = crate::io::temp_path(path);
-        let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(&tmp)?;
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)?;
         file.set_len(total as u64)?;
         // SAFETY: the file was created by us just now and nothing else maps
         // or truncates it while the map lives.
         let mut map = unsafe { MmapMut::map_mut(&file)? };
         map[..header.len()].copy_from_slice(&header);
-        Ok(NpyWriter { path: path.to_path_buf(), tmp, map, header_len: header.len(), frame_bytes, dtype })
+        Ok(NpyWriter {
+            path: path.to_path_buf(),
+            tmp,
+            map,
+            header_len: header.len(),
+            frame_bytes,
+            dtype,
+        })
     }
 
     /// Mutable byte slabs of frames `start..end`, one per frame, for
     /// parallel writers.
     pub fn slabs(&mut self, start: usize, end: usize) -> Vec<&mut [u8]> {
-        let (a, b) = (self.header_len + start * self.frame_bytes, self.header_len + end * self.frame_bytes);
+        let (a, b) = (
+            self.header_len + start * self.frame_bytes,
+            self.header_len + end * self.frame_bytes,
+        );
         if self.frame_bytes == 0 {
             return (start..end).map(|_| &mut [][..]).collect();
         }
@@ -109,7 +132,10 @@ impl NpyWriter {
             // SAFETY: the range is inside the map and no slab borrowed from
             // it is alive (`slabs` borrows `self` mutably). For a shared file
             // mapping DONTNEED keeps the data: pages are re-read on access.
-            let _ = unsafe { self.map.unchecked_advise_range(UncheckedAdvice::DontNeed, a, b - a) };
+            let _ = unsafe {
+                self.map
+                    .unchecked_advise_range(UncheckedAdvice::DontNeed, a, b - a)
+            };
         }
     }
 
@@ -150,9 +176,12 @@ mod tests {
         assert_eq!(h.len() % 64, 0);
         assert_eq!(&h[..8], b"\x93NUMPY\x01\x00");
         let text = std::str::from_utf8(&h[10..]).unwrap();
-        assert!(text.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3, 96, 320), }"));
+        assert!(text
+            .starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3, 96, 320), }"));
         assert!(text.ends_with('\n'));
-        assert!(std::str::from_utf8(&npy_header(Dtype::U8, &[7])[10..]).unwrap().contains("'shape': (7,)"));
+        assert!(std::str::from_utf8(&npy_header(Dtype::U8, &[7])[10..])
+            .unwrap()
+            .contains("'shape': (7,)"));
     }
 
     #[test]
@@ -167,7 +196,10 @@ mod tests {
         w.finish().unwrap();
         let bytes = std::fs::read(&p).unwrap();
         let data = &bytes[npy_header(Dtype::I16, &[3, 2]).len()..];
-        let vals: Vec<i16> = data.chunks(2).map(|c| i16::from_le_bytes([c[0], c[1]])).collect();
+        let vals: Vec<i16> = data
+            .chunks(2)
+            .map(|c| i16::from_le_bytes([c[0], c[1]]))
+            .collect();
         assert_eq!(vals, vec![0, 0, 1, -1, 2, -2]);
     }
 }
