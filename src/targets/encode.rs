@@ -223,11 +223,13 @@ pub struct Geometry {
     pub tan_beta: f64,
     /// Height in image pixels of the 2D box used as ground truth.
     pub box_h: f64,
-    /// Depths of the bottom centre in the label frame (NaN where undefined).
+    /// Depths of the bottom centre in the label frame (NaN where undefined);
+    /// `depth_exact` picks its case from the box alone, as a network would.
     pub depth_eq1: f64,
     pub depth_v1: f64,
     pub depth_v2: f64,
     pub depth_exact: f64,
+    /// The true case, from the label's `y` and `H`.
     pub case: GeometricCase,
 }
 

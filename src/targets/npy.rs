@@ -5,7 +5,7 @@
 use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
 
-use memmap2::{MmapMut, UncheckedAdvice};
+use memmap2::{Advice, MmapMut, UncheckedAdvice};
 
 /// Element types the targets use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,6 +118,12 @@ impl NpyWriter {
         if self.frame_bytes == 0 {
             return (start..end).map(|_| &mut [][..]).collect();
         }
+        // Fault the whole slab in with one call instead of one page fault per
+        // 4 KiB page as the encoders write (a few times faster on ext4).
+        // Best effort: older kernels lack MADV_POPULATE_WRITE.
+        let page = 4096;
+        let pa = a / page * page;
+        let _ = self.map.advise_range(Advice::PopulateWrite, pa, b - pa);
         self.map[a..b].chunks_mut(self.frame_bytes).collect()
     }
 
