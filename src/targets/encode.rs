@@ -282,9 +282,7 @@ pub fn object_geometry(label: &Label, cam: &Camera, calib: &Calib, box_h: f64) -
         depth_v1: shift(depth_v1(fv, box_h, label.h, dz, t)),
         depth_v2: shift(depth_v2(fv, box_h, label.h)),
         depth_exact: shift(exact.map(|e| e.0)),
-        case: exact
-            .map(|e| e.1)
-            .unwrap_or(GeometricCase::of_box(label.y, label.h)),
+        case: GeometricCase::of_box(label.y, label.h),
     }
 }
 
