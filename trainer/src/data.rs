@@ -1,0 +1,322 @@
+//! Training data: the targets `kitti-prep targets` wrote (manifest.json and
+//! one `.npy` per array, frame index as leading axis) and the images they
+//! were built from, assembled into batches.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use rayon::prelude::*;
+use serde::Deserialize;
+
+use crate::image::{read_rgb, warp_normalise, Affine};
+use crate::loss::BatchTargets;
+use crate::model::CameraBatch;
+use crate::npy::{Dtype, NpyArray};
+
+/// The parts of manifest.json the trainer needs.
+#[derive(Debug, Deserialize)]
+pub struct Manifest {
+    pub schema: String,
+    pub options: serde_json::Value,
+    pub output_size: [usize; 2],
+    pub classes: Vec<String>,
+    pub frames: Vec<String>,
+    pub arrays: Vec<ArrayRecord>,
+}
+
+#[derive(Debug, Deserialize)]
+pub struct ArrayRecord {
+    pub name: String,
+    pub file: String,
+    pub dtype: String,
+    pub shape: Vec<usize>,
+}
+
+/// The arrays a training step reads, with their expected dtypes.
+const NEEDED: [(&str, Dtype); 14] = [
+    ("heatmap", Dtype::F32),
+    ("indices", Dtype::I64),
+    ("mask", Dtype::U8),
+    ("cls_ids", Dtype::I64),
+    ("offset_2d", Dtype::F32),
+    ("size_2d", Dtype::F32),
+    ("offset_3d", Dtype::F32),
+    ("size_3d_residual", Dtype::F32),
+    ("heading_bin", Dtype::I64),
+    ("heading_res", Dtype::F32),
+    ("depth", Dtype::F32),
+    ("calib", Dtype::F32),
+    ("affine", Dtype::F32),
+    ("image_size", Dtype::I64),
+];
+
+/// A split's targets, memory-mapped, and where its images are.
+pub struct TargetSet {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+    arrays: HashMap<&'static str, NpyArray>,
+    pub input: (u32, u32),
+    pub stride: u32,
+    pub max_objects: usize,
+    /// `(h, w, l)` per heatmap channel, from the manifest's `mean_size`.
+    pub mean_sizes: Vec<[f32; 3]>,
+    images: ImageSource,
+}
+
+/// Finds the folder holding manifest.json: DIR itself, or its only
+/// subfolder that has one (DIR as given to `kitti-prep targets --out`).
+fn manifest_dir(dir: &Path) -> Result<PathBuf, String> {
+    if dir.join("manifest.json").is_file() {
+        return Ok(dir.to_path_buf());
+    }
+    let subs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("manifest.json").is_file())
+        .collect();
+    match subs.as_slice() {
+        [one] => Ok(one.clone()),
+        [] => Err(format!(
+            "{}: no manifest.json here or in a subfolder (run `kitti-prep targets` first)",
+            dir.display()
+        )),
+        _ => Err(format!(
+            "{}: several splits ({}); pass the split's folder",
+            dir.display(),
+            subs.iter()
+                .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
+    }
+}
+
+impl TargetSet {
+    pub fn open(dir: &Path, images: &Path) -> Result<TargetSet, String> {
+        let dir = manifest_dir(dir)?;
+        let mpath = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&mpath).map_err(|e| format!("{}: {e}", mpath.display()))?;
+        let manifest: Manifest =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", mpath.display()))?;
+        if !manifest.schema.starts_with("kitti-prep/targets/") {
+            return Err(format!("{}: schema '{}' is not kitti-prep targets", mpath.display(), manifest.schema));
+        }
+        let opt = |key: &str| {
+            manifest
+                .options
+                .get(key)
+                .ok_or_else(|| format!("{}: options.{key} missing", mpath.display()))
+        };
+        let res = opt("resolution")?;
+        let input = (
+            res[0].as_u64().ok_or("options.resolution[0]")? as u32,
+            res[1].as_u64().ok_or("options.resolution[1]")? as u32,
+        );
+        let stride = opt("stride")?.as_u64().ok_or("options.stride")? as u32;
+        let max_objects = opt("max_objects")?.as_u64().ok_or("options.max_objects")? as usize;
+        let mean = match opt("mean_size")?.as_str().unwrap_or("").to_ascii_lowercase().as_str() {
+            "gupnet" => kitti_prep::targets::encode::MeanSizes::Gupnet,
+            "monodle" => kitti_prep::targets::encode::MeanSizes::Monodle,
+            other => return Err(format!("{}: options.mean_size '{other}' unknown", mpath.display())),
+        };
+        let mean_sizes = manifest
+            .classes
+            .iter()
+            .map(|c| {
+                kitti_prep::kitti::ObjectClass::from_name(c)
+                    .map(|k| mean.of(k).map(|v| v as f32))
+                    .ok_or_else(|| format!("{}: class '{c}' unknown", mpath.display()))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let n = manifest.frames.len();
+        let mut arrays = HashMap::new();
+        for (name, dtype) in NEEDED {
+            let rec = manifest
+                .arrays
+                .iter()
+                .find(|a| a.name == name)
+                .ok_or_else(|| format!("{}: no array '{name}'", mpath.display()))?;
+            let a = NpyArray::open(&dir.join(&rec.file))?;
+            if a.header.dtype != dtype || rec.dtype != dtype.name() {
+                return Err(format!(
+                    "{}: dtype {} (manifest {}), expected {}",
+                    a.path.display(),
+                    a.header.dtype.name(),
+                    rec.dtype,
+                    dtype.name()
+                ));
+            }
+            if a.header.shape != rec.shape || a.frames() != n {
+                return Err(format!(
+                    "{}: shape {:?}, the manifest says {:?} for {n} frames",
+                    a.path.display(),
+                    a.header.shape,
+                    rec.shape
+                ));
+            }
+            arrays.insert(name, a);
+        }
+        let (ow, oh) = (manifest.output_size[0], manifest.output_size[1]);
+        if ow * stride as usize != input.0 as usize || oh * stride as usize != input.1 as usize {
+            return Err(format!("{}: output_size {ow}x{oh} is not resolution / stride", mpath.display()));
+        }
+        let images = ImageSource::find(images, manifest.frames.first().map(String::as_str))?;
+        Ok(TargetSet {
+            dir,
+            manifest,
+            arrays,
+            input,
+            stride,
+            max_objects,
+            mean_sizes,
+            images,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.manifest.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn f32s(&self, name: &str, i: usize) -> Vec<f32> {
+        self.arrays[name].frame_f32(i)
+    }
+
+    fn i64s(&self, name: &str, i: usize) -> Vec<i64> {
+        self.arrays[name].frame_i64(i)
+    }
+
+    /// The network input of frame `i`: its PNG through the frame's affine.
+    pub fn image(&self, i: usize) -> Result<Vec<f32>, String> {
+        let id = &self.manifest.frames[i];
+        let path = self.images.path(id);
+        let (w, h, rgb) = read_rgb(&path)?;
+        let size = self.i64s("image_size", i);
+        if (w as i64, h as i64) != (size[0], size[1]) {
+            return Err(format!(
+                "{}: {w}x{h} pixels, the targets were built for {}x{}",
+                path.display(),
+                size[0],
+                size[1]
+            ));
+        }
+        let affine = Affine::from_row_major(&self.f32s("affine", i));
+        Ok(warp_normalise(w, h, &rgb, &affine, self.input))
+    }
+
+    /// Images, cameras and targets of frames `ids`, on `device`.
+    pub fn batch(
+        &self,
+        ids: &[usize],
+        cache: &ImageCache,
+        device: &Device,
+        dtype: DType,
+    ) -> Result<(Tensor, CameraBatch, BatchTargets), String> {
+        let b = ids.len();
+        let (w, h) = (self.input.0 as usize, self.input.1 as usize);
+        let imgs: Vec<Vec<f32>> = ids
+            .par_iter()
+            .map(|&i| cache.get(i, || self.image(i)))
+            .collect::<Result<_, _>>()?;
+        let e = |e: candle_core::Error| e.to_string();
+        let images = Tensor::from_vec(imgs.concat(), (b, 3, h, w), device)
+            .and_then(|t| t.to_dtype(dtype))
+            .map_err(e)?;
+        let p2: Vec<Vec<f32>> = ids.iter().map(|&i| self.f32s("calib", i)).collect();
+        let aff: Vec<Vec<f32>> = ids.iter().map(|&i| self.f32s("affine", i)).collect();
+        let cams = CameraBatch::new(&p2, &aff, device, dtype).map_err(e)?;
+        let m = self.max_objects;
+        let cat_f = |name: &str| -> Vec<f32> { ids.iter().flat_map(|&i| self.f32s(name, i)).collect() };
+        let cat_u = |name: &str| -> Vec<u32> {
+            ids.iter()
+                .flat_map(|&i| self.i64s(name, i))
+                .map(|v| v.max(0) as u32)
+                .collect()
+        };
+        let ft = |v: Vec<f32>, shape: &[usize]| -> Result<Tensor, String> {
+            Tensor::from_vec(v, shape, device).and_then(|t| t.to_dtype(dtype)).map_err(e)
+        };
+        let ut = |v: Vec<u32>| Tensor::from_vec(v, (b, m), device).map_err(e);
+        let (oh, ow) = (self.manifest.output_size[1], self.manifest.output_size[0]);
+        let c = self.manifest.classes.len();
+        let targets = BatchTargets {
+            heatmap: ft(cat_f("heatmap"), &[b, c, oh, ow])?,
+            indices: ut(cat_u("indices"))?,
+            mask: ft(cat_f("mask"), &[b, m])?,
+            offset_2d: ft(cat_f("offset_2d"), &[b, m, 2])?,
+            size_2d: ft(cat_f("size_2d"), &[b, m, 2])?,
+            offset_3d: ft(cat_f("offset_3d"), &[b, m, 2])?,
+            size_3d: ft(cat_f("size_3d_residual"), &[b, m, 3])?,
+            heading_bin: ut(cat_u("heading_bin"))?,
+            heading_res: ft(cat_f("heading_res"), &[b, m])?,
+            depth: ft(cat_f("depth"), &[b, m])?,
+        };
+        Ok((images, cams, targets))
+    }
+}
+
+/// Where a frame's PNG is: DIR/ID.png, DIR/image_2/ID.png or
+/// DIR/training/image_2/ID.png, settled on the first frame.
+pub struct ImageSource {
+    dir: PathBuf,
+}
+
+impl ImageSource {
+    pub fn find(dir: &Path, first: Option<&str>) -> Result<ImageSource, String> {
+        let candidates = [
+            dir.to_path_buf(),
+            dir.join("image_2"),
+            dir.join("training").join("image_2"),
+        ];
+        let Some(id) = first else {
+            return Ok(ImageSource { dir: dir.to_path_buf() });
+        };
+        candidates
+            .iter()
+            .find(|d| d.join(format!("{id}.png")).is_file())
+            .map(|d| ImageSource { dir: d.clone() })
+            .ok_or_else(|| {
+                format!(
+                    "{}: no image for frame {id} (looked for {id}.png in it, in image_2/ and in training/image_2/)",
+                    dir.display()
+                )
+            })
+    }
+
+    pub fn path(&self, id: &str) -> PathBuf {
+        self.dir.join(format!("{id}.png"))
+    }
+}
+
+/// Decoded, resized input images kept in memory while they fit a budget.
+pub struct ImageCache {
+    slots: Vec<std::sync::OnceLock<Vec<f32>>>,
+    capacity: usize,
+}
+
+impl ImageCache {
+    /// Caches all `n` frames when they take at most `budget_bytes`.
+    pub fn new(n: usize, frame_floats: usize, budget_bytes: usize) -> ImageCache {
+        let fits = n * frame_floats * 4 <= budget_bytes;
+        ImageCache {
+            slots: (0..n).map(|_| std::sync::OnceLock::new()).collect(),
+            capacity: if fits { n } else { 0 },
+        }
+    }
+
+    fn get(&self, i: usize, load: impl FnOnce() -> Result<Vec<f32>, String>) -> Result<Vec<f32>, String> {
+        if self.capacity == 0 {
+            return load();
+        }
+        if let Some(v) = self.slots[i].get() {
+            return Ok(v.clone());
+        }
+        let v = load()?;
+        let _ = self.slots[i].set(v.clone());
+        Ok(v)
+    }
+}

@@ -1,0 +1,255 @@
+//! `kitti-train fit`: trains the network on a split's targets.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use candle_core::{DType, Device};
+use clap::Args;
+
+use crate::data::{ImageCache, TargetSet};
+use crate::loss::{losses, LossTerms};
+use crate::model::{GeoMode, ModelConfig, Network};
+use crate::nn::Builder;
+use crate::optim::{geo_warmup, step_lr, Adam};
+use crate::rng::Rng;
+
+/// Train the seed paper's geometry-guided network on the targets of one
+/// split (`kitti-prep targets`).
+///
+/// Writes into RUN: log.csv (one row per step with every loss term),
+/// loss.png (the terms against the step), checkpoints/epoch_NNNN.safetensors
+/// and model.safetensors (the last weights).
+#[derive(Debug, Clone, Args)]
+pub struct FitArgs {
+    /// Targets of one split: the DIR/SPLIT folder with manifest.json (or DIR
+    /// itself when it holds only one split).
+    #[arg(long, value_name = "DIR")]
+    pub targets: PathBuf,
+
+    /// Images the targets were built from: a folder of NNNNNN.png, or a
+    /// dataset root with image_2/ or training/image_2/.
+    #[arg(long, value_name = "DIR")]
+    pub images: PathBuf,
+
+    /// Run folder (created): log, plot and checkpoints.
+    #[arg(long, value_name = "RUN")]
+    pub out: PathBuf,
+
+    /// Passes over the split.
+    #[arg(long, default_value_t = 140)]
+    pub epochs: usize,
+
+    /// Images per step.
+    #[arg(long, default_value_t = 8)]
+    pub batch: usize,
+
+    /// Initial learning rate of Adam.
+    #[arg(long, default_value_t = 1.25e-4)]
+    pub lr: f64,
+
+    /// Epochs at which the learning rate is multiplied by 0.1.
+    #[arg(long, value_name = "E,E", value_delimiter = ',', default_value = "90,120")]
+    pub lr_steps: Vec<usize>,
+
+    /// L2 weight decay added to the gradients (Adam, not AdamW).
+    #[arg(long, default_value_t = 1e-5)]
+    pub weight_decay: f64,
+
+    /// Depth branch: the geometry module with Eq. 1 (`full`), Eq. 3 (`v1`) or
+    /// Eq. 2 (`v2`); `none` for no geometry module; `cat3d` feeds the raw
+    /// 2D size, 3D offset, 3D size and heading predictions to its blocks.
+    #[arg(long, value_enum, default_value_t = GeoMode::Full)]
+    pub geo: GeoMode,
+
+    /// Epochs over which the geometry features are ramped linearly from 0 to
+    /// full weight (0: full weight from the start).
+    #[arg(long, value_name = "EPOCHS", default_value_t = 5.0)]
+    pub geo_warmup: f64,
+
+    /// Channels of the first backbone stage (the stride-4 features and the
+    /// heads have twice as many).
+    #[arg(long, default_value_t = 32)]
+    pub width: usize,
+
+    /// Seed of the weight initialisation and of the frame order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+
+    /// Write a checkpoint every N epochs (and after the last).
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    pub save_every: usize,
+
+    /// Keep decoded input images in memory when they all fit in this many
+    /// MiB (otherwise every step decodes its images).
+    #[arg(long, value_name = "MIB", default_value_t = 2048)]
+    pub cache_mib: usize,
+
+    /// Stop after this many steps (for benchmarks and smoke tests).
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<usize>,
+
+    /// Run on the first CUDA GPU (needs a build with `--features cuda`).
+    #[arg(long)]
+    pub cuda: bool,
+}
+
+/// Picks the device.
+pub fn device(cuda: bool) -> Result<Device, String> {
+    if cuda {
+        Device::new_cuda(0).map_err(|e| format!("--cuda: {e} (build kitti-train with --features cuda)"))
+    } else {
+        Ok(Device::Cpu)
+    }
+}
+
+const LOG_COLUMNS: [&str; 13] = [
+    "step", "epoch", "lr", "geo_weight", "total", "heatmap", "offset_2d", "size_2d", "offset_3d", "size_3d",
+    "heading", "depth", "step_ms",
+];
+
+struct Row {
+    step: usize,
+    epoch: usize,
+    lr: f64,
+    geo_weight: f64,
+    terms: LossTerms,
+    ms: f64,
+}
+
+fn log_csv(rows: &[Row]) -> String {
+    let mut s = LOG_COLUMNS.join(",");
+    s.push('\n');
+    for r in rows {
+        let mut fields = vec![
+            r.step.to_string(),
+            r.epoch.to_string(),
+            format!("{:e}", r.lr),
+            format!("{:.4}", r.geo_weight),
+            format!("{:.6}", r.terms.total()),
+        ];
+        fields.extend(r.terms.values().iter().map(|x| format!("{x:.6}")));
+        fields.push(format!("{:.2}", r.ms));
+        s.push_str(&fields.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+fn write_outputs(args: &FitArgs, rows: &[Row]) -> Result<(), String> {
+    let log = args.out.join("log.csv");
+    kitti_prep::io::write_atomic(&log, log_csv(rows).as_bytes()).map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut series: Vec<(&str, Vec<f64>)> = vec![("total", rows.iter().map(|r| r.terms.total()).collect())];
+    for (k, name) in LossTerms::NAMES.iter().enumerate() {
+        series.push((name, rows.iter().map(|r| r.terms.values()[k]).collect()));
+    }
+    crate::plot::loss_plot(&args.out.join("loss.png"), &series)
+}
+
+pub fn run(args: &FitArgs) -> Result<(), String> {
+    if args.batch == 0 || args.epochs == 0 {
+        return Err("--batch and --epochs must be at least 1".into());
+    }
+    if args.width == 0 {
+        return Err("--width must be at least 1".into());
+    }
+    if kitti_prep::io::same_dir(&args.out, &args.targets) || kitti_prep::io::same_dir(&args.out, &args.images) {
+        return Err("--out must not be an input folder".into());
+    }
+    let set = TargetSet::open(&args.targets, &args.images)?;
+    if set.is_empty() {
+        return Err(format!("{}: the split has no frames", set.dir.display()));
+    }
+    let device = device(args.cuda)?;
+    let config = ModelConfig {
+        width: args.width,
+        geo: args.geo,
+        classes: set.manifest.classes.clone(),
+        mean_sizes: set.mean_sizes.clone(),
+        input: set.input,
+        stride: set.stride,
+    };
+    let builder = Builder::new(args.seed, &device, DType::F32);
+    let net = Network::new(&builder, config.clone()).map_err(|e| e.to_string())?;
+    let store = builder.store.clone();
+    let vars = store.borrow().params.values().cloned().collect();
+    let mut opt = Adam::new(vars, args.lr, args.weight_decay).map_err(|e| e.to_string())?;
+    let ckpt_dir = args.out.join("checkpoints");
+    std::fs::create_dir_all(&ckpt_dir).map_err(|e| format!("{}: {e}", ckpt_dir.display()))?;
+
+    let n = set.len();
+    let per_epoch = n.div_ceil(args.batch);
+    let total_steps = (per_epoch * args.epochs).min(args.max_steps.unwrap_or(usize::MAX));
+    let frame_floats = 3 * set.input.0 as usize * set.input.1 as usize;
+    let cache = ImageCache::new(n, frame_floats, args.cache_mib << 20);
+    let progress = indicatif::ProgressBar::new(total_steps as u64);
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} steps {elapsed}<{eta} {msg}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    progress.set_prefix("fit");
+    let mut rng = Rng::new(args.seed.wrapping_add(1));
+    let mut rows: Vec<Row> = Vec::new();
+    let mut step = 0;
+    let e = |e: candle_core::Error| e.to_string();
+    'epochs: for epoch in 0..args.epochs {
+        opt.lr = step_lr(args.lr, &args.lr_steps, epoch);
+        let mut order: Vec<usize> = (0..n).collect();
+        rng.shuffle(&mut order);
+        for (k, ids) in order.chunks(args.batch).enumerate() {
+            if step >= total_steps {
+                break 'epochs;
+            }
+            let t0 = Instant::now();
+            let gw = geo_warmup(epoch as f64 + k as f64 / per_epoch as f64, args.geo_warmup);
+            let (images, cams, targets) = set.batch(ids, &cache, &device, DType::F32)?;
+            let out = net.forward(&images, &cams, gw, true).map_err(e)?;
+            let (loss, terms) = losses(&out, &targets).map_err(e)?;
+            if !terms.total().is_finite() {
+                return Err(format!("step {step}: the loss is not finite ({terms:?})"));
+            }
+            let grads = loss.backward().map_err(e)?;
+            opt.step(&grads).map_err(e)?;
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            progress.set_message(format!("loss {:.3}", terms.total()));
+            progress.inc(1);
+            rows.push(Row {
+                step,
+                epoch,
+                lr: opt.lr,
+                geo_weight: gw,
+                terms,
+                ms,
+            });
+            step += 1;
+        }
+        let last = epoch + 1 == args.epochs || step >= total_steps;
+        if (epoch + 1) % args.save_every.max(1) == 0 || last {
+            let path = ckpt_dir.join(format!("epoch_{:04}.safetensors", epoch + 1));
+            let meta = [("epoch", (epoch + 1).to_string()), ("step", step.to_string())];
+            crate::ckpt::save(&path, &store.borrow(), &config, &meta)?;
+            write_outputs(args, &rows)?;
+        }
+    }
+    progress.finish_and_clear();
+    let meta = [("step", step.to_string())];
+    crate::ckpt::save(&args.out.join("model.safetensors"), &store.borrow(), &config, &meta)?;
+    write_outputs(args, &rows)?;
+    let timed: Vec<f64> = rows.iter().skip(1).map(|r| r.ms).collect();
+    let mean_ms = if timed.is_empty() {
+        rows.first().map(|r| r.ms).unwrap_or(0.0)
+    } else {
+        timed.iter().sum::<f64>() / timed.len() as f64
+    };
+    eprintln!(
+        "fit: {step} steps of {} images at {}x{}, total loss {:.4} -> {:.4}, {:.1} ms a step (after the first), weights in {}",
+        args.batch.min(n),
+        set.input.0,
+        set.input.1,
+        rows.first().map(|r| r.terms.total()).unwrap_or(f64::NAN),
+        rows.last().map(|r| r.terms.total()).unwrap_or(f64::NAN),
+        mean_ms,
+        args.out.join("model.safetensors").display()
+    );
+    Ok(())
+}

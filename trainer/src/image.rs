@@ -1,0 +1,133 @@
+//! Network input images: the PNG decoded, resized by the same affine map as
+//! the targets (MonoDLE's: isotropic scale by the width, image centre to
+//! input centre), bilinear, black outside the image, then MonoDLE's
+//! normalisation (ImageNet mean and std on [0, 1] RGB), channel-major.
+
+use std::path::Path;
+
+/// ImageNet RGB mean and std, as MonoDLE normalises.
+pub const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+pub const STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// `[[s, 0, tx], [0, s, ty]]`: image pixel to network-input pixel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Affine {
+    pub s: f64,
+    pub tx: f64,
+    pub ty: f64,
+}
+
+impl Affine {
+    /// From the 6 row-major values of an `affine.npy` frame.
+    pub fn from_row_major(m: &[f32]) -> Affine {
+        Affine {
+            s: m[0] as f64,
+            tx: m[2] as f64,
+            ty: m[5] as f64,
+        }
+    }
+
+    /// The resize `kitti-prep targets` uses for an image of `src` pixels.
+    pub fn for_sizes(src: (u32, u32), dst: (u32, u32)) -> Affine {
+        let a = kitti_prep::targets::encode::AffineResize::new(src, dst);
+        let m = a.matrix();
+        Affine {
+            s: m[0][0],
+            tx: m[0][2],
+            ty: m[1][2],
+        }
+    }
+
+    pub fn apply(&self, u: f64, v: f64) -> (f64, f64) {
+        (self.s * u + self.tx, self.s * v + self.ty)
+    }
+
+    pub fn invert(&self, x: f64, y: f64) -> (f64, f64) {
+        ((x - self.tx) / self.s, (y - self.ty) / self.s)
+    }
+}
+
+/// Reads a PNG as 8-bit RGB: (width, height, row-major RGB bytes).
+pub fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<u8>), String> {
+    let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let rgb = img.to_rgb8();
+    Ok((rgb.width(), rgb.height(), rgb.into_raw()))
+}
+
+/// Warps an RGB image into a `dst` canvas by the affine map and normalises
+/// it: `[3, H, W]` channel-major f32. Output pixel centres `(x + 0.5,
+/// y + 0.5)` are mapped back into the image and sampled bilinearly between
+/// source pixel centres; points outside the image are black (0 before
+/// normalisation), as PIL's affine transform leaves them.
+pub fn warp_normalise(
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+    affine: &Affine,
+    dst: (u32, u32),
+) -> Vec<f32> {
+    let (dw, dh) = (dst.0 as usize, dst.1 as usize);
+    let (w, h) = (width as i64, height as i64);
+    let plane = dw * dh;
+    let mut out = vec![0f32; 3 * plane];
+    let px = |x: i64, y: i64, c: usize| -> f32 {
+        if x < 0 || y < 0 || x >= w || y >= h {
+            0.0
+        } else {
+            rgb[((y * w + x) * 3) as usize + c] as f32
+        }
+    };
+    for y in 0..dh {
+        for x in 0..dw {
+            let (u, v) = affine.invert(x as f64 + 0.5, y as f64 + 0.5);
+            let (fu, fv) = (u - 0.5, v - 0.5);
+            let (x0, y0) = (fu.floor() as i64, fv.floor() as i64);
+            let (ax, ay) = ((fu - x0 as f64) as f32, (fv - y0 as f64) as f32);
+            for c in 0..3 {
+                let top = px(x0, y0, c) * (1.0 - ax) + px(x0 + 1, y0, c) * ax;
+                let bottom = px(x0, y0 + 1, c) * (1.0 - ax) + px(x0 + 1, y0 + 1, c) * ax;
+                let value = (top * (1.0 - ay) + bottom * ay) / 255.0;
+                out[c * plane + y * dw + x] = (value - MEAN[c]) / STD[c];
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identity_resize_keeps_pixels_and_normalises() {
+        // 2x2 image, identity affine: every output pixel is its source pixel.
+        let rgb = [255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255];
+        let a = Affine::for_sizes((2, 2), (2, 2));
+        assert_eq!((a.s, a.tx, a.ty), (1.0, 0.0, 0.0));
+        let out = warp_normalise(2, 2, &rgb, &a, (2, 2));
+        let red_of_first = out[0];
+        assert!((red_of_first - (1.0 - MEAN[0]) / STD[0]).abs() < 1e-6);
+        // Green plane, second pixel is 255.
+        assert!((out[4 + 1] - (1.0 - MEAN[1]) / STD[1]).abs() < 1e-6);
+        assert!((out[4] - (0.0 - MEAN[1]) / STD[1]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn halving_averages_and_padding_is_black() {
+        // 4x2 grey ramp scaled to 2x1 by the width; the height 2 * 0.5 = 1
+        // fills the 2x2 canvas's middle, rows above and below are black.
+        let vals = [0u8, 100, 200, 250, 0, 100, 200, 250];
+        let rgb: Vec<u8> = vals.iter().flat_map(|v| [*v, *v, *v]).collect();
+        let a = Affine::for_sizes((4, 2), (2, 2));
+        assert_eq!(a.s, 0.5);
+        let out = warp_normalise(4, 2, &rgb, &a, (2, 2));
+        let grey = |i: usize| out[i] * STD[0] + MEAN[0];
+        // Output (0, y): centre maps to u = 1.0, halfway between 0 and 100;
+        // rows 0 and 1 straddle the image vertically (v = -0.5..2.5 range).
+        assert!((grey(0) * 255.0 - 50.0 * 0.5).abs() < 1e-3, "{}", grey(0) * 255.0);
+        assert!((grey(1) * 255.0 - 225.0 * 0.5).abs() < 1e-3, "{}", grey(1) * 255.0);
+        // The inverse of the affine maps back.
+        let (u, v) = a.invert(a.apply(3.0, 1.5).0, a.apply(3.0, 1.5).1);
+        assert!((u - 3.0).abs() < 1e-12 && (v - 1.5).abs() < 1e-12);
+    }
+}

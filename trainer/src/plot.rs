@@ -1,0 +1,65 @@
+//! The loss plot of a run: one panel per loss term and the total, against
+//! the training step, drawn with plotters and the embedded font.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+/// Draws `series` (name, values per step) as a grid of panels into a PNG.
+pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String> {
+    kitti_prep::plot::register_fonts();
+    let font = kitti_prep::plot::FONT_FAMILY;
+    let cols = 4usize;
+    let rows = series.len().div_ceil(cols).max(1);
+    let (w, h) = (1400u32, 330 * rows as u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let panels = root.split_evenly((rows, cols));
+        for ((name, values), area) in series.iter().zip(panels.iter()) {
+            let finite: Vec<f64> = values.iter().cloned().filter(|v| v.is_finite()).collect();
+            if finite.is_empty() {
+                continue;
+            }
+            let lo = finite.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let pad = ((hi - lo) * 0.05).max(1e-6);
+            let steps = values.len().max(2) as f64;
+            let mut chart = ChartBuilder::on(area)
+                .caption(*name, (font, 20))
+                .margin(8)
+                .x_label_area_size(30)
+                .y_label_area_size(55)
+                .build_cartesian_2d(0f64..steps, (lo - pad)..(hi + pad))
+                .map_err(|e| e.to_string())?;
+            chart
+                .configure_mesh()
+                .x_desc("step")
+                .label_style((font, 12))
+                .draw()
+                .map_err(|e| e.to_string())?;
+            chart
+                .draw_series(LineSeries::new(
+                    values
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.is_finite())
+                        .map(|(i, v)| (i as f64, *v)),
+                    &BLUE,
+                ))
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    let mut png = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut png),
+        &buf,
+        w,
+        h,
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| e.to_string())?;
+    kitti_prep::io::write_atomic(path, &png).map_err(|e| format!("{}: {e}", path.display()))
+}

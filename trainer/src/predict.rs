@@ -1,0 +1,171 @@
+//! `kitti-train predict`: runs a checkpoint on a split's images and writes
+//! KITTI result files.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use candle_core::{DType, Tensor};
+use clap::Args;
+use kitti_prep::geometry::projection::Divisor;
+use kitti_prep::kitti::calib::parse_calib;
+use kitti_prep::kitti::Dataset;
+
+use crate::decode::{decode, result_line, FrameMaps};
+use crate::image::{read_rgb, warp_normalise, Affine};
+use crate::model::{CameraBatch, Network};
+use crate::nn::Builder;
+
+/// Detect objects with a trained checkpoint and write one KITTI result file
+/// per frame (label format with a 16th field, the score).
+///
+/// Peaks are the cells that are the maximum of their 3x3 neighbourhood;
+/// the best --top-k above --threshold become detections. A frame that
+/// cannot be read is reported and left out; the others are written (exit
+/// status 1 when some failed).
+#[derive(Debug, Clone, Args)]
+pub struct PredictArgs {
+    /// Checkpoint written by `kitti-train fit` (model.safetensors or
+    /// checkpoints/epoch_NNNN.safetensors).
+    #[arg(long, value_name = "FILE")]
+    pub ckpt: PathBuf,
+
+    /// Dataset root: a folder with image_2/ and calib/, or one holding
+    /// training/ (and ImageSets/).
+    #[arg(long, value_name = "ROOT")]
+    pub root: PathBuf,
+
+    /// Split: a name (reads ImageSets/NAME.txt) or a file of ids.
+    #[arg(long, value_name = "SPLIT")]
+    pub split: String,
+
+    /// Folder for the result files NNNNNN.txt (created).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+
+    /// Lowest heatmap score kept.
+    #[arg(long, default_value_t = 0.2)]
+    pub threshold: f64,
+
+    /// Most detections per frame.
+    #[arg(long, default_value_t = 50)]
+    pub top_k: usize,
+
+    /// Run on the first CUDA GPU (needs a build with `--features cuda`).
+    #[arg(long)]
+    pub cuda: bool,
+}
+
+/// Frames written and frames that failed.
+pub struct PredictSummary {
+    pub written: usize,
+    pub failed: usize,
+}
+
+pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
+    let device = crate::fit::device(args.cuda)?;
+    let (config, tensors) = crate::ckpt::load(&args.ckpt, &device)?;
+    let builder = Builder::new(0, &device, DType::F32);
+    let net = Network::new(&builder, config.clone()).map_err(|e| e.to_string())?;
+    builder
+        .store
+        .borrow()
+        .load(&tensors)
+        .map_err(|e| format!("{}: {e}", args.ckpt.display()))?;
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(Some(&args.split))?;
+    if kitti_prep::io::same_dir(&args.out, &args.root) {
+        return Err("--out must not be the dataset root".into());
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
+    let e = |e: candle_core::Error| e.to_string();
+    let started = Instant::now();
+    let (mut written, mut failed, mut detections) = (0, 0, 0);
+    let progress = indicatif::ProgressBar::new(split.ids.len() as u64);
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames {elapsed}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    progress.set_prefix("predict");
+    for id in &split.ids {
+        progress.inc(1);
+        let frame = (|| -> Result<String, String> {
+            let calib_path = ds.calib_path(id);
+            let bytes = std::fs::read(&calib_path).map_err(|e| format!("{}: {e}", calib_path.display()))?;
+            let (calib, problems) = parse_calib(&bytes);
+            let calib = calib.ok_or_else(|| {
+                let why: Vec<String> = problems
+                    .into_iter()
+                    .map(|p| p.in_file(&calib_path, Some(id)).to_string())
+                    .collect();
+                format!("no usable P2: {}", why.join("; "))
+            })?;
+            let p2 = calib.p[2].expect("a parsed calib has P2");
+            let cam = calib.camera(Divisor::Homogeneous).expect("P2 present");
+            let (w, h, rgb) = read_rgb(&ds.image_path(id))?;
+            let affine = Affine::for_sizes((w, h), config.input);
+            let input = warp_normalise(w, h, &rgb, &affine, config.input);
+            let (iw, ih) = (config.input.0 as usize, config.input.1 as usize);
+            let x = Tensor::from_vec(input, (1, 3, ih, iw), &device).map_err(e)?;
+            let p2f: Vec<f32> = p2.iter().map(|v| *v as f32).collect();
+            let aff = vec![affine.s as f32, 0.0, affine.tx as f32, 0.0, affine.s as f32, affine.ty as f32];
+            let cams = CameraBatch::new(&[p2f], &[aff], &device, DType::F32).map_err(e)?;
+            let o = net.forward(&x, &cams, 1.0, false).map_err(e)?;
+            let v = |t: &Tensor| -> Result<Vec<f32>, String> {
+                t.squeeze(0).and_then(|t| t.flatten_all()).and_then(|t| t.to_vec1::<f32>()).map_err(e)
+            };
+            let heat = v(&candle_nn::ops::sigmoid(&o.heatmap).map_err(e)?)?;
+            let (off2, size2, off3, size3, heading, depth) =
+                (v(&o.offset_2d)?, v(&o.size_2d)?, v(&o.offset_3d)?, v(&o.size_3d)?, v(&o.heading)?, v(&o.depth)?);
+            let (_, _, oh, ow) = o.heatmap.dims4().map_err(e)?;
+            let maps = FrameMaps {
+                width: ow,
+                height: oh,
+                heatmap: &heat,
+                offset_2d: &off2,
+                size_2d: &size2,
+                offset_3d: &off3,
+                size_3d: &size3,
+                heading: &heading,
+                depth: &depth,
+            };
+            let dets = decode(
+                &maps,
+                config.classes.len(),
+                &config.mean_sizes,
+                config.stride as f64,
+                &affine,
+                &cam,
+                (w, h),
+                args.top_k,
+                args.threshold,
+            );
+            let mut text = String::new();
+            for d in &dets {
+                text.push_str(&result_line(d, &config.classes[d.class]));
+                text.push('\n');
+            }
+            Ok(text)
+        })();
+        match frame {
+            Ok(text) => {
+                detections += text.lines().count();
+                let path = args.out.join(format!("{id}.txt"));
+                kitti_prep::io::write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+                written += 1;
+            }
+            Err(msg) => {
+                progress.suspend(|| eprintln!("frame {id}: {msg}"));
+                failed += 1;
+            }
+        }
+    }
+    progress.finish_and_clear();
+    let secs = started.elapsed().as_secs_f64();
+    eprintln!(
+        "predict: {written} frames written ({failed} failed), {detections} detections, {:.2} images/s, results in {}",
+        written as f64 / secs.max(1e-9),
+        args.out.display()
+    );
+    Ok(PredictSummary { written, failed })
+}
