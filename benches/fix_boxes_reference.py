@@ -125,6 +125,8 @@ def main():
     ap.add_argument("root")
     ap.add_argument("out")
     ap.add_argument("--image-sizes")
+    ap.add_argument("--project-only", action="store_true",
+                    help="read everything first, then time only the per-object projection loop")
     args = ap.parse_args()
     data = os.path.join(args.root, "training") if os.path.isdir(os.path.join(args.root, "training")) else args.root
     sizes = {}
@@ -136,6 +138,8 @@ def main():
             sizes[t[0]] = (int(t[4]), int(t[5]))
     os.makedirs(args.out, exist_ok=True)
     ids = sorted(f[:-4] for f in os.listdir(os.path.join(data, "label_2")) if f.endswith(".txt"))
+    if args.project_only:
+        return project_only(data, ids, sizes)
     for fid in ids:
         p2 = read_calib_p2(os.path.join(data, "calib", fid + ".txt"))
         png = os.path.join(data, "image_2", fid + ".png")
@@ -153,6 +157,23 @@ def main():
         with open(os.path.join(args.out, fid + ".txt"), "w") as f:
             f.write("\n".join(out_lines))
     print(f"wrote {len(ids)} frames", file=sys.stderr)
+
+
+def project_only(data, ids, sizes):
+    import time
+    jobs = []
+    for fid in ids:
+        p2 = read_calib_p2(os.path.join(data, "calib", fid + ".txt"))
+        png = os.path.join(data, "image_2", fid + ".png")
+        W, H = png_size(png) if os.path.exists(png) else sizes.get(fid, (1242, 375))
+        for line in open(os.path.join(data, "label_2", fid + ".txt")).read().split("\n"):
+            t = line.split()
+            if len(t) >= 15 and t[0] != "DontCare":
+                jobs.append((p2, W, H, *map(float, t[8:15])))
+    t0 = time.perf_counter()
+    boxes = [fix_box(*job) for job in jobs]
+    dt = time.perf_counter() - t0
+    print(f"projected {len(jobs)} objects ({sum(b is not None for b in boxes)} boxes) in {dt:.3f} s", file=sys.stderr)
 
 
 if __name__ == "__main__":
