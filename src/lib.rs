@@ -3,10 +3,12 @@
 //!
 //! - [`geometry`]: pure math (boxes, projection, clipping, angles, depth).
 //! - [`kitti`]: the KITTI file formats and dataset layout.
+//! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
 //! - [`commands`]: one module per subcommand, each a thin layer over both.
 
 pub mod cli;
 pub mod commands;
+pub mod eval;
 pub mod geometry;
 pub mod io;
 pub mod kitti;

@@ -1,0 +1,640 @@
+//! KITTI object-detection evaluation with the official devkit's semantics
+//! (`evaluate_object.cpp`), written from its description, not its code.
+//!
+//! Pure: frames of ground truth and detections in, precision-recall curves
+//! and average precisions out. Reading files is `commands::eval`'s job.
+//!
+//! - [`difficulty`]: easy / moderate / hard and the height filters.
+//! - [`overlap`]: 2D, bird's-eye-view and 3D overlaps.
+//! - [`matching`]: the devkit's per-frame matching.
+//! - [`curve`]: recall thresholds, interpolation, AP|R40 and AP|R11.
+//!
+//! How the work is organised for speed, without changing any result: the
+//! overlaps of every frame are computed once and shared by all difficulties
+//! and thresholds; the recall thresholds of one frame that leave the same
+//! detections active are counted once; and the 54 evaluations (3 classes x
+//! 3 difficulties x 3 overlap kinds x 2 IoU thresholds) run in parallel.
+
+pub mod curve;
+pub mod difficulty;
+pub mod matching;
+pub mod overlap;
+
+use rayon::prelude::*;
+
+use crate::geometry::{Box3d, Rect};
+use crate::kitti::{Label, ObjectClass};
+use curve::{interpolate, recall_thresholds, Counts, Sampling};
+use difficulty::Difficulty;
+use matching::{count_at_threshold, true_positive_scores, FrameView};
+use overlap::{
+    bev_overlap_from, box3d_overlap_from, footprint_intersection, image_overlap, Normalise, Solid,
+};
+
+/// A ground-truth object (a label line).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroundTruth {
+    pub class: ObjectClass,
+    pub bbox: Rect,
+    pub alpha: f64,
+    pub truncation: f64,
+    pub occlusion: i32,
+    pub box3d: Box3d,
+}
+
+impl GroundTruth {
+    /// `None` for a line whose type is not a KITTI class.
+    pub fn from_label(l: &Label) -> Option<GroundTruth> {
+        Some(GroundTruth {
+            class: l.class?,
+            bbox: l.bbox,
+            alpha: l.alpha,
+            truncation: l.truncated,
+            occlusion: l.occluded,
+            box3d: l.box3d(),
+        })
+    }
+}
+
+/// A detection (a result line).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// `None`: a type that is not a KITTI class, which no class evaluates
+    /// (it still counts for the detection-height rule, as in the devkit).
+    pub class: Option<ObjectClass>,
+    pub bbox: Rect,
+    pub alpha: f64,
+    pub box3d: Box3d,
+    pub score: f64,
+}
+
+impl Detection {
+    /// A label line used as a detection; a missing score reads as 0.
+    pub fn from_label(l: &Label) -> Detection {
+        Detection {
+            class: l.class,
+            bbox: l.bbox,
+            alpha: l.alpha,
+            box3d: l.box3d(),
+            score: l.score.unwrap_or(0.0),
+        }
+    }
+}
+
+/// One frame: its ground truth and detections, in file order (the matching
+/// is greedy, so the order matters as it does in the devkit).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Frame {
+    pub ground_truth: Vec<GroundTruth>,
+    pub detections: Vec<Detection>,
+}
+
+/// A class the devkit evaluates, its neighbour class and its IoU thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClassSpec {
+    pub class: ObjectClass,
+    /// Ground truth of this class is ignored rather than missed.
+    pub neighbour: Option<ObjectClass>,
+    /// The official threshold, then the loose one papers also report.
+    pub ious: [f64; 2],
+}
+
+impl ClassSpec {
+    /// Car (0.7 / 0.5, neighbour Van), Pedestrian (0.5 / 0.25, neighbour
+    /// Person_sitting), Cyclist (0.5 / 0.25); `None` for other classes.
+    pub fn of(class: ObjectClass) -> Option<ClassSpec> {
+        let (neighbour, ious) = match class {
+            ObjectClass::Car => (Some(ObjectClass::Van), [0.7, 0.5]),
+            ObjectClass::Pedestrian => (Some(ObjectClass::PersonSitting), [0.5, 0.25]),
+            ObjectClass::Cyclist => (None, [0.5, 0.25]),
+            _ => return None,
+        };
+        Some(ClassSpec {
+            class,
+            neighbour,
+            ious,
+        })
+    }
+
+    pub const EVALUATED: [ObjectClass; 3] = [
+        ObjectClass::Car,
+        ObjectClass::Pedestrian,
+        ObjectClass::Cyclist,
+    ];
+}
+
+/// How a detection and an object are compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum OverlapKind {
+    Image,
+    Bev,
+    Box3d,
+}
+
+impl OverlapKind {
+    pub const ALL: [OverlapKind; 3] = [OverlapKind::Image, OverlapKind::Bev, OverlapKind::Box3d];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A reported metric: the three overlaps and the orientation score, which
+/// comes with the 2D matching.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Metric {
+    TwoD,
+    Bev,
+    ThreeD,
+    Aos,
+}
+
+impl Metric {
+    pub const ALL: [Metric; 4] = [Metric::TwoD, Metric::Bev, Metric::ThreeD, Metric::Aos];
+
+    /// The key in the JSON output.
+    pub fn key(self) -> &'static str {
+        match self {
+            Metric::TwoD => "2d",
+            Metric::Bev => "bev",
+            Metric::ThreeD => "3d",
+            Metric::Aos => "aos",
+        }
+    }
+
+    /// The devkit's name for its result files (`car_detection_3d`, ...).
+    pub fn devkit_suffix(self) -> &'static str {
+        match self {
+            Metric::TwoD => "detection",
+            Metric::Bev => "detection_ground",
+            Metric::ThreeD => "detection_3d",
+            Metric::Aos => "orientation",
+        }
+    }
+
+    pub fn overlap(self) -> OverlapKind {
+        match self {
+            Metric::TwoD | Metric::Aos => OverlapKind::Image,
+            Metric::Bev => OverlapKind::Bev,
+            Metric::ThreeD => OverlapKind::Box3d,
+        }
+    }
+}
+
+/// One precision-recall curve (one class, overlap, IoU, difficulty and
+/// sampling).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub sampling: Sampling,
+    /// Score thresholds, highest first; at most `sampling.points()`.
+    pub thresholds: Vec<f64>,
+    /// Totals at each threshold.
+    pub counts: Vec<Counts>,
+    /// Interpolated precision at the `points` recall steps.
+    pub precision: Vec<f64>,
+    /// Interpolated orientation similarity (2D overlap only, when every
+    /// detection has a valid alpha).
+    pub orientation: Option<Vec<f64>>,
+}
+
+impl Curve {
+    /// Average precision in percent.
+    pub fn ap(&self) -> f64 {
+        self.sampling.average(&self.precision)
+    }
+
+    /// Average orientation similarity in percent.
+    pub fn aos(&self) -> Option<f64> {
+        self.orientation.as_ref().map(|o| self.sampling.average(o))
+    }
+}
+
+/// Curves of one class, overlap kind and IoU threshold, per difficulty
+/// (easy, moderate, hard) and sampling (R40, R11).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OverlapResult {
+    pub kind: OverlapKind,
+    pub iou: f64,
+    pub curves: [[Curve; 2]; 3],
+}
+
+/// Everything computed for one class.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassResult {
+    pub spec: ClassSpec,
+    /// Objects that count towards recall, per difficulty.
+    pub n_objects: [usize; 3],
+    /// Detections of the class over all frames.
+    pub n_detections: usize,
+    pub results: Vec<OverlapResult>,
+}
+
+impl ClassResult {
+    /// The curve for a metric, IoU (0: official, 1: loose), difficulty and
+    /// sampling.
+    pub fn curve(
+        &self,
+        metric: Metric,
+        iou_index: usize,
+        d: Difficulty,
+        s: Sampling,
+    ) -> Option<&Curve> {
+        let r = self
+            .results
+            .iter()
+            .find(|r| r.kind == metric.overlap() && r.iou == self.spec.ious[iou_index])?;
+        Some(&r.curves[d.index()][sampling_index(s)])
+    }
+
+    /// AP (or AOS for [`Metric::Aos`]) in percent; `None` for AOS when some
+    /// detection has no valid alpha.
+    pub fn ap(&self, metric: Metric, iou_index: usize, d: Difficulty, s: Sampling) -> Option<f64> {
+        let c = self.curve(metric, iou_index, d, s)?;
+        match metric {
+            Metric::Aos => c.aos(),
+            _ => Some(c.ap()),
+        }
+    }
+}
+
+fn sampling_index(s: Sampling) -> usize {
+    match s {
+        Sampling::R40 => 0,
+        Sampling::R11 => 1,
+    }
+}
+
+/// The result of [`evaluate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    pub frames: usize,
+    /// False when some detection has alpha = -10 (the devkit's "no
+    /// orientation" value): AOS is then not computed, for any class.
+    pub orientation_valid: bool,
+    pub classes: Vec<ClassResult>,
+}
+
+/// The detection-height rule applies to detections of every class, so the
+/// largest minimum height decides which other-class detections can matter.
+const MAX_MIN_HEIGHT: Difficulty = Difficulty::Easy;
+
+/// One frame's overlaps between the objects and detections that can take
+/// part in any of the evaluated classes.
+struct Prepared {
+    /// Indices into the frame's ground truth, file order.
+    gt: Vec<usize>,
+    /// Indices into the frame's detections, file order.
+    det: Vec<usize>,
+    /// Per overlap kind, `gt.len() x det.len()` IoUs.
+    overlap: [Vec<f64>; 3],
+    /// Per overlap kind, `n_dontcare x det.len()` shares of the detection.
+    dontcare: [Vec<f64>; 3],
+    n_dontcare: usize,
+}
+
+fn prepare(frame: &Frame, specs: &[ClassSpec]) -> Prepared {
+    let takes_part_gt =
+        |c: ObjectClass| specs.iter().any(|s| s.class == c || s.neighbour == Some(c));
+    let gt: Vec<usize> = (0..frame.ground_truth.len())
+        .filter(|&i| takes_part_gt(frame.ground_truth[i].class))
+        .collect();
+    let det: Vec<usize> = (0..frame.detections.len())
+        .filter(|&j| {
+            let d = &frame.detections[j];
+            d.class.is_some_and(|c| specs.iter().any(|s| s.class == c))
+                || MAX_MIN_HEIGHT.detection_too_small(&d.bbox)
+        })
+        .collect();
+    let dontcare: Vec<&GroundTruth> = frame
+        .ground_truth
+        .iter()
+        .filter(|g| g.class == ObjectClass::DontCare)
+        .collect();
+    let det_solids: Vec<Solid> = det
+        .iter()
+        .map(|&j| Solid::new(&frame.detections[j].box3d))
+        .collect();
+    let nd = det.len();
+    let mut overlap: [Vec<f64>; 3] = Default::default();
+    for o in overlap.iter_mut() {
+        o.reserve(gt.len() * nd);
+    }
+    for &i in &gt {
+        let g = &frame.ground_truth[i];
+        let gs = Solid::new(&g.box3d);
+        for (k, &j) in det.iter().enumerate() {
+            let d = &frame.detections[j];
+            let ds = &det_solids[k];
+            let inter = footprint_intersection(ds, &gs);
+            overlap[0].push(image_overlap(&d.bbox, &g.bbox, Normalise::Union));
+            overlap[1].push(bev_overlap_from(inter, ds, &gs, Normalise::Union));
+            overlap[2].push(box3d_overlap_from(inter, ds, &gs, Normalise::Union));
+        }
+    }
+    let mut dc: [Vec<f64>; 3] = Default::default();
+    for g in &dontcare {
+        let gs = Solid::new(&g.box3d);
+        for (k, &j) in det.iter().enumerate() {
+            let d = &frame.detections[j];
+            let ds = &det_solids[k];
+            let inter = footprint_intersection(ds, &gs);
+            dc[0].push(image_overlap(&d.bbox, &g.bbox, Normalise::Detection));
+            dc[1].push(bev_overlap_from(inter, ds, &gs, Normalise::Detection));
+            dc[2].push(box3d_overlap_from(inter, ds, &gs, Normalise::Detection));
+        }
+    }
+    Prepared {
+        gt,
+        det,
+        overlap,
+        dontcare: dc,
+        n_dontcare: dontcare.len(),
+    }
+}
+
+/// Where one frame's entries sit in the flat arrays of a [`Slice`].
+#[derive(Debug, Clone, Copy)]
+struct Span {
+    gt: (usize, usize),
+    det: (usize, usize),
+    overlap: usize,
+    dontcare: (usize, usize),
+}
+
+/// The objects and overlaps of every frame for one class and difficulty.
+#[derive(Default)]
+struct Slice {
+    spans: Vec<Span>,
+    gt_ignored: Vec<bool>,
+    gt_alpha: Vec<f64>,
+    det_ignored: Vec<bool>,
+    det_score: Vec<f64>,
+    det_alpha: Vec<f64>,
+    overlap: [Vec<f64>; 3],
+    dontcare: [Vec<f64>; 3],
+    n_valid: usize,
+}
+
+impl Slice {
+    fn build(frames: &[Frame], prepared: &[Prepared], spec: &ClassSpec, d: Difficulty) -> Slice {
+        let mut s = Slice::default();
+        let mut gt_keep = Vec::new();
+        let mut det_keep = Vec::new();
+        for (frame, p) in frames.iter().zip(prepared) {
+            gt_keep.clear();
+            det_keep.clear();
+            let gt0 = s.gt_ignored.len();
+            for (k, &i) in p.gt.iter().enumerate() {
+                let g = &frame.ground_truth[i];
+                let ignored = if g.class == spec.class {
+                    d.excludes_ground_truth(g.truncation, g.occlusion, &g.bbox)
+                } else if spec.neighbour == Some(g.class) {
+                    true
+                } else {
+                    continue;
+                };
+                gt_keep.push(k);
+                s.gt_ignored.push(ignored);
+                s.gt_alpha.push(g.alpha);
+                s.n_valid += usize::from(!ignored);
+            }
+            let det0 = s.det_ignored.len();
+            for (k, &j) in p.det.iter().enumerate() {
+                let det = &frame.detections[j];
+                let ignored = if d.detection_too_small(&det.bbox) {
+                    true
+                } else if det.class == Some(spec.class) {
+                    false
+                } else {
+                    continue;
+                };
+                det_keep.push(k);
+                s.det_ignored.push(ignored);
+                s.det_score.push(det.score);
+                s.det_alpha.push(det.alpha);
+            }
+            if gt_keep.is_empty() && det_keep.is_empty() {
+                continue;
+            }
+            let nd_all = p.det.len();
+            let overlap0 = s.overlap[0].len();
+            let dontcare0 = s.dontcare[0].len();
+            for kind in 0..3 {
+                for &g in &gt_keep {
+                    let row = &p.overlap[kind][g * nd_all..(g + 1) * nd_all];
+                    s.overlap[kind].extend(det_keep.iter().map(|&k| row[k]));
+                }
+                for r in 0..p.n_dontcare {
+                    let row = &p.dontcare[kind][r * nd_all..(r + 1) * nd_all];
+                    s.dontcare[kind].extend(det_keep.iter().map(|&k| row[k]));
+                }
+            }
+            s.spans.push(Span {
+                gt: (gt0, s.gt_ignored.len()),
+                det: (det0, s.det_ignored.len()),
+                overlap: overlap0,
+                dontcare: (dontcare0, s.dontcare[0].len()),
+            });
+        }
+        s
+    }
+
+    fn view(&self, span: &Span, kind: OverlapKind) -> FrameView<'_> {
+        let (g0, g1) = span.gt;
+        let (d0, d1) = span.det;
+        let n = (g1 - g0) * (d1 - d0);
+        let k = kind.index();
+        FrameView {
+            gt_ignored: &self.gt_ignored[g0..g1],
+            gt_alpha: &self.gt_alpha[g0..g1],
+            det_ignored: &self.det_ignored[d0..d1],
+            det_score: &self.det_score[d0..d1],
+            det_alpha: &self.det_alpha[d0..d1],
+            overlap: &self.overlap[k][span.overlap..span.overlap + n],
+            dontcare: &self.dontcare[k][span.dontcare.0..span.dontcare.1],
+        }
+    }
+
+    /// Both passes for one overlap kind and IoU threshold.
+    fn curves(&self, kind: OverlapKind, min_overlap: f64, orientation: bool) -> [Curve; 2] {
+        let mut assigned = Vec::new();
+        let mut scores = Vec::new();
+        for span in &self.spans {
+            true_positive_scores(
+                &self.view(span, kind),
+                min_overlap,
+                &mut assigned,
+                &mut scores,
+            );
+        }
+        Sampling::ALL.map(|sampling| {
+            let thresholds = recall_thresholds(&mut scores, self.n_valid, sampling.points());
+            let counts = self.count_all(kind, min_overlap, &thresholds, orientation);
+            let points = sampling.points();
+            let precision = interpolate(
+                &counts.iter().map(Counts::precision).collect::<Vec<_>>(),
+                points,
+            );
+            let orientation = orientation.then(|| {
+                interpolate(
+                    &counts
+                        .iter()
+                        .map(Counts::orientation_similarity)
+                        .collect::<Vec<_>>(),
+                    points,
+                )
+            });
+            Curve {
+                sampling,
+                thresholds,
+                counts,
+                precision,
+                orientation,
+            }
+        })
+    }
+
+    /// Pass 2 at every threshold. A frame's counts only change where a
+    /// threshold passes one of its scores, so each run of thresholds that
+    /// keeps the same detections is counted once and added to the run
+    /// through difference arrays.
+    fn count_all(
+        &self,
+        kind: OverlapKind,
+        min_overlap: f64,
+        thresholds: &[f64],
+        orientation: bool,
+    ) -> Vec<Counts> {
+        let n = thresholds.len();
+        let mut dtp = vec![0i64; n + 1];
+        let mut dfp = vec![0i64; n + 1];
+        let mut dfn = vec![0i64; n + 1];
+        let mut dsim = vec![0f64; n + 1];
+        let mut assigned = Vec::new();
+        let mut sorted = Vec::new();
+        for span in &self.spans {
+            let view = self.view(span, kind);
+            sorted.clear();
+            sorted.extend_from_slice(view.det_score);
+            sorted.sort_unstable_by(|a, b| b.total_cmp(a));
+            let mut k = 0;
+            while k < n {
+                let active = sorted.iter().take_while(|&&s| s >= thresholds[k]).count();
+                let mut end = k + 1;
+                while end < n
+                    && sorted
+                        .get(active)
+                        .map_or(true, |&next| next < thresholds[end])
+                {
+                    end += 1;
+                }
+                let c = count_at_threshold(
+                    &view,
+                    min_overlap,
+                    thresholds[k],
+                    orientation,
+                    &mut assigned,
+                );
+                dtp[k] += c.tp as i64;
+                dtp[end] -= c.tp as i64;
+                dfp[k] += c.fp as i64;
+                dfp[end] -= c.fp as i64;
+                dfn[k] += c.fn_ as i64;
+                dfn[end] -= c.fn_ as i64;
+                dsim[k] += c.similarity;
+                dsim[end] -= c.similarity;
+                k = end;
+            }
+        }
+        let mut out = Vec::with_capacity(n);
+        let (mut tp, mut fp, mut fn_, mut sim) = (0i64, 0i64, 0i64, 0f64);
+        for k in 0..n {
+            tp += dtp[k];
+            fp += dfp[k];
+            fn_ += dfn[k];
+            sim += dsim[k];
+            out.push(Counts {
+                tp: tp as u64,
+                fp: fp as u64,
+                fn_: fn_ as u64,
+                similarity: sim,
+            });
+        }
+        out
+    }
+}
+
+/// Evaluates `frames` for `classes` (each must have a [`ClassSpec`]) with
+/// every overlap kind, both IoU thresholds, all difficulties and both
+/// samplings.
+pub fn evaluate(frames: &[Frame], classes: &[ClassSpec]) -> Evaluation {
+    let orientation_valid = frames
+        .iter()
+        .flat_map(|f| &f.detections)
+        .all(|d| d.alpha != -10.0);
+    let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
+    let slice_keys: Vec<(usize, Difficulty)> = (0..classes.len())
+        .flat_map(|c| Difficulty::ALL.map(|d| (c, d)))
+        .collect();
+    let slices: Vec<Slice> = slice_keys
+        .par_iter()
+        .map(|&(c, d)| Slice::build(frames, &prepared, &classes[c], d))
+        .collect();
+    drop(prepared);
+    // (slice, overlap kind, IoU index)
+    let jobs: Vec<(usize, OverlapKind, usize)> = (0..slices.len())
+        .flat_map(|s| OverlapKind::ALL.map(|k| (s, k)))
+        .flat_map(|(s, k)| [(s, k, 0), (s, k, 1)])
+        .collect();
+    let mut curves: Vec<Option<[Curve; 2]>> = jobs
+        .par_iter()
+        .map(|&(s, kind, iou)| {
+            let spec = &classes[slice_keys[s].0];
+            let orientation = orientation_valid && kind == OverlapKind::Image;
+            Some(slices[s].curves(kind, spec.ious[iou], orientation))
+        })
+        .collect();
+    let mut take = |s: usize, kind: OverlapKind, iou: usize| {
+        let i = jobs
+            .iter()
+            .position(|&j| j == (s, kind, iou))
+            .expect("every job was run");
+        curves[i].take().expect("each curve is taken once")
+    };
+    let classes_out = classes
+        .iter()
+        .enumerate()
+        .map(|(c, spec)| {
+            let slice_of = |d: Difficulty| 3 * c + d.index();
+            let mut results = Vec::new();
+            for kind in OverlapKind::ALL {
+                for iou in 0..2 {
+                    let per_difficulty = Difficulty::ALL.map(|d| take(slice_of(d), kind, iou));
+                    results.push(OverlapResult {
+                        kind,
+                        iou: spec.ious[iou],
+                        curves: per_difficulty,
+                    });
+                }
+            }
+            ClassResult {
+                spec: *spec,
+                n_objects: Difficulty::ALL.map(|d| slices[slice_of(d)].n_valid),
+                n_detections: frames
+                    .iter()
+                    .flat_map(|f| &f.detections)
+                    .filter(|d| d.class == Some(spec.class))
+                    .count(),
+                results,
+            }
+        })
+        .collect();
+    Evaluation {
+        frames: frames.len(),
+        orientation_valid,
+        classes: classes_out,
+    }
+}
+
+#[cfg(test)]
+mod tests;

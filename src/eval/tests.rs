@@ -1,0 +1,434 @@
+//! End-to-end checks of [`evaluate`] on small hand-made frames.
+
+use super::*;
+
+fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
+    GroundTruth {
+        class: ObjectClass::Car,
+        bbox,
+        alpha: 0.3,
+        truncation: 0.0,
+        occlusion: 0,
+        box3d: Box3d {
+            h: 1.5,
+            w: 1.6,
+            l: 3.9,
+            x,
+            y: 1.7,
+            z,
+            ry: 0.2,
+        },
+    }
+}
+
+fn as_detection(g: &GroundTruth, score: f64) -> Detection {
+    Detection {
+        class: Some(g.class),
+        bbox: g.bbox,
+        alpha: g.alpha,
+        box3d: g.box3d,
+        score,
+    }
+}
+
+fn specs() -> Vec<ClassSpec> {
+    ClassSpec::EVALUATED
+        .iter()
+        .map(|&c| ClassSpec::of(c).unwrap())
+        .collect()
+}
+
+/// A small deterministic generator (splitmix64), enough for test data.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
+    }
+}
+
+/// Frames of random objects of the three classes (and some Vans,
+/// Person_sitting and DontCare), 2D boxes loosely tied to the 3D position.
+fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
+    let classes = [
+        ObjectClass::Car,
+        ObjectClass::Car,
+        ObjectClass::Pedestrian,
+        ObjectClass::Cyclist,
+        ObjectClass::Van,
+        ObjectClass::PersonSitting,
+        ObjectClass::DontCare,
+    ];
+    (0..n)
+        .map(|_| {
+            let k = (rng.next() * 8.0) as usize;
+            let ground_truth = (0..k)
+                .map(|_| {
+                    let class = classes[(rng.next() * classes.len() as f64) as usize];
+                    let z = rng.range(5.0, 60.0);
+                    let x = rng.range(-15.0, 15.0);
+                    let u = 600.0 + 700.0 * x / z;
+                    let h = 700.0 * 1.6 / z;
+                    GroundTruth {
+                        class,
+                        bbox: Rect::new(u - h, 180.0, u + h, 180.0 + h),
+                        alpha: rng.range(-3.0, 3.0),
+                        truncation: if rng.next() < 0.5 {
+                            0.0
+                        } else {
+                            rng.range(0.0, 0.6)
+                        },
+                        occlusion: if rng.next() < 0.5 {
+                            0
+                        } else {
+                            (rng.next() * 3.5) as i32
+                        },
+                        box3d: Box3d {
+                            h: rng.range(1.4, 1.8),
+                            w: rng.range(0.6, 1.8),
+                            l: rng.range(0.8, 4.5),
+                            x,
+                            y: rng.range(1.4, 1.9),
+                            z,
+                            ry: rng.range(-3.1, 3.1),
+                        },
+                    }
+                })
+                .collect::<Vec<_>>();
+            let mut detections: Vec<Detection> = Vec::new();
+            for g in &ground_truth {
+                if g.class == ObjectClass::DontCare || rng.next() >= 0.8 {
+                    continue;
+                }
+                detections.push({
+                    let mut d = as_detection(g, (rng.next() * 20.0).round() / 4.0);
+                    let s = 0.05 * g.box3d.z / 10.0;
+                    d.box3d.x += rng.range(-s, s);
+                    d.box3d.z += rng.range(-3.0 * s, 3.0 * s);
+                    d.box3d.ry += rng.range(-0.3, 0.3);
+                    d.bbox.x1 += rng.range(-4.0, 4.0);
+                    d.bbox.y2 += rng.range(-4.0, 4.0);
+                    d.alpha += rng.range(-0.5, 0.5);
+                    if rng.next() < 0.1 {
+                        d.class = Some(ObjectClass::Pedestrian);
+                    }
+                    d
+                });
+            }
+            for _ in 0..(rng.next() * 3.0) as usize {
+                let z = rng.range(5.0, 60.0);
+                let x = rng.range(-15.0, 15.0);
+                let u = 600.0 + 700.0 * x / z;
+                let h = 700.0 * 1.6 / z;
+                detections.push(Detection {
+                    class: Some(classes[(rng.next() * 4.0) as usize]),
+                    bbox: Rect::new(u - h, 180.0, u + h, 180.0 + h),
+                    alpha: 0.0,
+                    box3d: Box3d {
+                        h: 1.5,
+                        w: 1.6,
+                        l: 3.9,
+                        x,
+                        y: 1.7,
+                        z,
+                        ry: 0.0,
+                    },
+                    score: rng.range(-2.0, 3.0),
+                });
+            }
+            Frame {
+                ground_truth,
+                detections,
+            }
+        })
+        .collect()
+}
+
+/// Like [`random_frames`] but with the objects of a frame side by side, so
+/// that no two overlap in the image or in the bird's-eye view (as in real
+/// labels, where overlapping objects are rare).
+fn separated_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
+    random_frames(rng, n)
+        .into_iter()
+        .map(|mut f| {
+            for (k, g) in f.ground_truth.iter_mut().enumerate() {
+                let left = 10.0 + 170.0 * k as f64;
+                let h = g.bbox.height();
+                g.bbox = Rect::new(left, 180.0, left + 150.0, 180.0 + h);
+                g.box3d.x = -21.0 + 6.0 * k as f64;
+            }
+            f
+        })
+        .collect()
+}
+
+#[test]
+fn ground_truth_as_detections_gives_100_everywhere() {
+    let mut rng = Rng(7);
+    let frames: Vec<Frame> = separated_frames(&mut rng, 1500)
+        .into_iter()
+        .map(|f| {
+            let detections = f
+                .ground_truth
+                .iter()
+                .filter(|g| g.class != ObjectClass::DontCare)
+                .map(|g| as_detection(g, 1.0))
+                .collect();
+            Frame {
+                ground_truth: f.ground_truth,
+                detections,
+            }
+        })
+        .collect();
+    let e = evaluate(&frames, &specs());
+    assert!(e.orientation_valid);
+    for c in &e.classes {
+        // Over 40 objects each, so that all 41 recall steps are reached.
+        assert!(c.n_objects.iter().all(|&n| n > 60), "{:?}", c.n_objects);
+        for m in Metric::ALL {
+            for iou in 0..2 {
+                for d in Difficulty::ALL {
+                    for s in Sampling::ALL {
+                        let ap = c.ap(m, iou, d, s).unwrap();
+                        assert!(
+                            (ap - 100.0).abs() < 1e-9,
+                            "{:?} {:?} iou {iou} {:?} {:?}: {ap}",
+                            c.spec.class,
+                            m,
+                            d,
+                            s
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn missing_half_the_objects_halves_recall() {
+    // 80 frames with one easy car each; the detector finds the first 40
+    // with a perfect box.
+    let frames: Vec<Frame> = (0..80)
+        .map(|i| {
+            let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+            let detections = if i < 40 {
+                vec![as_detection(&g, 1.0 + i as f64)]
+            } else {
+                vec![]
+            };
+            Frame {
+                ground_truth: vec![g],
+                detections,
+            }
+        })
+        .collect();
+    let e = evaluate(&frames, &specs()[..1]);
+    let c = &e.classes[0];
+    assert_eq!(c.n_objects, [80, 80, 80]);
+    // Precision is 1 up to recall 0.5: R40 counts the 20 steps 0.025..0.5.
+    let r40 = c
+        .ap(Metric::ThreeD, 0, Difficulty::Moderate, Sampling::R40)
+        .unwrap();
+    assert!((r40 - 50.0).abs() < 1e-9, "{r40}");
+    // R11 counts the steps 0, 0.1, ..., 0.5: 6 of 11.
+    let r11 = c
+        .ap(Metric::ThreeD, 0, Difficulty::Moderate, Sampling::R11)
+        .unwrap();
+    assert!((r11 - 600.0 / 11.0).abs() < 1e-9, "{r11}");
+}
+
+#[test]
+fn false_positives_lower_precision_by_hand() {
+    // 80 frames, each one car found (score 2) plus one false positive far
+    // away. Scored below the true positives (1) the false positives are
+    // never above a threshold: AP 100. Scored above them (3) they halve
+    // precision at every step: AP 50.
+    let build = |fp_score: f64| -> Vec<Frame> {
+        (0..80)
+            .map(|_| {
+                let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+                let far = car_gt(-8.0, 40.0, Rect::new(100.0, 170.0, 150.0, 220.0));
+                let fp = as_detection(&far, fp_score);
+                Frame {
+                    detections: vec![as_detection(&g, 2.0), fp],
+                    ground_truth: vec![g],
+                }
+            })
+            .collect()
+    };
+    let low = evaluate(&build(1.0), &specs()[..1]);
+    let high = evaluate(&build(3.0), &specs()[..1]);
+    for m in [Metric::TwoD, Metric::Bev, Metric::ThreeD] {
+        let a = low.classes[0]
+            .ap(m, 0, Difficulty::Easy, Sampling::R40)
+            .unwrap();
+        let b = high.classes[0]
+            .ap(m, 0, Difficulty::Easy, Sampling::R40)
+            .unwrap();
+        assert!((a - 100.0).abs() < 1e-9, "{m:?} {a}");
+        assert!((b - 50.0).abs() < 1e-9, "{m:?} {b}");
+    }
+    // AOS with exact alphas equals AP.
+    let aos = high.classes[0]
+        .ap(Metric::Aos, 0, Difficulty::Easy, Sampling::R40)
+        .unwrap();
+    assert!((aos - 50.0).abs() < 1e-9);
+}
+
+#[test]
+fn vans_and_dontcare_are_neither_hits_nor_false_positives() {
+    let frames: Vec<Frame> = (0..80)
+        .map(|_| {
+            let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+            let mut van = car_gt(-5.0, 30.0, Rect::new(200.0, 170.0, 280.0, 230.0));
+            van.class = ObjectClass::Van;
+            // DontCare lines carry the -1 / -1000 / -10 sentinels.
+            let mut dc = car_gt(0.0, 0.0, Rect::new(900.0, 170.0, 1000.0, 230.0));
+            dc.class = ObjectClass::DontCare;
+            dc.box3d = Box3d {
+                h: -1.0,
+                w: -1.0,
+                l: -1.0,
+                x: -1000.0,
+                y: -1000.0,
+                z: -1000.0,
+                ry: -10.0,
+            };
+            // A Car detection on the Van.
+            let mut on_van = as_detection(&van, 9.0);
+            on_van.class = Some(ObjectClass::Car);
+            let mut in_dc = as_detection(&g, 5.0);
+            in_dc.bbox = Rect::new(910.0, 175.0, 990.0, 225.0);
+            in_dc.box3d.x = 10.0;
+            Frame {
+                detections: vec![as_detection(&g, 2.0), on_van, in_dc],
+                ground_truth: vec![g, van, dc],
+            }
+        })
+        .collect();
+    let e = evaluate(&frames, &specs()[..1]);
+    let c = &e.classes[0];
+    // 2D: the detections on the van and in the DontCare region are ignored.
+    for d in Difficulty::ALL {
+        let ap = c.ap(Metric::TwoD, 0, d, Sampling::R40).unwrap();
+        assert!((ap - 100.0).abs() < 1e-9, "{d:?} {ap}");
+    }
+    // BEV / 3D: DontCare regions have no 3D box, so the detection inside
+    // the region is a false positive there (scored above the true one).
+    let bev = c
+        .ap(Metric::Bev, 0, Difficulty::Easy, Sampling::R40)
+        .unwrap();
+    assert!((bev - 50.0).abs() < 1e-9, "{bev}");
+}
+
+#[test]
+fn alpha_minus_ten_disables_orientation() {
+    let frames: Vec<Frame> = (0..80)
+        .map(|i| {
+            let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+            let mut d = as_detection(&g, 1.0);
+            if i == 3 {
+                d.alpha = -10.0;
+            }
+            Frame {
+                ground_truth: vec![g],
+                detections: vec![d],
+            }
+        })
+        .collect();
+    let e = evaluate(&frames, &specs());
+    assert!(!e.orientation_valid);
+    let c = &e.classes[0];
+    assert_eq!(c.ap(Metric::Aos, 0, Difficulty::Easy, Sampling::R40), None);
+    let ap = c
+        .ap(Metric::TwoD, 0, Difficulty::Easy, Sampling::R40)
+        .unwrap();
+    assert!((ap - 100.0).abs() < 1e-9, "{ap}");
+}
+
+/// The grouped counting in `Slice::count_all` must equal counting every
+/// threshold on its own.
+#[test]
+fn grouped_counting_equals_counting_each_threshold() {
+    let mut rng = Rng(42);
+    let frames = random_frames(&mut rng, 400);
+    let classes = specs();
+    let prepared: Vec<Prepared> = frames.iter().map(|f| prepare(f, &classes)).collect();
+    let mut checked = 0;
+    for spec in &classes {
+        for d in Difficulty::ALL {
+            let slice = Slice::build(&frames, &prepared, spec, d);
+            for kind in OverlapKind::ALL {
+                let mut scores: Vec<f64> = slice.det_score.clone();
+                let thresholds = recall_thresholds(&mut scores, slice.n_valid, 41);
+                let grouped = slice.count_all(kind, spec.ious[1], &thresholds, true);
+                let mut assigned = Vec::new();
+                for (k, &t) in thresholds.iter().enumerate() {
+                    let mut sum = Counts::default();
+                    for span in &slice.spans {
+                        let c = count_at_threshold(
+                            &slice.view(span, kind),
+                            spec.ious[1],
+                            t,
+                            true,
+                            &mut assigned,
+                        );
+                        sum.tp += c.tp;
+                        sum.fp += c.fp;
+                        sum.fn_ += c.fn_;
+                        sum.similarity += c.similarity;
+                    }
+                    let g = grouped[k];
+                    assert_eq!(
+                        (g.tp, g.fp, g.fn_),
+                        (sum.tp, sum.fp, sum.fn_),
+                        "threshold {k}"
+                    );
+                    assert!((g.similarity - sum.similarity).abs() < 1e-9);
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 500, "{checked}");
+}
+
+#[test]
+fn small_detections_of_other_classes_take_part_in_the_devkit_way() {
+    // An easy car (45 px) detected twice with the same 3D box: as a Car
+    // (score 1, same 2D box) and as a 30 px Pedestrian (score 5). At easy
+    // (40 px) the Pedestrian detection is too small, which makes it an
+    // ignored detection of *any* class: in BEV it takes the car in the first
+    // pass (higher score) and no true positive is left. At moderate (25 px)
+    // it is just a Pedestrian and plays no part. In 2D its box overlaps the
+    // car by 1/3 only, so the Car detection is the match at both levels.
+    let frames: Vec<Frame> = (0..80)
+        .map(|_| {
+            let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 560.0, 215.0));
+            let mut ped = as_detection(&g, 5.0);
+            ped.class = Some(ObjectClass::Pedestrian);
+            ped.bbox = Rect::new(500.0, 170.0, 530.0, 200.0);
+            Frame {
+                detections: vec![as_detection(&g, 1.0), ped],
+                ground_truth: vec![g],
+            }
+        })
+        .collect();
+    let e = evaluate(&frames, &specs()[..1]);
+    let c = &e.classes[0];
+    assert_eq!(c.n_objects, [80, 80, 80]);
+    let ap = |m: Metric, d: Difficulty| c.ap(m, 0, d, Sampling::R40).unwrap();
+    assert_eq!(ap(Metric::Bev, Difficulty::Easy), 0.0);
+    assert!((ap(Metric::Bev, Difficulty::Moderate) - 100.0).abs() < 1e-9);
+    assert!((ap(Metric::TwoD, Difficulty::Easy) - 100.0).abs() < 1e-9);
+    assert!((ap(Metric::TwoD, Difficulty::Moderate) - 100.0).abs() < 1e-9);
+}
