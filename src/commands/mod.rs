@@ -2,6 +2,7 @@
 //! that wires the formats and the geometry together and returns an
 //! [`Outcome`]; none of them does math of its own.
 
+pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
 pub mod validate;
@@ -36,6 +37,7 @@ pub fn run(command: Command) -> ExitCode {
     let result = match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
+        Command::Eval(args) => eval::run(&args),
     };
     match result {
         Ok(outcome) => outcome.into(),

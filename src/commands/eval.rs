@@ -1,0 +1,534 @@
+//! `kitti-prep eval`: KITTI AP of detector results against labels, with
+//! the official devkit's rules (see `crate::eval` for the math and
+//! `docs/eval.md` for the agreement with the devkit).
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use image::ImageEncoder;
+use rayon::prelude::*;
+use serde_json::{json, Map, Value};
+
+use super::Outcome;
+use crate::cli::ReportFormat;
+use crate::eval::curve::Sampling;
+use crate::eval::difficulty::Difficulty;
+use crate::eval::{
+    evaluate, ClassResult, ClassSpec, Detection, Evaluation, Frame, GroundTruth, Metric,
+};
+use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::{Dataset, LabelFile, ObjectClass};
+use crate::problem::{Problem, Severity};
+
+/// Compute KITTI AP of detector results: 2D, bird's-eye view, 3D and AOS,
+/// easy / moderate / hard, AP|R40 and AP|R11, at the official IoU
+/// thresholds (Car 0.7, Pedestrian and Cyclist 0.5) and the loose ones
+/// (0.5 / 0.25), with the official devkit's rules.
+///
+/// Exit status: 0 when every file was read, 1 when some result or label
+/// lines could not be read (they are reported with file and line, left out,
+/// and the AP of the rest is still printed), 2 when the command could not
+/// run.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// Ground-truth label folder (NNNNNN.txt label files, e.g.
+    /// training/label_2).
+    #[arg(long, value_name = "LABEL_DIR")]
+    pub gt: PathBuf,
+
+    /// Result folder: one NNNNNN.txt per frame in the label format with a
+    /// 16th field, the score (any real number). A frame without a file has
+    /// no detections.
+    #[arg(long, value_name = "RESULT_DIR")]
+    pub pred: PathBuf,
+
+    /// Frames to evaluate: a file of frame ids, or a split name looked up as
+    /// NAME.txt in an ImageSets folder next to the ground truth (in
+    /// LABEL_DIR/.. or LABEL_DIR/../..). Default: every label file in
+    /// LABEL_DIR.
+    #[arg(long, value_name = "SPLIT")]
+    pub split: Option<String>,
+
+    /// Classes to evaluate, comma-separated (any of Car, Pedestrian,
+    /// Cyclist; case does not matter).
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        default_value = "Car,Pedestrian,Cyclist"
+    )]
+    pub classes: Vec<String>,
+
+    /// Report format on stdout: the devkit-style summary, or one JSON object
+    /// {"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m,
+    /// h]}}}} with metric 2d, bev, 3d or aos.
+    #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
+    pub format: ReportFormat,
+
+    /// Also write the precision-recall curves into DIR (created if needed):
+    /// pr_<class>_<metric>.csv with every sampled point and a
+    /// pr_<class>_<metric>.png plot, for metric 2d, bev, 3d and aos.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// Where named splits are looked up for a label folder: an `ImageSets`
+/// folder beside it or one level higher (`training/label_2` ->
+/// `ImageSets` next to `training`).
+pub fn imagesets_for(gt: &Path) -> Option<PathBuf> {
+    let parent = gt.parent()?;
+    let mut candidates = vec![parent.join("ImageSets")];
+    if let Some(grand) = parent.parent() {
+        candidates.push(grand.join("ImageSets"));
+    }
+    candidates.into_iter().find(|p| p.is_dir())
+}
+
+/// Parses `--classes`; case-insensitive.
+pub fn parse_classes(names: &[String]) -> Result<Vec<ClassSpec>, String> {
+    let mut out: Vec<ClassSpec> = Vec::new();
+    for name in names.iter().map(|n| n.trim()).filter(|n| !n.is_empty()) {
+        let spec = ClassSpec::EVALUATED
+            .iter()
+            .find(|c| c.name().eq_ignore_ascii_case(name))
+            .and_then(|&c| ClassSpec::of(c))
+            .ok_or_else(|| {
+                format!("--classes: '{name}' is not an evaluated class (Car, Pedestrian, Cyclist)")
+            })?;
+        if !out.iter().any(|s| s.class == spec.class) {
+            out.push(spec);
+        }
+    }
+    if out.is_empty() {
+        return Err("--classes: no class given".into());
+    }
+    Ok(out)
+}
+
+/// One frame as read, with its problems.
+struct LoadedFrame {
+    frame: Frame,
+    problems: Vec<Problem>,
+    result_missing: bool,
+}
+
+fn read_labels(path: &Path, score: ScoreField) -> Result<Option<LabelFile>, String> {
+    match std::fs::read(path) {
+        Ok(bytes) => Ok(Some(parse_labels(bytes, score))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(format!("cannot read: {e}")),
+    }
+}
+
+fn error(path: &Path, id: &str, check: &'static str, msg: impl Into<String>) -> Problem {
+    let mut p = Problem::new(Severity::Error, check, Some(path), msg);
+    p.frame = Some(id.to_string());
+    p
+}
+
+fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
+    let mut problems = Vec::new();
+    let mut frame = Frame::default();
+    let gt_path = gt_dir.join(format!("{id}.txt"));
+    match read_labels(&gt_path, ScoreField::Optional) {
+        Ok(Some(f)) => {
+            problems.extend(
+                f.problems
+                    .iter()
+                    .cloned()
+                    .map(|p| p.in_file(&gt_path, Some(id))),
+            );
+            frame.ground_truth = f
+                .objects()
+                .filter_map(|(_, l)| GroundTruth::from_label(l))
+                .collect();
+        }
+        Ok(None) => problems.push(error(
+            &gt_path,
+            id,
+            "missing_file",
+            "label file does not exist",
+        )),
+        Err(msg) => problems.push(error(&gt_path, id, "missing_file", msg)),
+    }
+    let pred_path = pred_dir.join(format!("{id}.txt"));
+    let mut result_missing = false;
+    match read_labels(&pred_path, ScoreField::Required) {
+        Ok(Some(f)) => {
+            // The devkit compares class names ignoring case; any other
+            // unknown type stays an error (a typo would silently score 0).
+            let case_fixed: Vec<(usize, ObjectClass)> = f
+                .objects()
+                .filter(|(_, l)| l.class.is_none())
+                .filter_map(|(n, l)| {
+                    ObjectClass::ALL
+                        .iter()
+                        .find(|c| c.name().eq_ignore_ascii_case(&l.class_name))
+                        .map(|&c| (n, c))
+                })
+                .collect();
+            problems.extend(
+                f.problems
+                    .iter()
+                    .filter(|p| {
+                        !(p.check == "class" && case_fixed.iter().any(|(n, _)| Some(*n) == p.line))
+                    })
+                    .cloned()
+                    .map(|p| p.in_file(&pred_path, Some(id))),
+            );
+            frame.detections = f
+                .objects()
+                .map(|(n, l)| {
+                    let mut d = Detection::from_label(l);
+                    if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
+                        d.class = Some(*c);
+                    }
+                    d
+                })
+                .collect();
+        }
+        Ok(None) => result_missing = true,
+        Err(msg) => problems.push(error(&pred_path, id, "missing_file", msg)),
+    }
+    LoadedFrame {
+        frame,
+        problems,
+        result_missing,
+    }
+}
+
+pub fn run(args: &EvalArgs) -> Result<Outcome, String> {
+    let specs = parse_classes(&args.classes)?;
+    for (flag, dir) in [("--gt", &args.gt), ("--pred", &args.pred)] {
+        if !dir.is_dir() {
+            return Err(format!("{flag} {}: not a directory", dir.display()));
+        }
+    }
+    let data_dir = args.gt.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let ds = Dataset {
+        label_dir: args.gt.clone(),
+        calib_dir: data_dir.join("calib"),
+        image_dir: data_dir.join("image_2"),
+        imagesets_dir: imagesets_for(&args.gt),
+        data_dir,
+    };
+    let split = ds.split(args.split.as_deref())?;
+    if split.ids.is_empty() {
+        return Err(format!("split '{}' has no frames", split.name));
+    }
+
+    let loaded: Vec<LoadedFrame> = split
+        .ids
+        .par_iter()
+        .map(|id| load(&args.gt, &args.pred, id))
+        .collect();
+    let mut problems = Vec::new();
+    let mut missing = 0;
+    let mut frames = Vec::with_capacity(loaded.len());
+    for l in loaded {
+        problems.extend(l.problems);
+        missing += usize::from(l.result_missing);
+        frames.push(l.frame);
+    }
+    let errors = problems
+        .iter()
+        .filter(|p| p.severity == Severity::Error)
+        .count();
+    for p in &problems {
+        eprintln!("{p}");
+    }
+    if missing > 0 {
+        eprintln!(
+            "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
+            frames.len(),
+            args.pred.display()
+        );
+    }
+
+    let evaluation = evaluate(&frames, &specs);
+    if !evaluation.orientation_valid {
+        eprintln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
+    }
+    match args.format {
+        ReportFormat::Json => println!(
+            "{}",
+            serde_json::to_string_pretty(&to_json(&evaluation)).map_err(|e| e.to_string())?
+        ),
+        ReportFormat::Text => print!("{}", to_text(&evaluation, &split.name, &args.pred)),
+    }
+    if let Some(dir) = &args.out {
+        write_curves(&evaluation, dir)?;
+    }
+    if errors > 0 {
+        eprintln!(
+            "kitti-prep eval: {errors} errors: the lines named above were left out, so these figures are not the devkit's"
+        );
+        Ok(Outcome::DataErrors)
+    } else {
+        Ok(Outcome::Success)
+    }
+}
+
+/// The IoU threshold as written in the JSON keys and the text ("0.7").
+fn iou_key(iou: f64) -> String {
+    format!("{iou}")
+}
+
+/// `{"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m, h]}}}}`;
+/// AOS entries are `null` when orientation was not evaluated.
+pub fn to_json(e: &Evaluation) -> Value {
+    let mut root = Map::new();
+    for c in &e.classes {
+        let mut metrics = Map::new();
+        for m in Metric::ALL {
+            let mut by_iou = Map::new();
+            for (k, &iou) in c.spec.ious.iter().enumerate() {
+                let aps = |s: Sampling| -> Value {
+                    let v: Option<Vec<f64>> =
+                        Difficulty::ALL.iter().map(|&d| c.ap(m, k, d, s)).collect();
+                    json!(v)
+                };
+                by_iou.insert(
+                    iou_key(iou),
+                    json!({"ap40": aps(Sampling::R40), "ap11": aps(Sampling::R11)}),
+                );
+            }
+            metrics.insert(m.key().to_string(), Value::Object(by_iou));
+        }
+        root.insert(c.spec.class.name().to_string(), Value::Object(metrics));
+    }
+    Value::Object(root)
+}
+
+/// The summary: per class and IoU, one line per devkit result file name
+/// (`car_detection`, `car_orientation`, `car_detection_ground`,
+/// `car_detection_3d`) and sampling, with easy / moderate / hard.
+pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "kitti-prep eval: {} frames (split {split}), results {}",
+        e.frames,
+        pred.display()
+    );
+    for c in &e.classes {
+        let name = c.spec.class.name();
+        let _ = writeln!(
+            s,
+            "\n{name}: {} detections; objects easy {}, moderate {}, hard {}",
+            c.n_detections, c.n_objects[0], c.n_objects[1], c.n_objects[2]
+        );
+        for (k, &iou) in c.spec.ious.iter().enumerate() {
+            let which = if k == 0 { "official" } else { "loose" };
+            let _ = writeln!(
+                s,
+                "\n{name} AP@{} ({which}){:>w$}{:>10}{:>10}{:>10}",
+                iou_key(iou),
+                "",
+                "easy",
+                "moderate",
+                "hard",
+                w = 24usize.saturating_sub(name.len() + iou_key(iou).len() + which.len() + 6)
+            );
+            for m in [Metric::TwoD, Metric::Aos, Metric::Bev, Metric::ThreeD] {
+                let label = format!("{}_{}", name.to_lowercase(), m.devkit_suffix());
+                for sampling in Sampling::ALL {
+                    let _ = write!(s, "{label:<26} AP|{}:", sampling.name());
+                    for d in Difficulty::ALL {
+                        match c.ap(m, k, d, sampling) {
+                            Some(v) => {
+                                let _ = write!(s, "{v:>10.4}");
+                            }
+                            None => {
+                                let _ = write!(s, "{:>10}", "-");
+                            }
+                        }
+                    }
+                    s.push('\n');
+                }
+            }
+        }
+    }
+    s
+}
+
+/// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric.
+fn write_curves(e: &Evaluation, dir: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let jobs: Vec<(&ClassResult, Metric)> = e
+        .classes
+        .iter()
+        .flat_map(|c| Metric::ALL.map(|m| (c, m)))
+        .filter(|(_, m)| *m != Metric::Aos || e.orientation_valid)
+        .collect();
+    jobs.par_iter()
+        .map(|&(c, m)| {
+            let stem = format!("pr_{}_{}", c.spec.class.name().to_lowercase(), m.key());
+            let csv_path = dir.join(format!("{stem}.csv"));
+            crate::io::write_atomic(&csv_path, &curves_csv(c, m)?)
+                .map_err(|e| format!("{}: {e}", csv_path.display()))?;
+            let png_path = dir.join(format!("{stem}.png"));
+            let png = render_curves(c, m)?;
+            crate::io::write_atomic(&png_path, &png)
+                .map_err(|e| format!("{}: {e}", png_path.display()))
+        })
+        .collect::<Result<Vec<()>, String>>()?;
+    Ok(())
+}
+
+/// Every sampled point: the score threshold, the counts at it, the raw
+/// precision (orientation similarity for AOS) and the interpolated value
+/// the AP averages. Steps past the last threshold have only the latter (0).
+pub fn curves_csv(c: &ClassResult, m: Metric) -> Result<Vec<u8>, String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = [
+        "iou",
+        "sampling",
+        "difficulty",
+        "step",
+        "nominal_recall",
+        "score_threshold",
+        "tp",
+        "fp",
+        "fn",
+        "recall",
+        "value",
+        "interpolated",
+    ];
+    w.write_record(header).map_err(|e| e.to_string())?;
+    for (k, &iou) in c.spec.ious.iter().enumerate() {
+        for s in Sampling::ALL {
+            for d in Difficulty::ALL {
+                let Some(curve) = c.curve(m, k, d, s) else {
+                    continue;
+                };
+                let interpolated = match m {
+                    Metric::Aos => curve.orientation.clone().unwrap_or_default(),
+                    _ => curve.precision.clone(),
+                };
+                let points = s.points();
+                for (step, interp) in interpolated.iter().enumerate().take(points) {
+                    let nominal = step as f64 / (points - 1) as f64;
+                    let mut row = vec![
+                        iou_key(iou),
+                        s.name().to_string(),
+                        d.name().to_string(),
+                        step.to_string(),
+                        format!("{nominal:.4}"),
+                    ];
+                    match (curve.thresholds.get(step), curve.counts.get(step)) {
+                        (Some(t), Some(n)) => {
+                            let value = match m {
+                                Metric::Aos => n.orientation_similarity(),
+                                _ => n.precision(),
+                            };
+                            row.extend([
+                                format!("{t}"),
+                                n.tp.to_string(),
+                                n.fp.to_string(),
+                                n.fn_.to_string(),
+                                format!("{:.6}", n.recall()),
+                                format!("{value:.6}"),
+                            ]);
+                        }
+                        _ => row.extend(std::iter::repeat(String::new()).take(6)),
+                    }
+                    row.push(format!("{interp:.6}"));
+                    w.write_record(&row).map_err(|e| e.to_string())?;
+                }
+            }
+        }
+    }
+    w.into_inner().map_err(|e| e.to_string())
+}
+
+/// The interpolated curves of one class and metric as a PNG: recall steps
+/// on x, precision (orientation similarity for AOS) on y; R40 curves per
+/// difficulty, solid at the official IoU and dashed at the loose one.
+pub fn render_curves(c: &ClassResult, m: Metric) -> Result<Vec<u8>, String> {
+    use plotters::prelude::*;
+    crate::plot::register_fonts();
+    let font = crate::plot::FONT_FAMILY;
+    let (w, h) = (640u32, 480u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    let err =
+        |e: &dyn std::fmt::Display| format!("plotting {} {}: {e}", c.spec.class.name(), m.key());
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let what = match m {
+            Metric::TwoD => "2D",
+            Metric::Bev => "bird's-eye view",
+            Metric::ThreeD => "3D",
+            Metric::Aos => "orientation (AOS)",
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{} {what}, R40", c.spec.class.name()), (font, 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0f64..1f64, 0f64..1.02f64)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("recall")
+            .y_desc(if m == Metric::Aos {
+                "orientation similarity"
+            } else {
+                "precision"
+            })
+            .label_style((font, 14))
+            .draw()
+            .map_err(|e| err(&e))?;
+        let colours = [
+            RGBColor(0x1f, 0x77, 0xb4),
+            RGBColor(0xff, 0x7f, 0x0e),
+            RGBColor(0x2c, 0xa0, 0x2c),
+        ];
+        for (k, &iou) in c.spec.ious.iter().enumerate() {
+            for d in Difficulty::ALL {
+                let Some(curve) = c.curve(m, k, d, Sampling::R40) else {
+                    continue;
+                };
+                let values = match m {
+                    Metric::Aos => curve.orientation.clone().unwrap_or_default(),
+                    _ => curve.precision.clone(),
+                };
+                let n = values.len().max(2) - 1;
+                let points: Vec<(f64, f64)> = values
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| (i as f64 / n as f64, v))
+                    .collect();
+                let colour = colours[d.index()];
+                let ap = c.ap(m, k, d, Sampling::R40).unwrap_or(0.0);
+                let label = format!("{} @{} ({ap:.2})", d.name(), iou_key(iou));
+                let style = colour.stroke_width(2);
+                let series = if k == 0 {
+                    chart.draw_series(LineSeries::new(points, style))
+                } else {
+                    chart.draw_series(DashedLineSeries::new(points, 6, 4, style))
+                }
+                .map_err(|e| err(&e))?;
+                series.label(label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font((font, 14))
+            .draw()
+            .map_err(|e| err(&e))?;
+        root.present().map_err(|e| err(&e))?;
+    }
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(&buf, w, h, image::ExtendedColorType::Rgb8)
+        .map_err(|e| err(&e))?;
+    Ok(png)
+}
