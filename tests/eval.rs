@@ -1,0 +1,401 @@
+//! `kitti-prep eval` run as a binary on fixtures, on the shared val split
+//! and on bad result files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_kitti-prep");
+const FIXTURE_LABELS: &str = "fixtures/kitti/training/label_2";
+const SHARED_LABELS: &str = "../shared/kitti/training/label_2";
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .arg("eval")
+        .args(args)
+        .output()
+        .expect("binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn json_of(o: &Output) -> Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", stdout(o)))
+}
+
+/// Every (class, metric, iou, sampling) array of the JSON report.
+fn all_values(v: &Value) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    for (class, metrics) in v.as_object().unwrap() {
+        for (metric, ious) in metrics.as_object().unwrap() {
+            for (iou, aps) in ious.as_object().unwrap() {
+                for (field, arr) in aps.as_object().unwrap() {
+                    for (d, x) in arr.as_array().unwrap().iter().enumerate() {
+                        out.push((
+                            format!("{class} {metric} {iou} {field} {d}"),
+                            x.as_f64().unwrap(),
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Writes every label line of the listed classes as a detection with
+/// score 1, moved by `shift` metres in x, y and z.
+fn labels_as_predictions(labels: &Path, ids: &[String], out: &Path, shift: f64) {
+    std::fs::create_dir_all(out).unwrap();
+    for id in ids {
+        let text = std::fs::read_to_string(labels.join(format!("{id}.txt"))).unwrap();
+        let mut written = String::new();
+        for line in text.lines() {
+            let t: Vec<&str> = line.split_whitespace().collect();
+            if t.len() != 15 || !matches!(t[0], "Car" | "Pedestrian" | "Cyclist") {
+                continue;
+            }
+            let mut fields: Vec<String> = t.iter().map(|s| s.to_string()).collect();
+            for k in 11..14 {
+                let v: f64 = fields[k].parse().unwrap();
+                fields[k] = format!("{:.4}", v + shift);
+            }
+            written.push_str(&fields.join(" "));
+            written.push_str(" 1.0\n");
+        }
+        std::fs::write(out.join(format!("{id}.txt")), written).unwrap();
+    }
+}
+
+fn split_ids(file: &str) -> Vec<String> {
+    std::fs::read_to_string(file)
+        .unwrap()
+        .split_whitespace()
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn shared_val_labels_as_predictions_give_100_also_with_a_1cm_shift() {
+    if !Path::new(SHARED_LABELS).is_dir() {
+        eprintln!("skipped: {SHARED_LABELS} not found");
+        return;
+    }
+    let ids = split_ids("../shared/kitti/ImageSets/val.txt");
+    let dir = tempfile::tempdir().unwrap();
+    for (name, shift) in [("exact", 0.0), ("shift", 0.01)] {
+        let pred = dir.path().join(name);
+        labels_as_predictions(Path::new(SHARED_LABELS), &ids, &pred, shift);
+        let o = run(&[
+            "--gt",
+            SHARED_LABELS,
+            "--pred",
+            pred.to_str().unwrap(),
+            "--split",
+            "val",
+            "--format",
+            "json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let values = all_values(&json_of(&o));
+        // 3 classes x 4 metrics x 2 IoUs x 2 samplings x 3 difficulties.
+        assert_eq!(values.len(), 144);
+        for (what, v) in values {
+            assert!((v - 100.0).abs() < 1e-9, "{name}: {what} = {v}");
+        }
+    }
+}
+
+/// The fixture frames with their own labels as detections. There are few
+/// objects (Car: 1 easy, 3 moderate, 3 hard), so the devkit's recall
+/// sampling caps AP: with n objects all found at one score, the thresholds
+/// list has n entries of precision 1. AP|R40 = (n - 1) / 40 (step 0 is left
+/// out), AP|R11 = n / 11.
+#[test]
+fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
+    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        dir.path().to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json_of(&o);
+    for metric in ["2d", "bev", "3d", "aos"] {
+        for iou in ["0.7", "0.5"] {
+            let car = &v["Car"][metric][iou];
+            let r40: Vec<f64> = car["ap40"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let r11: Vec<f64> = car["ap11"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let expect40 = [0.0, 2.0 / 40.0 * 100.0, 2.0 / 40.0 * 100.0];
+            let expect11 = [100.0 / 11.0, 300.0 / 11.0, 300.0 / 11.0];
+            for d in 0..3 {
+                assert!(
+                    (r40[d] - expect40[d]).abs() < 1e-9,
+                    "{metric} {iou} {d}: {}",
+                    r40[d]
+                );
+                assert!(
+                    (r11[d] - expect11[d]).abs() < 1e-9,
+                    "{metric} {iou} {d}: {}",
+                    r11[d]
+                );
+            }
+        }
+    }
+    // JSON shape: classes, metrics and the IoU keys as written.
+    let classes: Vec<&String> = v.as_object().unwrap().keys().collect();
+    assert_eq!(classes.len(), 3);
+    for (class, ious) in [
+        ("Car", ["0.7", "0.5"]),
+        ("Pedestrian", ["0.5", "0.25"]),
+        ("Cyclist", ["0.5", "0.25"]),
+    ] {
+        for metric in ["2d", "bev", "3d", "aos"] {
+            let m = v[class][metric].as_object().unwrap();
+            assert_eq!(m.len(), 2, "{class} {metric}");
+            for iou in ious {
+                assert_eq!(m[iou]["ap40"].as_array().unwrap().len(), 3);
+                assert_eq!(m[iou]["ap11"].as_array().unwrap().len(), 3);
+            }
+        }
+    }
+}
+
+fn write(dir: &Path, id: &str, text: &str) {
+    std::fs::write(dir.join(format!("{id}.txt")), text).unwrap();
+}
+
+const CAR_3: &str =
+    "Car -1 -1 1.55 614.24 181.78 727.31 284.77 1.57 1.73 4.15 1.00 1.75 13.22 1.62";
+const CAR_2: &str =
+    "Car -1 -1 -1.67 657.39 190.13 700.07 223.39 1.41 1.58 4.36 3.18 2.27 34.38 -1.58";
+const CAR_4: &str =
+    "Car -1 -1 1.96 280.38 185.10 344.90 215.59 1.49 1.76 4.01 -15.71 2.16 38.26 1.57";
+const PED_5: &str =
+    "Pedestrian -1 -1 1.94 330.06 178.74 360.77 238.64 1.87 0.96 0.65 -8.50 2.07 23.02 1.59";
+const FALSE_4: &str =
+    "Car -1 -1 0.0 700.00 180.00 760.00 230.00 1.50 1.60 3.90 4.00 1.70 25.00 0.00";
+
+/// Clean result files, and the same detections written the way real
+/// detectors write them: blank lines, trailing spaces, CRLF, a final blank
+/// line, a missing file for a frame without detections, lower-case class
+/// names, unnormalised scores in another scale (same order).
+#[test]
+fn result_file_quirks_give_the_same_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let clean = dir.path().join("clean");
+    let quirky = dir.path().join("quirky");
+    std::fs::create_dir_all(&clean).unwrap();
+    std::fs::create_dir_all(&quirky).unwrap();
+    for id in ["000000", "000001"] {
+        write(&clean, id, "");
+    }
+    write(&clean, "000002", &format!("{CAR_2} 0.5\n"));
+    write(&clean, "000003", &format!("{CAR_3} 0.9\n"));
+    write(&clean, "000004", &format!("{CAR_4} 0.7\n{FALSE_4} 0.8\n"));
+    write(&clean, "000005", &format!("{PED_5} 0.6\n"));
+
+    write(&quirky, "000000", "\n");
+    // 000001 missing.
+    write(
+        &quirky,
+        "000002",
+        &format!("\n{}  5.0   \n\n", CAR_2.replace("Car", "car")),
+    );
+    write(&quirky, "000003", &format!("{CAR_3}\t9.0\r\n\r\n"));
+    write(&quirky, "000004", &format!("{FALSE_4} 8.0 \n{CAR_4} 7.0"));
+    write(&quirky, "000005", &format!("  {PED_5} 6.0\n\n\n"));
+
+    let args = |p: &Path| -> Output {
+        run(&[
+            "--gt",
+            FIXTURE_LABELS,
+            "--pred",
+            p.to_str().unwrap(),
+            "--format",
+            "json",
+        ])
+    };
+    let a = args(&clean);
+    let b = args(&quirky);
+    assert!(a.status.success(), "{}", stderr(&a));
+    assert!(b.status.success(), "{}", stderr(&b));
+    assert!(
+        stderr(&b).contains("1 of 6 frames have no result file"),
+        "{}",
+        stderr(&b)
+    );
+    let (va, vb) = (json_of(&a), json_of(&b));
+    assert_eq!(va, vb);
+    // Not a trivial report: some car figures are positive, and below 100.
+    let car: Vec<f64> = all_values(&va)
+        .into_iter()
+        .filter(|(k, _)| k.starts_with("Car 2d 0.7"))
+        .map(|(_, v)| v)
+        .collect();
+    assert!(
+        car.iter().any(|&v| v > 0.0) && car.iter().all(|&v| v < 100.0),
+        "{car:?}"
+    );
+}
+
+#[test]
+fn bad_result_lines_are_errors_naming_file_line_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "000002", &format!("{CAR_2} 0.5\n{CAR_2}\n"));
+    write(
+        dir.path(),
+        "000003",
+        &format!("\n{} 0.9\n", CAR_3.replace("614.24", "61x.24")),
+    );
+    write(
+        dir.path(),
+        "000004",
+        &format!("{CAR_4} 0.7\nBus 0 0 0 1 2 3 4 1 1 1 0 1 10 0 0.3\n"),
+    );
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        dir.path().to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    let p2 = dir.path().join("000002.txt");
+    let p3 = dir.path().join("000003.txt");
+    let p4 = dir.path().join("000004.txt");
+    assert!(err.contains(&format!("{}:2:", p2.display())), "{err}");
+    assert!(err.contains("score"), "{err}");
+    assert!(err.contains(&format!("{}:2:", p3.display())), "{err}");
+    assert!(err.contains("field x1"), "{err}");
+    assert!(err.contains(&format!("{}:2:", p4.display())), "{err}");
+    assert!(err.contains("unknown class 'Bus'"), "{err}");
+    // The other lines were still evaluated and the report printed.
+    let v = json_of(&o);
+    assert!(v["Car"]["2d"]["0.7"]["ap11"][1].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().to_str().unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--gt", "no/such/dir", "--pred", pred],
+            "--gt no/such/dir: not a directory",
+        ),
+        (
+            &["--gt", FIXTURE_LABELS, "--pred", "no/such/dir"],
+            "--pred no/such/dir: not a directory",
+        ),
+        (
+            &[
+                "--gt",
+                FIXTURE_LABELS,
+                "--pred",
+                pred,
+                "--classes",
+                "Car,Van",
+            ],
+            "'Van' is not an evaluated class",
+        ),
+        (
+            &["--gt", FIXTURE_LABELS, "--pred", pred, "--split", "nosuch"],
+            "named splits: train, trainval, val",
+        ),
+    ];
+    for (args, message) in cases {
+        let o = run(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(message), "{args:?}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn named_split_text_report_and_curve_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred");
+    std::fs::create_dir_all(&pred).unwrap();
+    write(&pred, "000002", &format!("{CAR_2} 0.5\n"));
+    write(&pred, "000004", &format!("{CAR_4} 0.7\n"));
+    let out: PathBuf = dir.path().join("curves");
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        pred.to_str().unwrap(),
+        "--split",
+        "val",
+        "--classes",
+        "car,Pedestrian",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("4 frames (split val)"), "{text}");
+    for name in [
+        "car_detection ",
+        "car_orientation ",
+        "car_detection_ground ",
+        "car_detection_3d ",
+    ] {
+        assert_eq!(text.matches(name).count(), 4, "{name}: {text}");
+    }
+    assert!(text.contains("Car AP@0.7 (official)") && text.contains("Pedestrian AP@0.25 (loose)"));
+    assert!(!text.contains("Cyclist"));
+    // Frames 000001 and 000005 of val have no result file.
+    assert!(
+        stderr(&o).contains("2 of 4 frames have no result file"),
+        "{}",
+        stderr(&o)
+    );
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    let mut expected = Vec::new();
+    for class in ["car", "pedestrian"] {
+        for metric in ["2d", "3d", "aos", "bev"] {
+            expected.push(format!("pr_{class}_{metric}.csv"));
+            expected.push(format!("pr_{class}_{metric}.png"));
+        }
+    }
+    expected.sort();
+    assert_eq!(files, expected);
+    let csv = std::fs::read_to_string(out.join("pr_car_3d.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "iou,sampling,difficulty,step,nominal_recall,score_threshold,tp,fp,fn,recall,value,interpolated"
+    );
+    // 2 IoUs x (41 + 11) steps x 3 difficulties.
+    assert_eq!(lines.count(), 2 * 52 * 3);
+    let png = std::fs::read(out.join("pr_car_bev.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}
