@@ -33,7 +33,7 @@ def devkit_ap(prefix, points, loose, cls, name):
             continue
         used = v[1:41] if points == 41 else v[0:11]
         out.append(sum(used) / len(used) * 100.0)
-    return out
+    return out if len(out) == 3 else None
 
 
 def main():

@@ -63,9 +63,10 @@ fn labels_as_predictions(labels: &Path, ids: &[String], out: &Path, shift: f64) 
                 continue;
             }
             let mut fields: Vec<String> = t.iter().map(|s| s.to_string()).collect();
-            for k in 11..14 {
-                let v: f64 = fields[k].parse().unwrap();
-                fields[k] = format!("{:.4}", v + shift);
+            // x, y, z are fields 11..14.
+            for f in &mut fields[11..14] {
+                let v: f64 = f.parse().unwrap();
+                *f = format!("{:.4}", v + shift);
             }
             written.push_str(&fields.join(" "));
             written.push_str(" 1.0\n");

@@ -137,7 +137,7 @@ pub fn count_at_threshold(
     let unmatched = |d: usize, assigned: &[bool]| !assigned[d] && !f.det_ignored[d] && active(d);
     c.fp = (0..nd).filter(|&d| unmatched(d, assigned)).count() as u64;
     // Unmatched detections inside a DontCare region are not false positives.
-    let n_regions = if nd == 0 { 0 } else { f.dontcare.len() / nd };
+    let n_regions = f.dontcare.len().checked_div(nd).unwrap_or(0);
     for r in 0..n_regions {
         let row = &f.dontcare[r * nd..(r + 1) * nd];
         for d in 0..nd {
