@@ -501,7 +501,8 @@ pub fn render_curves(c: &ClassResult, m: Metric) -> Result<Vec<u8>, String> {
                     .enumerate()
                     .map(|(i, &v)| (i as f64 / n as f64, v))
                     .collect();
-                let colour = colours[d.index()];
+                // Loose-IoU curves dashed and lighter, so the legend tells them apart.
+                let colour: RGBAColor = colours[d.index()].mix(if k == 0 { 1.0 } else { 0.55 });
                 let ap = c.ap(m, k, d, Sampling::R40).unwrap_or(0.0);
                 let label = format!("{} @{} ({ap:.2})", d.name(), iou_key(iou));
                 let style = colour.stroke_width(2);
