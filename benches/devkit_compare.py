@@ -7,8 +7,10 @@ line per difficulty (easy, moderate, hard) of interpolated precision (or
 orientation similarity) at its recall steps. AP|R40 is the mean of steps
 1..40 of the 41-step build; AP|R11 the mean of all 11 steps of the 11-step
 build. Four builds are expected, as OUT_PREFIX_{41,11}_{strict,loose}.
+With --r11-from-r40 (for `kitti-prep eval --r11 r40-steps`), AP|R11 is
+instead the mean of steps 0, 4, ..., 40 of the 41-step build.
 
-usage: devkit_compare.py OUT_PREFIX OURS.json [TITLE]
+usage: devkit_compare.py [--r11-from-r40] OUT_PREFIX OURS.json [TITLE]
 Prints a Markdown table and the largest absolute difference.
 """
 import json
@@ -21,8 +23,9 @@ IOUS = {"Car": ("0.7", "0.5"), "Pedestrian": ("0.5", "0.25"),
         "Cyclist": ("0.5", "0.25")}
 
 
-def devkit_ap(prefix, points, loose, cls, name):
-    build = "%s_%d_%s" % (prefix, points, "loose" if loose else "strict")
+def devkit_ap(prefix, points, loose, cls, name, r11_from_r40=False):
+    build_points = 41 if r11_from_r40 else points
+    build = "%s_%d_%s" % (prefix, build_points, "loose" if loose else "strict")
     path = os.path.join(build, "stats_%s_%s.txt" % (cls.lower(), name))
     if not os.path.exists(path):
         return None
@@ -31,14 +34,22 @@ def devkit_ap(prefix, points, loose, cls, name):
         v = [float(x) for x in line.split()]
         if not v:
             continue
-        used = v[1:41] if points == 41 else v[0:11]
+        if points == 41:
+            used = v[1:41]
+        elif r11_from_r40:
+            used = v[0::4]
+        else:
+            used = v[0:11]
         out.append(sum(used) / len(used) * 100.0)
     return out if len(out) == 3 else None
 
 
 def main():
-    prefix, ours_path = sys.argv[1], sys.argv[2]
-    title = sys.argv[3] if len(sys.argv) > 3 else prefix
+    args = sys.argv[1:]
+    r11_from_r40 = "--r11-from-r40" in args
+    args = [a for a in args if a != "--r11-from-r40"]
+    prefix, ours_path = args[0], args[1]
+    title = args[2] if len(args) > 2 else prefix
     ours = json.load(open(ours_path))
     worst = (0.0, None)
     rows = []
@@ -48,7 +59,7 @@ def main():
         for key, name in METRICS:
             for k, iou in enumerate(IOUS[cls]):
                 for points, field in ((41, "ap40"), (11, "ap11")):
-                    dk = devkit_ap(prefix, points, k == 1, cls, name)
+                    dk = devkit_ap(prefix, points, k == 1, cls, name, r11_from_r40)
                     mine = ours[cls][key][iou][field]
                     if dk is None or mine is None:
                         continue

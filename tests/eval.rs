@@ -165,6 +165,28 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
             }
         }
     }
+    // With --r11 r40-steps, AP|R11 is the mean of steps 0, 4, ..., 40 of the
+    // 41-step curve: only step 0 is reached, for every difficulty.
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        dir.path().to_str().unwrap(),
+        "--format",
+        "json",
+        "--r11",
+        "r40-steps",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let steps = json_of(&o);
+    for d in 0..3 {
+        let r11 = steps["Car"]["3d"]["0.7"]["ap11"][d].as_f64().unwrap();
+        assert!((r11 - 100.0 / 11.0).abs() < 1e-9, "{d}: {r11}");
+        assert_eq!(
+            steps["Car"]["3d"]["0.7"]["ap40"][d],
+            v["Car"]["3d"]["0.7"]["ap40"][d]
+        );
+    }
     // JSON shape: classes, metrics and the IoU keys as written.
     let classes: Vec<&String> = v.as_object().unwrap().keys().collect();
     assert_eq!(classes.len(), 3);

@@ -11,7 +11,7 @@ use serde_json::{json, Map, Value};
 
 use super::Outcome;
 use crate::cli::ReportFormat;
-use crate::eval::curve::Sampling;
+use crate::eval::curve::{R11Source, Sampling};
 use crate::eval::difficulty::Difficulty;
 use crate::eval::{
     evaluate, ClassResult, ClassSpec, Detection, Evaluation, Frame, GroundTruth, Metric,
@@ -65,11 +65,34 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
     pub format: ReportFormat,
 
+    /// Where AP|R11 comes from: `devkit`, the devkit built with 11 recall
+    /// steps (its own 11 score thresholds; the official AP|R11 until 2019),
+    /// or `r40-steps`, every 4th point of the 41-step curve, as the Python
+    /// evaluators of OpenPCDet, mmdetection3d and MonoDLE report it. The
+    /// second is lower by up to 9.1 when the highest recall is below 1.
+    #[arg(long, value_enum, default_value_t = R11Arg::Devkit)]
+    pub r11: R11Arg,
+
     /// Also write the precision-recall curves into DIR (created if needed):
     /// pr_<class>_<metric>.csv with every sampled point and a
     /// pr_<class>_<metric>.png plot, for metric 2d, bev, 3d and aos.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum R11Arg {
+    Devkit,
+    R40Steps,
+}
+
+impl From<R11Arg> for R11Source {
+    fn from(a: R11Arg) -> Self {
+        match a {
+            R11Arg::Devkit => R11Source::Devkit,
+            R11Arg::R40Steps => R11Source::R40Steps,
+        }
+    }
 }
 
 /// Where named splits are looked up for a label folder: an `ImageSets`
@@ -245,7 +268,7 @@ pub fn run(args: &EvalArgs) -> Result<Outcome, String> {
         );
     }
 
-    let evaluation = evaluate(&frames, &specs);
+    let evaluation = evaluate(&frames, &specs, args.r11.into());
     if !evaluation.orientation_valid {
         eprintln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
     }
@@ -312,6 +335,12 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
         e.frames,
         pred.display()
     );
+    if e.r11 == R11Source::R40Steps {
+        let _ = writeln!(
+            s,
+            "AP|R11: every 4th step of the 41-step curve (--r11 r40-steps)"
+        );
+    }
     for c in &e.classes {
         let name = c.spec.class.name();
         let _ = writeln!(

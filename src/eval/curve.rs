@@ -41,6 +41,21 @@ impl Sampling {
     }
 }
 
+/// Where AP|R11 comes from. The two disagree by up to 1/11 (9.1 points):
+/// the devkit's own 11-step sampling always gives the last true positive a
+/// step, which on the 11-step grid is the step at recall 1, while on the
+/// 41-step grid it usually falls before step 40.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum R11Source {
+    /// The devkit built with 11 recall steps: its own 11 score thresholds
+    /// (the official AP|R11, used by the KITTI server until 2019).
+    #[default]
+    Devkit,
+    /// Every 4th point of the 41-step curve (0, 0.1, ..., 1), as the Python
+    /// evaluators of OpenPCDet, mmdetection3d and MonoDLE compute it.
+    R40Steps,
+}
+
 /// Score thresholds for `points` recall steps, from the scores of the true
 /// positives (sorted here, highest first) and the number of objects.
 ///

@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::geometry::{Box3d, Rect};
 use crate::kitti::{Label, ObjectClass};
-use curve::{interpolate, recall_thresholds, Counts, Sampling};
+use curve::{interpolate, recall_thresholds, Counts, R11Source, Sampling};
 use difficulty::Difficulty;
 use matching::{count_at_threshold, true_positive_scores, FrameView};
 use overlap::{
@@ -198,6 +198,18 @@ pub struct Curve {
 }
 
 impl Curve {
+    /// An R11 curve made of steps 0, 4, ..., 40 of this R40 curve.
+    pub fn every_fourth_step(&self) -> Curve {
+        let fourth = |v: &[f64]| v.iter().step_by(4).copied().collect::<Vec<f64>>();
+        Curve {
+            sampling: Sampling::R11,
+            thresholds: fourth(&self.thresholds),
+            counts: self.counts.iter().step_by(4).copied().collect(),
+            precision: fourth(&self.precision),
+            orientation: self.orientation.as_deref().map(fourth),
+        }
+    }
+
     /// Average precision in percent.
     pub fn ap(&self) -> f64 {
         self.sampling.average(&self.precision)
@@ -268,6 +280,7 @@ fn sampling_index(s: Sampling) -> usize {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Evaluation {
     pub frames: usize,
+    pub r11: R11Source,
     /// False when some detection has alpha = -10 (the devkit's "no
     /// orientation" value): AOS is then not computed, for any class.
     pub orientation_valid: bool,
@@ -456,7 +469,13 @@ impl Slice {
     }
 
     /// Both passes for one overlap kind and IoU threshold.
-    fn curves(&self, kind: OverlapKind, min_overlap: f64, orientation: bool) -> [Curve; 2] {
+    fn curves(
+        &self,
+        kind: OverlapKind,
+        min_overlap: f64,
+        orientation: bool,
+        r11: R11Source,
+    ) -> [Curve; 2] {
         let mut assigned = Vec::new();
         let mut scores = Vec::new();
         for span in &self.spans {
@@ -467,8 +486,27 @@ impl Slice {
                 &mut scores,
             );
         }
-        Sampling::ALL.map(|sampling| {
-            let thresholds = recall_thresholds(&mut scores, self.n_valid, sampling.points());
+        let r40 = self.curve(&mut scores, kind, min_overlap, orientation, Sampling::R40);
+        let r11 = match r11 {
+            R11Source::Devkit => {
+                self.curve(&mut scores, kind, min_overlap, orientation, Sampling::R11)
+            }
+            R11Source::R40Steps => r40.every_fourth_step(),
+        };
+        [r40, r11]
+    }
+
+    /// Thresholds, counts and interpolated values for one sampling.
+    fn curve(
+        &self,
+        scores: &mut [f64],
+        kind: OverlapKind,
+        min_overlap: f64,
+        orientation: bool,
+        sampling: Sampling,
+    ) -> Curve {
+        {
+            let thresholds = recall_thresholds(scores, self.n_valid, sampling.points());
             let counts = self.count_all(kind, min_overlap, &thresholds, orientation);
             let points = sampling.points();
             let precision = interpolate(
@@ -491,7 +529,7 @@ impl Slice {
                 precision,
                 orientation,
             }
-        })
+        }
     }
 
     /// Pass 2 at every threshold. A frame's counts only change where a
@@ -564,10 +602,10 @@ impl Slice {
     }
 }
 
-/// Evaluates `frames` for `classes` (each must have a [`ClassSpec`]) with
-/// every overlap kind, both IoU thresholds, all difficulties and both
-/// samplings.
-pub fn evaluate(frames: &[Frame], classes: &[ClassSpec]) -> Evaluation {
+/// Evaluates `frames` for `classes` with every overlap kind, both IoU
+/// thresholds, all difficulties and both samplings, AP|R11 taken from
+/// `r11`.
+pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], r11: R11Source) -> Evaluation {
     let orientation_valid = frames
         .iter()
         .flat_map(|f| &f.detections)
@@ -591,7 +629,7 @@ pub fn evaluate(frames: &[Frame], classes: &[ClassSpec]) -> Evaluation {
         .map(|&(s, kind, iou)| {
             let spec = &classes[slice_keys[s].0];
             let orientation = orientation_valid && kind == OverlapKind::Image;
-            Some(slices[s].curves(kind, spec.ious[iou], orientation))
+            Some(slices[s].curves(kind, spec.ious[iou], orientation, r11))
         })
         .collect();
     let mut take = |s: usize, kind: OverlapKind, iou: usize| {
@@ -631,6 +669,7 @@ pub fn evaluate(frames: &[Frame], classes: &[ClassSpec]) -> Evaluation {
         .collect();
     Evaluation {
         frames: frames.len(),
+        r11,
         orientation_valid,
         classes: classes_out,
     }

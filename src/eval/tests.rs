@@ -1,6 +1,7 @@
 //! End-to-end checks of [`evaluate`] on small hand-made frames.
 
 use super::*;
+use curve::R11Source;
 
 fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
     GroundTruth {
@@ -188,7 +189,7 @@ fn ground_truth_as_detections_gives_100_everywhere() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs());
+    let e = evaluate(&frames, &specs(), R11Source::Devkit);
     assert!(e.orientation_valid);
     for c in &e.classes {
         // Over 40 objects each, so that all 41 recall steps are reached.
@@ -231,7 +232,7 @@ fn missing_half_the_objects_halves_recall() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs()[..1]);
+    let e = evaluate(&frames, &specs()[..1], R11Source::Devkit);
     let c = &e.classes[0];
     assert_eq!(c.n_objects, [80, 80, 80]);
     // Precision is 1 up to recall 0.5: R40 counts the 20 steps 0.025..0.5.
@@ -265,8 +266,8 @@ fn false_positives_lower_precision_by_hand() {
             })
             .collect()
     };
-    let low = evaluate(&build(1.0), &specs()[..1]);
-    let high = evaluate(&build(3.0), &specs()[..1]);
+    let low = evaluate(&build(1.0), &specs()[..1], R11Source::Devkit);
+    let high = evaluate(&build(3.0), &specs()[..1], R11Source::Devkit);
     for m in [Metric::TwoD, Metric::Bev, Metric::ThreeD] {
         let a = low.classes[0]
             .ap(m, 0, Difficulty::Easy, Sampling::R40)
@@ -315,7 +316,7 @@ fn vans_and_dontcare_are_neither_hits_nor_false_positives() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs()[..1]);
+    let e = evaluate(&frames, &specs()[..1], R11Source::Devkit);
     let c = &e.classes[0];
     // 2D: the detections on the van and in the DontCare region are ignored.
     for d in Difficulty::ALL {
@@ -345,7 +346,7 @@ fn alpha_minus_ten_disables_orientation() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs());
+    let e = evaluate(&frames, &specs(), R11Source::Devkit);
     assert!(!e.orientation_valid);
     let c = &e.classes[0];
     assert_eq!(c.ap(Metric::Aos, 0, Difficulty::Easy, Sampling::R40), None);
@@ -423,7 +424,7 @@ fn small_detections_of_other_classes_take_part_in_the_devkit_way() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs()[..1]);
+    let e = evaluate(&frames, &specs()[..1], R11Source::Devkit);
     let c = &e.classes[0];
     assert_eq!(c.n_objects, [80, 80, 80]);
     let ap = |m: Metric, d: Difficulty| c.ap(m, 0, d, Sampling::R40).unwrap();
@@ -431,4 +432,42 @@ fn small_detections_of_other_classes_take_part_in_the_devkit_way() {
     assert!((ap(Metric::Bev, Difficulty::Moderate) - 100.0).abs() < 1e-9);
     assert!((ap(Metric::TwoD, Difficulty::Easy) - 100.0).abs() < 1e-9);
     assert!((ap(Metric::TwoD, Difficulty::Moderate) - 100.0).abs() < 1e-9);
+}
+
+#[test]
+fn r11_from_every_fourth_r40_step_loses_the_unreached_last_step() {
+    // 80 objects, 76 found with distinct scores and no false positive:
+    // recall stops at 0.95. The devkit's 11-step sampling gives the last
+    // true positive the step at recall 1 (precision 1): 100. Steps 0, 4,
+    // ..., 40 of the 41-step curve leave step 40 (recall 1) at 0: 1000/11.
+    let frames: Vec<Frame> = (0..80)
+        .map(|i| {
+            let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+            let detections = if i < 76 {
+                vec![as_detection(&g, 100.0 - i as f64)]
+            } else {
+                vec![]
+            };
+            Frame {
+                ground_truth: vec![g],
+                detections,
+            }
+        })
+        .collect();
+    let devkit = evaluate(&frames, &specs()[..1], R11Source::Devkit);
+    let steps = evaluate(&frames, &specs()[..1], R11Source::R40Steps);
+    let ap = |e: &Evaluation, s| {
+        e.classes[0]
+            .ap(Metric::ThreeD, 0, Difficulty::Easy, s)
+            .unwrap()
+    };
+    assert!((ap(&devkit, Sampling::R11) - 100.0).abs() < 1e-9);
+    assert!((ap(&steps, Sampling::R11) - 1000.0 / 11.0).abs() < 1e-9);
+    // R40 is the same either way: steps 0.025 .. 0.95, 38 of 40.
+    assert_eq!(ap(&devkit, Sampling::R40), ap(&steps, Sampling::R40));
+    assert!((ap(&devkit, Sampling::R40) - 95.0).abs() < 1e-9);
+    let c = steps.classes[0]
+        .curve(Metric::TwoD, 0, Difficulty::Easy, Sampling::R11)
+        .unwrap();
+    assert_eq!((c.precision.len(), c.thresholds.len()), (11, 10));
 }
