@@ -68,8 +68,10 @@ pub struct EvalArgs {
     /// Where AP|R11 comes from: `devkit`, the devkit built with 11 recall
     /// steps (its own 11 score thresholds; the official AP|R11 until 2019),
     /// or `r40-steps`, every 4th point of the 41-step curve, as the Python
-    /// evaluators of OpenPCDet, mmdetection3d and MonoDLE report it. The
-    /// second is lower by up to 9.1 when the highest recall is below 1.
+    /// evaluators of OpenPCDet, mmdetection3d and MonoDLE report it. They
+    /// differ by up to 9.1 (one step in 11) when the highest recall lies
+    /// between about 0.9 and 0.975: only the devkit's sampling then
+    /// credits the step at recall 1.
     #[arg(long, value_enum, default_value_t = R11Arg::Devkit)]
     pub r11: R11Arg,
 

@@ -550,8 +550,22 @@ impl Slice {
         let mut dsim = vec![0f64; n + 1];
         let mut assigned = Vec::new();
         let mut sorted = Vec::new();
+        let mut sub = SubView::default();
         for span in &self.spans {
-            let view = self.view(span, kind);
+            let full = self.view(span, kind);
+            // Detections that overlap no object and no DontCare region by
+            // more than the threshold are never matched: each normal-size
+            // one is a false positive from the first threshold it passes
+            // on, and they are left out of the matching below.
+            sub.select(&full, min_overlap);
+            for (d, &score) in full.det_score.iter().enumerate() {
+                if !sub.keeps[d] && !full.det_ignored[d] {
+                    let from = thresholds.partition_point(|&t| t > score);
+                    dfp[from] += 1;
+                    dfp[n] -= 1;
+                }
+            }
+            let view = sub.view(&full);
             sorted.clear();
             sorted.extend_from_slice(view.det_score);
             sorted.sort_unstable_by(|a, b| b.total_cmp(a));
@@ -599,6 +613,80 @@ impl Slice {
             });
         }
         out
+    }
+}
+
+/// The part of a frame's view that matching can change: the detections
+/// overlapping some object or DontCare region by more than the threshold.
+#[derive(Default)]
+struct SubView {
+    keeps: Vec<bool>,
+    all_kept: bool,
+    det_ignored: Vec<bool>,
+    det_score: Vec<f64>,
+    det_alpha: Vec<f64>,
+    overlap: Vec<f64>,
+    dontcare: Vec<f64>,
+}
+
+impl SubView {
+    fn select(&mut self, f: &FrameView, min_overlap: f64) {
+        let nd = f.n_det();
+        self.keeps.clear();
+        self.keeps.extend((0..nd).map(|d| {
+            f.overlap
+                .iter()
+                .skip(d)
+                .step_by(nd)
+                .any(|&o| o > min_overlap)
+                || f.dontcare
+                    .iter()
+                    .skip(d)
+                    .step_by(nd)
+                    .any(|&o| o > min_overlap)
+        }));
+        self.all_kept = self.keeps.iter().all(|&k| k);
+    }
+
+    /// The frame restricted to the kept detections (the frame itself when
+    /// all are kept).
+    fn view<'a>(&'a mut self, f: &FrameView<'a>) -> FrameView<'a> {
+        if self.all_kept {
+            return *f;
+        }
+        let nd = f.n_det();
+        let keeps = &self.keeps;
+        let pick = |v: &[f64], out: &mut Vec<f64>| {
+            out.clear();
+            for row in v.chunks(nd.max(1)) {
+                out.extend(row.iter().zip(keeps).filter(|(_, &k)| k).map(|(&o, _)| o));
+            }
+        };
+        pick(f.overlap, &mut self.overlap);
+        pick(f.dontcare, &mut self.dontcare);
+        let kept = |v: &[f64], out: &mut Vec<f64>| {
+            out.clear();
+            out.extend(v.iter().zip(keeps).filter(|(_, &k)| k).map(|(&x, _)| x));
+        };
+        kept(f.det_score, &mut self.det_score);
+        kept(f.det_alpha, &mut self.det_alpha);
+        self.det_ignored.clear();
+        self.det_ignored.extend(
+            f.det_ignored
+                .iter()
+                .zip(keeps)
+                .filter(|(_, &k)| k)
+                .map(|(&x, _)| x),
+        );
+        FrameView {
+            gt_ignored: f.gt_ignored,
+            gt_alpha: f.gt_alpha,
+            det_ignored: &self.det_ignored,
+            det_score: &self.det_score,
+            det_alpha: &self.det_alpha,
+            overlap: &self.overlap,
+            dontcare: &self.dontcare,
+        }
     }
 }
 
