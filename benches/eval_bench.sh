@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Wall time of `kitti-prep eval` on the full val split, three classes, all
-# metrics, both IoUs and both samplings, and of the official devkit on the
-# same input right after it (same machine, same page cache).
+# Wall and CPU time of `kitti-prep eval` on the full val split (three
+# classes, 2D / AOS / BEV / 3D, both IoUs, AP|R40 and AP|R11), then of the
+# official devkit on the same input right after it (same machine, same page
+# cache). The devkit computes one IoU set and one sampling per run; the
+# ratio is against that single run (kitti-prep does four times the work).
 #
 # usage: benches/eval_bench.sh KITTI_PREP DEVKIT_BIN PRED_DIR [RUNS]
 #   KITTI_PREP  release binary (target/release/kitti-prep)
@@ -15,15 +17,20 @@ split=../shared/kitti/ImageSets/val.txt
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 
-wall() { /usr/bin/time -f %e "$@" 2>&1 >/dev/null | tail -1; }
+# "wall cpu" in seconds (cpu = user + system).
+measure() { /usr/bin/time -f '%e %U %S' "$@" 2>&1 >/dev/null | tail -1 | awk '{printf "%s %.2f\n", $1, $2 + $3}'; }
+median() { sort -n | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 
 "$bin" eval --gt "$gt" --pred "$pred" --split "$split" --format json >/dev/null # warm the cache
-times=()
+walls=(); cpus=()
 for _ in $(seq "$runs"); do
-  times+=("$(wall "$bin" eval --gt "$gt" --pred "$pred" --split "$split" --format json)")
+  read -r w c < <(measure "$bin" eval --gt "$gt" --pred "$pred" --split "$split" --format json)
+  walls+=("$w"); cpus+=("$c")
 done
-ours=$(printf '%s\n' "${times[@]}" | sort -n | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}')
-echo "kitti-prep eval: runs ${times[*]} s, median $ours s"
-dk=$(wall "$devkit" "$gt" "$pred" "$split" "$out")
-echo "devkit: $dk s"
-awk -v a="$dk" -v b="$ours" 'BEGIN {printf "ratio devkit / kitti-prep: %.1fx\n", a / b}'
+ours=$(printf '%s\n' "${walls[@]}" | median)
+ours_cpu=$(printf '%s\n' "${cpus[@]}" | median)
+echo "kitti-prep eval: wall ${walls[*]} s (median $ours), cpu median $ours_cpu s"
+read -r dk dk_cpu < <(measure "$devkit" "$gt" "$pred" "$split" "$out")
+echo "devkit: wall $dk s, cpu $dk_cpu s"
+awk -v a="$dk" -v b="$ours" -v c="$dk_cpu" -v d="$ours_cpu" \
+  'BEGIN {printf "ratio devkit / kitti-prep: wall %.1fx, cpu %.1fx\n", a / b, c / d}'

@@ -198,6 +198,36 @@ pub struct Curve {
 }
 
 impl Curve {
+    /// The curve from its thresholds and the counts at each.
+    pub fn new(
+        sampling: Sampling,
+        thresholds: Vec<f64>,
+        counts: Vec<Counts>,
+        orientation: bool,
+    ) -> Curve {
+        let points = sampling.points();
+        let precision = interpolate(
+            &counts.iter().map(Counts::precision).collect::<Vec<_>>(),
+            points,
+        );
+        let orientation = orientation.then(|| {
+            interpolate(
+                &counts
+                    .iter()
+                    .map(Counts::orientation_similarity)
+                    .collect::<Vec<_>>(),
+                points,
+            )
+        });
+        Curve {
+            sampling,
+            thresholds,
+            counts,
+            precision,
+            orientation,
+        }
+    }
+
     /// An R11 curve made of steps 0, 4, ..., 40 of this R40 curve.
     pub fn every_fourth_step(&self) -> Curve {
         let fourth = |v: &[f64]| v.iter().step_by(4).copied().collect::<Vec<f64>>();
@@ -486,50 +516,30 @@ impl Slice {
                 &mut scores,
             );
         }
-        let r40 = self.curve(&mut scores, kind, min_overlap, orientation, Sampling::R40);
-        let r11 = match r11 {
+        let t40 = recall_thresholds(&mut scores, self.n_valid, Sampling::R40.points());
+        let t11 = match r11 {
             R11Source::Devkit => {
-                self.curve(&mut scores, kind, min_overlap, orientation, Sampling::R11)
+                recall_thresholds(&mut scores, self.n_valid, Sampling::R11.points())
             }
+            R11Source::R40Steps => Vec::new(),
+        };
+        // One counting pass over both threshold lists; equal thresholds
+        // leave the same detections active, so they share their counts.
+        let mut all: Vec<f64> = t40.iter().chain(&t11).copied().collect();
+        all.sort_unstable_by(|a, b| b.total_cmp(a));
+        all.dedup();
+        let counts = self.count_all(kind, min_overlap, &all, orientation);
+        let at = |t: &f64| counts[all.partition_point(|a| a > t)];
+        let curve = |sampling: Sampling, thresholds: Vec<f64>| {
+            let counts: Vec<Counts> = thresholds.iter().map(at).collect();
+            Curve::new(sampling, thresholds, counts, orientation)
+        };
+        let r40 = curve(Sampling::R40, t40);
+        let r11 = match r11 {
+            R11Source::Devkit => curve(Sampling::R11, t11),
             R11Source::R40Steps => r40.every_fourth_step(),
         };
         [r40, r11]
-    }
-
-    /// Thresholds, counts and interpolated values for one sampling.
-    fn curve(
-        &self,
-        scores: &mut [f64],
-        kind: OverlapKind,
-        min_overlap: f64,
-        orientation: bool,
-        sampling: Sampling,
-    ) -> Curve {
-        {
-            let thresholds = recall_thresholds(scores, self.n_valid, sampling.points());
-            let counts = self.count_all(kind, min_overlap, &thresholds, orientation);
-            let points = sampling.points();
-            let precision = interpolate(
-                &counts.iter().map(Counts::precision).collect::<Vec<_>>(),
-                points,
-            );
-            let orientation = orientation.then(|| {
-                interpolate(
-                    &counts
-                        .iter()
-                        .map(Counts::orientation_similarity)
-                        .collect::<Vec<_>>(),
-                    points,
-                )
-            });
-            Curve {
-                sampling,
-                thresholds,
-                counts,
-                precision,
-                orientation,
-            }
-        }
     }
 
     /// Pass 2 at every threshold. A frame's counts only change where a
