@@ -352,15 +352,11 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
         );
         for (k, &iou) in c.spec.ious.iter().enumerate() {
             let which = if k == 0 { "official" } else { "loose" };
+            let title = format!("{name} AP@{} ({which})", iou_key(iou));
             let _ = writeln!(
                 s,
-                "\n{name} AP@{} ({which}){:>w$}{:>10}{:>10}{:>10}",
-                iou_key(iou),
-                "",
-                "easy",
-                "moderate",
-                "hard",
-                w = 24usize.saturating_sub(name.len() + iou_key(iou).len() + which.len() + 6)
+                "\n{title:<34}{:>10}{:>10}{:>10}",
+                "easy", "moderate", "hard"
             );
             for m in [Metric::TwoD, Metric::Aos, Metric::Bev, Metric::ThreeD] {
                 let label = format!("{}_{}", name.to_lowercase(), m.devkit_suffix());
