@@ -3,6 +3,7 @@
 //! small to be judged at that level.
 
 use crate::geometry::Rect;
+use crate::kitti::difficulty::LIMITS;
 
 /// Easy, moderate, hard, in the devkit's order (its JSON and text outputs
 /// list them in this order too).
@@ -30,17 +31,17 @@ impl Difficulty {
 
     /// Smallest 2D box height in pixels (40 / 25 / 25).
     pub fn min_height(self) -> f64 {
-        [40.0, 25.0, 25.0][self.index()]
+        LIMITS[self.index()].0
     }
 
     /// Largest occlusion state (0 / 1 / 2).
     pub fn max_occlusion(self) -> i32 {
-        [0, 1, 2][self.index()]
+        LIMITS[self.index()].1
     }
 
     /// Largest truncation (0.15 / 0.3 / 0.5).
     pub fn max_truncation(self) -> f64 {
-        [0.15, 0.3, 0.5][self.index()]
+        LIMITS[self.index()].2
     }
 
     /// Whether a ground-truth object of the evaluated class is too hard for

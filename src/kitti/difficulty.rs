@@ -24,24 +24,26 @@ impl Difficulty {
 /// (min 2D height px, max occlusion, max truncation) of easy, moderate, hard.
 pub const LIMITS: [(f64, i32, f64); 3] = [(40.0, 0, 0.15), (25.0, 1, 0.3), (25.0, 2, 0.5)];
 
-/// How the 2D height of a box is measured for the difficulty rule.
+/// How the 2D height of a box is compared with a level's minimum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum HeightRule {
-    /// `y2 - y1`, as the official devkit measures it.
+    /// `y2 - y1 > min`, as the official devkit drops boxes whose height is
+    /// at most the minimum (so a 40.00 px box is not easy).
     Devkit,
-    /// `y2 - y1 + 1`, as MonoDLE's `get_kitti_obj_level` does.
+    /// `y2 - y1 + 1 >= min`, as MonoDLE's `get_kitti_obj_level` does.
     PlusOne,
 }
 
 /// The easiest level whose three limits the object meets.
 pub fn difficulty(label: &Label, rule: HeightRule) -> Difficulty {
-    let mut height = label.bbox.y2 - label.bbox.y1;
-    if rule == HeightRule::PlusOne {
-        height += 1.0;
-    }
+    let height = label.bbox.y2 - label.bbox.y1;
+    let tall_enough = |min_h: f64| match rule {
+        HeightRule::Devkit => height > min_h,
+        HeightRule::PlusOne => height + 1.0 >= min_h,
+    };
     let levels = [Difficulty::Easy, Difficulty::Moderate, Difficulty::Hard];
     for (level, (min_h, max_occ, max_trunc)) in levels.into_iter().zip(LIMITS) {
-        if height >= min_h && label.occluded <= max_occ && label.truncated <= max_trunc {
+        if tall_enough(min_h) && label.occluded <= max_occ && label.truncated <= max_trunc {
             return level;
         }
     }
@@ -65,42 +67,20 @@ mod tests {
 
     #[test]
     fn devkit_levels_at_their_bounds() {
-        assert_eq!(
-            difficulty(&label(0.15, 0, 40.0), HeightRule::Devkit),
-            Difficulty::Easy
-        );
-        assert_eq!(
-            difficulty(&label(0.16, 0, 40.0), HeightRule::Devkit),
-            Difficulty::Moderate
-        );
-        assert_eq!(
-            difficulty(&label(0.0, 0, 39.9), HeightRule::Devkit),
-            Difficulty::Moderate
-        );
-        assert_eq!(
-            difficulty(&label(0.3, 1, 25.0), HeightRule::Devkit),
-            Difficulty::Moderate
-        );
-        assert_eq!(
-            difficulty(&label(0.5, 2, 25.0), HeightRule::Devkit),
-            Difficulty::Hard
-        );
-        assert_eq!(
-            difficulty(&label(0.51, 2, 25.0), HeightRule::Devkit),
-            Difficulty::Unknown
-        );
-        assert_eq!(
-            difficulty(&label(0.0, 3, 100.0), HeightRule::Devkit),
-            Difficulty::Unknown
-        );
-        assert_eq!(
-            difficulty(&label(0.0, 0, 24.5), HeightRule::Devkit),
-            Difficulty::Unknown
-        );
+        use Difficulty::*;
+        let devkit = |t, o, h| difficulty(&label(t, o, h), HeightRule::Devkit);
+        let monodle = |t, o, h| difficulty(&label(t, o, h), HeightRule::PlusOne);
+        assert_eq!(devkit(0.15, 0, 40.5), Easy);
+        assert_eq!(devkit(0.16, 0, 40.5), Moderate);
+        // The devkit needs more than 40 px; MonoDLE's y2 - y1 + 1 >= 40 less.
+        assert_eq!(devkit(0.0, 0, 40.0), Moderate);
+        assert_eq!(monodle(0.0, 0, 39.0), Easy);
+        assert_eq!(devkit(0.3, 1, 25.5), Moderate);
+        assert_eq!(devkit(0.5, 2, 25.5), Hard);
+        assert_eq!(devkit(0.51, 2, 25.5), Unknown);
+        assert_eq!(devkit(0.0, 3, 100.0), Unknown);
+        assert_eq!(devkit(0.0, 0, 24.5), Unknown);
         // MonoDLE's +1 makes that 24.5 px box 25.5 px: moderate.
-        assert_eq!(
-            difficulty(&label(0.0, 0, 24.5), HeightRule::PlusOne),
-            Difficulty::Moderate
-        );
+        assert_eq!(monodle(0.0, 0, 24.5), Moderate);
     }
 }
