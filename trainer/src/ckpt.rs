@@ -13,7 +13,12 @@ use crate::nn::Store;
 pub const CONFIG_KEY: &str = "kitti-train/config";
 
 /// Writes the checkpoint atomically.
-pub fn save(path: &Path, store: &Store, config: &ModelConfig, extra: &[(&str, String)]) -> Result<(), String> {
+pub fn save(
+    path: &Path,
+    store: &Store,
+    config: &ModelConfig,
+    extra: &[(&str, String)],
+) -> Result<(), String> {
     let tensors = store.named_tensors();
     let mut meta = HashMap::new();
     meta.insert(
@@ -24,12 +29,16 @@ pub fn save(path: &Path, store: &Store, config: &ModelConfig, extra: &[(&str, St
         meta.insert(format!("kitti-train/{k}"), v.clone());
     }
     let views: Vec<(&str, &Tensor)> = tensors.iter().map(|(k, t)| (k.as_str(), t)).collect();
-    let bytes = safetensors::tensor::serialize(views, Some(meta)).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = safetensors::tensor::serialize(views, Some(meta))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     kitti_prep::io::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Reads a checkpoint: the model configuration and every tensor.
-pub fn load(path: &Path, device: &Device) -> Result<(ModelConfig, HashMap<String, Tensor>), String> {
+pub fn load(
+    path: &Path,
+    device: &Device,
+) -> Result<(ModelConfig, HashMap<String, Tensor>), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
         .map_err(|e| format!("{}: not a safetensors file: {e}", path.display()))?;
@@ -37,7 +46,12 @@ pub fn load(path: &Path, device: &Device) -> Result<(ModelConfig, HashMap<String
         .metadata()
         .as_ref()
         .and_then(|m| m.get(CONFIG_KEY))
-        .ok_or_else(|| format!("{}: no {CONFIG_KEY} metadata (not a kitti-train checkpoint)", path.display()))?;
+        .ok_or_else(|| {
+            format!(
+                "{}: no {CONFIG_KEY} metadata (not a kitti-train checkpoint)",
+                path.display()
+            )
+        })?;
     let config: ModelConfig =
         serde_json::from_str(text).map_err(|e| format!("{}: {CONFIG_KEY}: {e}", path.display()))?;
     let tensors = candle_core::safetensors::load_buffer(&bytes, device)

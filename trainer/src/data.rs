@@ -96,11 +96,16 @@ impl TargetSet {
     pub fn open(dir: &Path, images: &Path) -> Result<TargetSet, String> {
         let dir = manifest_dir(dir)?;
         let mpath = dir.join("manifest.json");
-        let text = std::fs::read_to_string(&mpath).map_err(|e| format!("{}: {e}", mpath.display()))?;
+        let text =
+            std::fs::read_to_string(&mpath).map_err(|e| format!("{}: {e}", mpath.display()))?;
         let manifest: Manifest =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", mpath.display()))?;
         if !manifest.schema.starts_with("kitti-prep/targets/") {
-            return Err(format!("{}: schema '{}' is not kitti-prep targets", mpath.display(), manifest.schema));
+            return Err(format!(
+                "{}: schema '{}' is not kitti-prep targets",
+                mpath.display(),
+                manifest.schema
+            ));
         }
         let opt = |key: &str| {
             manifest
@@ -115,10 +120,20 @@ impl TargetSet {
         );
         let stride = opt("stride")?.as_u64().ok_or("options.stride")? as u32;
         let max_objects = opt("max_objects")?.as_u64().ok_or("options.max_objects")? as usize;
-        let mean = match opt("mean_size")?.as_str().unwrap_or("").to_ascii_lowercase().as_str() {
+        let mean = match opt("mean_size")?
+            .as_str()
+            .unwrap_or("")
+            .to_ascii_lowercase()
+            .as_str()
+        {
             "gupnet" => kitti_prep::targets::encode::MeanSizes::Gupnet,
             "monodle" => kitti_prep::targets::encode::MeanSizes::Monodle,
-            other => return Err(format!("{}: options.mean_size '{other}' unknown", mpath.display())),
+            other => {
+                return Err(format!(
+                    "{}: options.mean_size '{other}' unknown",
+                    mpath.display()
+                ))
+            }
         };
         let mean_sizes = manifest
             .classes
@@ -159,7 +174,10 @@ impl TargetSet {
         }
         let (ow, oh) = (manifest.output_size[0], manifest.output_size[1]);
         if ow * stride as usize != input.0 as usize || oh * stride as usize != input.1 as usize {
-            return Err(format!("{}: output_size {ow}x{oh} is not resolution / stride", mpath.display()));
+            return Err(format!(
+                "{}: output_size {ow}x{oh} is not resolution / stride",
+                mpath.display()
+            ));
         }
         let images = ImageSource::find(images, manifest.frames.first().map(String::as_str))?;
         Ok(TargetSet {
@@ -230,7 +248,8 @@ impl TargetSet {
         let aff: Vec<Vec<f32>> = ids.iter().map(|&i| self.f32s("affine", i)).collect();
         let cams = CameraBatch::new(&p2, &aff, device, dtype).map_err(e)?;
         let m = self.max_objects;
-        let cat_f = |name: &str| -> Vec<f32> { ids.iter().flat_map(|&i| self.f32s(name, i)).collect() };
+        let cat_f =
+            |name: &str| -> Vec<f32> { ids.iter().flat_map(|&i| self.f32s(name, i)).collect() };
         let cat_u = |name: &str| -> Vec<u32> {
             ids.iter()
                 .flat_map(|&i| self.i64s(name, i))
@@ -238,7 +257,9 @@ impl TargetSet {
                 .collect()
         };
         let ft = |v: Vec<f32>, shape: &[usize]| -> Result<Tensor, String> {
-            Tensor::from_vec(v, shape, device).and_then(|t| t.to_dtype(dtype)).map_err(e)
+            Tensor::from_vec(v, shape, device)
+                .and_then(|t| t.to_dtype(dtype))
+                .map_err(e)
         };
         let ut = |v: Vec<u32>| Tensor::from_vec(v, (b, m), device).map_err(e);
         let (oh, ow) = (self.manifest.output_size[1], self.manifest.output_size[0]);
@@ -273,7 +294,9 @@ impl ImageSource {
             dir.join("training").join("image_2"),
         ];
         let Some(id) = first else {
-            return Ok(ImageSource { dir: dir.to_path_buf() });
+            return Ok(ImageSource {
+                dir: dir.to_path_buf(),
+            });
         };
         candidates
             .iter()
@@ -308,7 +331,11 @@ impl ImageCache {
         }
     }
 
-    fn get(&self, i: usize, load: impl FnOnce() -> Result<Vec<f32>, String>) -> Result<Vec<f32>, String> {
+    fn get(
+        &self,
+        i: usize,
+        load: impl FnOnce() -> Result<Vec<f32>, String>,
+    ) -> Result<Vec<f32>, String> {
         if self.capacity == 0 {
             return load();
         }

@@ -46,7 +46,14 @@ pub struct Detection {
 /// Cells that are the maximum of their 3x3 neighbourhood (CenterNet's
 /// max-pool NMS), as `(score, class, row, col)`, best first, at most `k`,
 /// scores at least `threshold`.
-pub fn peaks(heat: &[f32], classes: usize, h: usize, w: usize, k: usize, threshold: f64) -> Vec<(f64, usize, usize, usize)> {
+pub fn peaks(
+    heat: &[f32],
+    classes: usize,
+    h: usize,
+    w: usize,
+    k: usize,
+    threshold: f64,
+) -> Vec<(f64, usize, usize, usize)> {
     let mut out = Vec::new();
     for c in 0..classes {
         let ch = &heat[c * h * w..(c + 1) * h * w];
@@ -103,7 +110,10 @@ pub fn decode(
             // 2D box: centre and size in output cells -> input -> image.
             let cx = (c as f64 + at(maps.offset_2d, 0, i)) * stride;
             let cy = (r as f64 + at(maps.offset_2d, 1, i)) * stride;
-            let (bw, bh) = (at(maps.size_2d, 0, i) * stride, at(maps.size_2d, 1, i) * stride);
+            let (bw, bh) = (
+                at(maps.size_2d, 0, i) * stride,
+                at(maps.size_2d, 1, i) * stride,
+            );
             let (x1, y1) = affine.invert(cx - bw / 2.0, cy - bh / 2.0);
             let (x2, y2) = affine.invert(cx + bw / 2.0, cy + bh / 2.0);
             let (iw, ih) = (image.0 as f64 - 1.0, image.1 as f64 - 1.0);
@@ -172,17 +182,23 @@ mod tests {
     fn decoding_maps_built_from_a_label_recovers_the_label() {
         // A car on a pure pinhole camera, encoded into one cell of the maps
         // by hand (the targets' conventions), decoded back.
-        let p = [700.0, 0.0, 600.0, 0.0, 0.0, 700.0, 180.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let p = [
+            700.0, 0.0, 600.0, 0.0, 0.0, 700.0, 180.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ];
         let cam = Camera::from_row_major(&p, Divisor::Homogeneous);
         let image = (1200u32, 360u32);
         let affine = Affine::for_sizes(image, (320, 96));
         let (w, h, stride) = (80usize, 24usize, 4.0);
-        let label = "Car 0.00 0 -0.40 500.00 150.00 700.00 250.00 1.50 1.60 4.00 3.00 1.75 20.00 -0.25\n";
+        let label =
+            "Car 0.00 0 -0.40 500.00 150.00 700.00 250.00 1.50 1.60 4.00 3.00 1.75 20.00 -0.25\n";
         let f = parse_labels(label.as_bytes().to_vec(), ScoreField::Optional);
         let l = f.objects().next().unwrap().1.clone();
         let centre = cam.project(&nalgebra::Vector3::new(l.x, l.y - l.h / 2.0, l.z));
         let (cx3, cy3) = affine.apply(centre[0], centre[1]);
-        let (col, row) = ((cx3 / stride).floor() as usize, (cy3 / stride).floor() as usize);
+        let (col, row) = (
+            (cx3 / stride).floor() as usize,
+            (cy3 / stride).floor() as usize,
+        );
         let i = row * w + col;
         let plane = w * h;
         let mut heat = vec![0f32; 3 * plane];
@@ -198,7 +214,11 @@ mod tests {
         let mut size2 = vec![0f32; 2 * plane];
         size2[i] = ((bx2 - bx1) / stride) as f32;
         size2[plane + i] = ((by2 - by1) / stride) as f32;
-        let mean = [[1.76f32, 0.66, 0.84], [1.52, 1.62, 3.52], [1.73, 0.59, 1.76]];
+        let mean = [
+            [1.76f32, 0.66, 0.84],
+            [1.52, 1.62, 3.52],
+            [1.73, 0.59, 1.76],
+        ];
         let mut size3 = vec![0f32; 3 * plane];
         for k in 0..3 {
             size3[k * plane + i] = [l.h, l.w, l.l][k] as f32 - mean[1][k];
@@ -226,14 +246,22 @@ mod tests {
         assert_eq!(d.class, 1);
         assert!((d.score - 0.8).abs() < 1e-6);
         let close = |a: f64, b: f64, tol: f64| (a - b).abs() < tol;
-        assert!(close(d.x1, 500.0, 1e-3) && close(d.y2, 250.0, 1e-3), "{d:?}");
-        assert!(close(d.x, 3.0, 1e-4) && close(d.y, 1.75, 1e-4) && close(d.z, 20.0, 1e-4), "{d:?}");
+        assert!(
+            close(d.x1, 500.0, 1e-3) && close(d.y2, 250.0, 1e-3),
+            "{d:?}"
+        );
+        assert!(
+            close(d.x, 3.0, 1e-4) && close(d.y, 1.75, 1e-4) && close(d.z, 20.0, 1e-4),
+            "{d:?}"
+        );
         assert!(close(d.l, 4.0, 1e-5) && close(d.h, 1.5, 1e-5));
         assert!(close(d.alpha, -0.40, 1e-6));
         // ry = alpha + atan2(x, z).
         assert!(close(d.ry, -0.40 + (3.0f64).atan2(20.0), 1e-5));
         let line = result_line(d, "Car");
         assert_eq!(line.split_whitespace().count(), 16);
-        assert!(line.starts_with("Car 0.00 0 -0.40 500.00 150.00 700.00 250.00 1.50 1.60 4.00 3.00 1.75 20.00"));
+        assert!(line.starts_with(
+            "Car 0.00 0 -0.40 500.00 150.00 700.00 250.00 1.50 1.60 4.00 3.00 1.75 20.00"
+        ));
     }
 }

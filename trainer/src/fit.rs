@@ -48,7 +48,12 @@ pub struct FitArgs {
     pub lr: f64,
 
     /// Epochs at which the learning rate is multiplied by 0.1.
-    #[arg(long, value_name = "E,E", value_delimiter = ',', default_value = "90,120")]
+    #[arg(
+        long,
+        value_name = "E,E",
+        value_delimiter = ',',
+        default_value = "90,120"
+    )]
     pub lr_steps: Vec<usize>,
 
     /// L2 weight decay added to the gradients (Adam, not AdamW).
@@ -96,15 +101,27 @@ pub struct FitArgs {
 /// Picks the device.
 pub fn device(cuda: bool) -> Result<Device, String> {
     if cuda {
-        Device::new_cuda(0).map_err(|e| format!("--cuda: {e} (build kitti-train with --features cuda)"))
+        Device::new_cuda(0)
+            .map_err(|e| format!("--cuda: {e} (build kitti-train with --features cuda)"))
     } else {
         Ok(Device::Cpu)
     }
 }
 
 const LOG_COLUMNS: [&str; 13] = [
-    "step", "epoch", "lr", "geo_weight", "total", "heatmap", "offset_2d", "size_2d", "offset_3d", "size_3d",
-    "heading", "depth", "step_ms",
+    "step",
+    "epoch",
+    "lr",
+    "geo_weight",
+    "total",
+    "heatmap",
+    "offset_2d",
+    "size_2d",
+    "offset_3d",
+    "size_3d",
+    "heading",
+    "depth",
+    "step_ms",
 ];
 
 struct Row {
@@ -137,8 +154,10 @@ fn log_csv(rows: &[Row]) -> String {
 
 fn write_outputs(args: &FitArgs, rows: &[Row]) -> Result<(), String> {
     let log = args.out.join("log.csv");
-    kitti_prep::io::write_atomic(&log, log_csv(rows).as_bytes()).map_err(|e| format!("{}: {e}", log.display()))?;
-    let mut series: Vec<(&str, Vec<f64>)> = vec![("total", rows.iter().map(|r| r.terms.total()).collect())];
+    kitti_prep::io::write_atomic(&log, log_csv(rows).as_bytes())
+        .map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut series: Vec<(&str, Vec<f64>)> =
+        vec![("total", rows.iter().map(|r| r.terms.total()).collect())];
     for (k, name) in LossTerms::NAMES.iter().enumerate() {
         series.push((name, rows.iter().map(|r| r.terms.values()[k]).collect()));
     }
@@ -152,7 +171,9 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
     if args.width == 0 {
         return Err("--width must be at least 1".into());
     }
-    if kitti_prep::io::same_dir(&args.out, &args.targets) || kitti_prep::io::same_dir(&args.out, &args.images) {
+    if kitti_prep::io::same_dir(&args.out, &args.targets)
+        || kitti_prep::io::same_dir(&args.out, &args.images)
+    {
         return Err("--out must not be an input folder".into());
     }
     let set = TargetSet::open(&args.targets, &args.images)?;
@@ -183,9 +204,11 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
     let cache = ImageCache::new(n, frame_floats, args.cache_mib << 20);
     let progress = indicatif::ProgressBar::new(total_steps as u64);
     progress.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} steps {elapsed}<{eta} {msg}")
-            .unwrap()
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} steps {elapsed}<{eta} {msg}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
     );
     progress.set_prefix("fit");
     let mut rng = Rng::new(args.seed.wrapping_add(1));
@@ -226,14 +249,22 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
         let last = epoch + 1 == args.epochs || step >= total_steps;
         if (epoch + 1) % args.save_every.max(1) == 0 || last {
             let path = ckpt_dir.join(format!("epoch_{:04}.safetensors", epoch + 1));
-            let meta = [("epoch", (epoch + 1).to_string()), ("step", step.to_string())];
+            let meta = [
+                ("epoch", (epoch + 1).to_string()),
+                ("step", step.to_string()),
+            ];
             crate::ckpt::save(&path, &store.borrow(), &config, &meta)?;
             write_outputs(args, &rows)?;
         }
     }
     progress.finish_and_clear();
     let meta = [("step", step.to_string())];
-    crate::ckpt::save(&args.out.join("model.safetensors"), &store.borrow(), &config, &meta)?;
+    crate::ckpt::save(
+        &args.out.join("model.safetensors"),
+        &store.borrow(),
+        &config,
+        &meta,
+    )?;
     write_outputs(args, &rows)?;
     let timed: Vec<f64> = rows.iter().skip(1).map(|r| r.ms).collect();
     let mean_ms = if timed.is_empty() {

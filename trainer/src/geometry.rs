@@ -8,7 +8,9 @@
 use candle_core::{Result, Tensor};
 
 /// Which geometric depth the module computes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Formula {
     /// Eq. 1, the holistic formula.
@@ -25,7 +27,13 @@ const MIN_DISCRIMINANT: f64 = 1e-6;
 
 /// Eq. 1: `z = b/2 + sqrt(b^2 + 4(-H fv dz / h + dz^2)) / 2` with
 /// `b = fv / h (2 t dz + H)`.
-pub fn depth_full(fv: &Tensor, h: &Tensor, big_h: &Tensor, dz: &Tensor, t: &Tensor) -> Result<Tensor> {
+pub fn depth_full(
+    fv: &Tensor,
+    h: &Tensor,
+    big_h: &Tensor,
+    dz: &Tensor,
+    t: &Tensor,
+) -> Result<Tensor> {
     let k = fv.broadcast_div(h)?;
     let b = depth_v1(fv, h, big_h, dz, t)?;
     let c = (dz.sqr()? - k.broadcast_mul(big_h)?.broadcast_mul(dz)?)?;
@@ -34,7 +42,13 @@ pub fn depth_full(fv: &Tensor, h: &Tensor, big_h: &Tensor, dz: &Tensor, t: &Tens
 }
 
 /// Eq. 3: `z = fv / h (2 t dz + H)`.
-pub fn depth_v1(fv: &Tensor, h: &Tensor, big_h: &Tensor, dz: &Tensor, t: &Tensor) -> Result<Tensor> {
+pub fn depth_v1(
+    fv: &Tensor,
+    h: &Tensor,
+    big_h: &Tensor,
+    dz: &Tensor,
+    t: &Tensor,
+) -> Result<Tensor> {
     let k = fv.broadcast_div(h)?;
     let inner = (t.broadcast_mul(dz)? * 2.0)?.broadcast_add(big_h)?;
     k.broadcast_mul(&inner)
@@ -97,9 +111,13 @@ pub fn cell_depth(g: &CellGeometry, formula: Formula) -> Result<Tensor> {
         Formula::Full => depth_full(g.fv, g.h, g.big_h, &dz, t),
         _ => depth_v1(g.fv, g.h, g.big_h, &dz, t),
     };
-    let t0 = g.t_centre.broadcast_add(&(g.h.broadcast_div(g.fv)? * 0.5)?)?;
+    let t0 = g
+        .t_centre
+        .broadcast_add(&(g.h.broadcast_div(g.fv)? * 0.5)?)?;
     let z0 = formula_z(&t0)?;
-    let t1 = g.t_centre.broadcast_add(&(g.big_h.broadcast_div(&z0)? * 0.5)?)?;
+    let t1 = g
+        .t_centre
+        .broadcast_add(&(g.big_h.broadcast_div(&z0)? * 0.5)?)?;
     formula_z(&t1)
 }
 
@@ -121,14 +139,26 @@ mod tests {
             (721.5, 12.0, 1.4, 1.9, 0.02),
             (700.0, 80.0, 1.8, 0.3, -0.05),
         ];
-        let col = |k: usize| t(&cases.iter().map(|c| [c.0, c.1, c.2, c.3, c.4][k]).collect::<Vec<_>>());
+        let col = |k: usize| {
+            t(&cases
+                .iter()
+                .map(|c| [c.0, c.1, c.2, c.3, c.4][k])
+                .collect::<Vec<_>>())
+        };
         let (fv, h, bh, dz, tb) = (col(0), col(1), col(2), col(3), col(4));
-        let full: Vec<f64> = depth_full(&fv, &h, &bh, &dz, &tb).unwrap().to_vec1().unwrap();
+        let full: Vec<f64> = depth_full(&fv, &h, &bh, &dz, &tb)
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         let v1: Vec<f64> = depth_v1(&fv, &h, &bh, &dz, &tb).unwrap().to_vec1().unwrap();
         let v2: Vec<f64> = depth_v2(&fv, &h, &bh).unwrap().to_vec1().unwrap();
         for (i, c) in cases.iter().enumerate() {
             let want = lib::depth_full(c.0, c.1, c.2, c.3, c.4).unwrap();
-            assert!((full[i] - want).abs() < 1e-9, "case {i}: {} vs {want}", full[i]);
+            assert!(
+                (full[i] - want).abs() < 1e-9,
+                "case {i}: {} vs {want}",
+                full[i]
+            );
             assert!((v1[i] - lib::depth_v1(c.0, c.1, c.2, c.3, c.4).unwrap()).abs() < 1e-9);
             assert!((v2[i] - lib::depth_v2(c.0, c.1, c.2).unwrap()).abs() < 1e-9);
         }
@@ -139,7 +169,10 @@ mod tests {
         let ry = [0.0, 0.6, -2.2, 3.1];
         let s = t(&ry.map(f64::sin));
         let c = t(&ry.map(f64::cos));
-        let got: Vec<f64> = dz_max(&t(&[4.0; 4]), &t(&[1.6; 4]), &s, &c).unwrap().to_vec1().unwrap();
+        let got: Vec<f64> = dz_max(&t(&[4.0; 4]), &t(&[1.6; 4]), &s, &c)
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         for (i, r) in ry.iter().enumerate() {
             assert!((got[i] - kitti_prep::geometry::dz_max(4.0, 1.6, *r)).abs() < 1e-12);
         }
@@ -147,7 +180,17 @@ mod tests {
 
     /// The cell depth computed in plain f64 from the library's functions,
     /// for the finite-difference and agreement checks.
-    fn reference(fv: f64, fu: f64, h: f64, bh: f64, w: f64, l: f64, alpha: f64, du: f64, tc: f64) -> f64 {
+    fn reference(
+        fv: f64,
+        fu: f64,
+        h: f64,
+        bh: f64,
+        w: f64,
+        l: f64,
+        alpha: f64,
+        du: f64,
+        tc: f64,
+    ) -> f64 {
         use kitti_prep::geometry::angles::ry_from_alpha_at_pixel;
         use kitti_prep::geometry::depth::depth_full as lib_full;
         let ry = ry_from_alpha_at_pixel(alpha, du, 0.0, fu);
@@ -170,7 +213,10 @@ mod tests {
         let dev = Device::Cpu;
         let n = cases.len();
         let pick = |k: usize| -> Vec<f64> {
-            cases.iter().map(|c| [c.0, c.1, c.2, c.3, c.4, c.5, c.6][k]).collect()
+            cases
+                .iter()
+                .map(|c| [c.0, c.1, c.2, c.3, c.4, c.5, c.6][k])
+                .collect()
         };
         let h = Var::from_tensor(&t(&pick(0))).unwrap();
         let bh = Var::from_tensor(&t(&pick(1))).unwrap();
@@ -204,7 +250,11 @@ mod tests {
             let fd_h = (f(c.0 + eps, c.1, c.4) - f(c.0 - eps, c.1, c.4)) / (2.0 * eps);
             let fd_bh = (f(c.0, c.1 + eps, c.4) - f(c.0, c.1 - eps, c.4)) / (2.0 * eps);
             let fd_a = (f(c.0, c.1, c.4 + eps) - f(c.0, c.1, c.4 - eps)) / (2.0 * eps);
-            for (name, fd, ag) in [("h", fd_h, gh[i]), ("H", fd_bh, gbh[i]), ("alpha", fd_a, ga[i])] {
+            for (name, fd, ag) in [
+                ("h", fd_h, gh[i]),
+                ("H", fd_bh, gbh[i]),
+                ("alpha", fd_a, ga[i]),
+            ] {
                 assert!(fd.abs() > 1e-4, "case {i}: d z / d {name} vanishes");
                 assert!(
                     (fd - ag).abs() < 1e-5 * (1.0 + fd.abs()),
@@ -214,7 +264,11 @@ mod tests {
         }
         // The pinhole check: with dz = 0 (l = w = 0) every formula is fv H / h.
         let zero = t(&[0.0; 4]);
-        let g0 = CellGeometry { w3: &zero, l3: &zero, ..g };
+        let g0 = CellGeometry {
+            w3: &zero,
+            l3: &zero,
+            ..g
+        };
         let z0: Vec<f64> = cell_depth(&g0, Formula::Full).unwrap().to_vec1().unwrap();
         let z1: Vec<f64> = cell_depth(&g0, Formula::V1).unwrap().to_vec1().unwrap();
         for i in 0..n {

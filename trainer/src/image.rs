@@ -124,8 +124,16 @@ mod tests {
         let grey = |i: usize| out[i] * STD[0] + MEAN[0];
         // Output (0, y): centre maps to u = 1.0, halfway between 0 and 100;
         // rows 0 and 1 straddle the image vertically (v = -0.5..2.5 range).
-        assert!((grey(0) * 255.0 - 50.0 * 0.5).abs() < 1e-3, "{}", grey(0) * 255.0);
-        assert!((grey(1) * 255.0 - 225.0 * 0.5).abs() < 1e-3, "{}", grey(1) * 255.0);
+        assert!(
+            (grey(0) * 255.0 - 50.0 * 0.5).abs() < 1e-3,
+            "{}",
+            grey(0) * 255.0
+        );
+        assert!(
+            (grey(1) * 255.0 - 225.0 * 0.5).abs() < 1e-3,
+            "{}",
+            grey(1) * 255.0
+        );
         // The inverse of the affine maps back.
         let (u, v) = a.invert(a.apply(3.0, 1.5).0, a.apply(3.0, 1.5).1);
         assert!((u - 3.0).abs() < 1e-12 && (v - 1.5).abs() < 1e-12);

@@ -19,6 +19,7 @@ pub mod loss;
 pub mod model;
 pub mod nn;
 pub mod npy;
+pub mod ops;
 pub mod optim;
 pub mod plot;
 pub mod predict;

@@ -81,7 +81,10 @@ pub fn focal_loss(logits: &Tensor, gt: &Tensor) -> Result<Tensor> {
         .mul(&neg_weight)?
         .mul(&neg)?
         .sum_all()?;
-    let num_pos = pos.sum_all()?.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
+    let num_pos = pos
+        .sum_all()?
+        .to_dtype(candle_core::DType::F64)?
+        .to_scalar::<f64>()?;
     (pos_loss + neg_loss)? * (-1.0 / num_pos.max(1.0))
 }
 
@@ -90,7 +93,10 @@ pub fn gather_slots(pred: &Tensor, indices: &Tensor) -> Result<Tensor> {
     let (b, k, h, w) = pred.dims4()?;
     let m = indices.dim(1)?;
     let flat = pred.reshape((b, k, h * w))?.transpose(1, 2)?.contiguous()?;
-    let idx = indices.unsqueeze(2)?.broadcast_as((b, m, k))?.contiguous()?;
+    let idx = indices
+        .unsqueeze(2)?
+        .broadcast_as((b, m, k))?
+        .contiguous()?;
     flat.gather(&idx, 1)
 }
 
@@ -103,7 +109,10 @@ fn masked_mean(per_element: &Tensor, mask: &Tensor) -> Result<Tensor> {
     } else {
         (mask.clone(), 1)
     };
-    let n = mask.sum_all()?.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
+    let n = mask
+        .sum_all()?
+        .to_dtype(candle_core::DType::F64)?
+        .to_scalar::<f64>()?;
     per_element.broadcast_mul(&mask)?.sum_all()? * (1.0 / (n * k as f64).max(1.0))
 }
 
@@ -117,7 +126,10 @@ fn multibin(pred: &Tensor, bin: &Tensor, res: &Tensor, mask: &Tensor) -> Result<
     let logits = pred.narrow(2, 0, HEADING_BINS)?;
     let residuals = pred.narrow(2, HEADING_BINS, HEADING_BINS)?.contiguous()?;
     let bin = bin.unsqueeze(2)?.contiguous()?;
-    let log_p = log_softmax_last(&logits)?.contiguous()?.gather(&bin, D::Minus1)?.squeeze(2)?;
+    let log_p = log_softmax_last(&logits)?
+        .contiguous()?
+        .gather(&bin, D::Minus1)?
+        .squeeze(2)?;
     let ce = masked_mean(&log_p.neg()?, mask)?;
     let r = residuals.gather(&bin, D::Minus1)?.squeeze(2)?;
     ce + l1(&r, res, mask)?
@@ -189,11 +201,19 @@ mod tests {
         // [1, 2, 2, 3] predictions; slot 0 at cell 4 (row 1, col 1), slot 1 empty.
         let pred = t((0..12).map(|v| v as f64).collect(), &[1, 2, 2, 3]);
         let idx = Tensor::from_vec(vec![4u32, 0], (1, 2), &Device::Cpu).unwrap();
-        let g: Vec<Vec<f64>> = gather_slots(&pred, &idx).unwrap().squeeze(0).unwrap().to_vec2().unwrap();
+        let g: Vec<Vec<f64>> = gather_slots(&pred, &idx)
+            .unwrap()
+            .squeeze(0)
+            .unwrap()
+            .to_vec2()
+            .unwrap();
         assert_eq!(g, vec![vec![4.0, 10.0], vec![0.0, 6.0]]);
         let target = t(vec![5.0, 10.0, 100.0, 100.0], &[1, 2, 2]);
         let mask = t(vec![1.0, 0.0], &[1, 2]);
-        let got: f64 = l1(&gather_slots(&pred, &idx).unwrap(), &target, &mask).unwrap().to_scalar().unwrap();
+        let got: f64 = l1(&gather_slots(&pred, &idx).unwrap(), &target, &mask)
+            .unwrap()
+            .to_scalar()
+            .unwrap();
         // |4 - 5| and |10 - 10| over 2 components of the one object.
         assert!((got - 0.5).abs() < 1e-12);
     }
@@ -208,12 +228,20 @@ mod tests {
         let bin = Tensor::from_vec(vec![3u32], (1, 1), &Device::Cpu).unwrap();
         let res = t(vec![0.1], &[1, 1]);
         let mask = t(vec![1.0], &[1, 1]);
-        let got: f64 = multibin(&pred, &bin, &res, &mask).unwrap().to_scalar().unwrap();
-        assert!((got - (12f64.ln() + 0.2)).abs() < 1e-9, "{got}");
-        let got: f64 = laplacian(&t(vec![12.0], &[1, 1]), &t(vec![0.5], &[1, 1]), &t(vec![10.0], &[1, 1]), &mask)
+        let got: f64 = multibin(&pred, &bin, &res, &mask)
             .unwrap()
             .to_scalar()
             .unwrap();
+        assert!((got - (12f64.ln() + 0.2)).abs() < 1e-9, "{got}");
+        let got: f64 = laplacian(
+            &t(vec![12.0], &[1, 1]),
+            &t(vec![0.5], &[1, 1]),
+            &t(vec![10.0], &[1, 1]),
+            &mask,
+        )
+        .unwrap()
+        .to_scalar()
+        .unwrap();
         let want = std::f64::consts::SQRT_2 * 2.0 / 0.5f64.exp() + 0.5;
         assert!((got - want).abs() < 1e-9);
     }

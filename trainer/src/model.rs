@@ -82,7 +82,12 @@ pub struct CameraBatch {
 
 impl CameraBatch {
     /// From the row-major P2 (12 values) and affine (6 values) per image.
-    pub fn new(p2: &[Vec<f32>], affine: &[Vec<f32>], device: &Device, dtype: DType) -> Result<CameraBatch> {
+    pub fn new(
+        p2: &[Vec<f32>],
+        affine: &[Vec<f32>],
+        device: &Device,
+        dtype: DType,
+    ) -> Result<CameraBatch> {
         let b = p2.len();
         let col = |f: &dyn Fn(usize) -> f32| -> Result<Tensor> {
             let v: Vec<f32> = (0..b).map(f).collect();
@@ -143,7 +148,10 @@ impl Network {
 
     pub fn new(b: &Builder, config: ModelConfig) -> Result<Network> {
         if config.stride != 4 {
-            candle_core::bail!("the network ends at stride 4, the targets have stride {}", config.stride);
+            candle_core::bail!(
+                "the network ends at stride 4, the targets have stride {}",
+                config.stride
+            );
         }
         let w = config.width.max(1);
         // Backbone: four stride-2 stages (1/2 .. 1/16), then nearest
@@ -169,7 +177,9 @@ impl Network {
         ];
         let f = chans[1];
         let classes = config.classes.len();
-        let head = |name: &str, cin: usize, cout: usize, init: Init| Head::new(&b.sub(name), cin, f, cout, init);
+        let head = |name: &str, cin: usize, cout: usize, init: Init| {
+            Head::new(&b.sub(name), cin, f, cout, init)
+        };
         // CenterNet's heatmap bias: sigmoid(-2.19) = 0.1.
         let heatmap = head("heads.heatmap", f, classes, Init::Head { bias: -2.19 })?;
         let reg = Init::Head { bias: 0.0 };
@@ -187,7 +197,13 @@ impl Network {
         if geo_in > 0 {
             let mut c = geo_in;
             for i in 0..3 {
-                geo_blocks.push(ConvBnRelu::new(&b.sub(&format!("geometry.block{i}")), c, f, 3, 1)?);
+                geo_blocks.push(ConvBnRelu::new(
+                    &b.sub(&format!("geometry.block{i}")),
+                    c,
+                    f,
+                    3,
+                    1,
+                )?);
                 c = f;
             }
         }
@@ -224,7 +240,7 @@ impl Network {
         for (k, skip) in [feats[2].clone(), feats[1].clone()].iter().enumerate() {
             let (_, _, h, w) = skip.dims4()?;
             let lat = self.lateral[k].forward(&up, train)?;
-            up = self.fuse[k].forward(&(lat.upsample_nearest2d(h, w)? + skip)?, train)?;
+            up = self.fuse[k].forward(&(crate::nn::upsample(&lat, h, w)? + skip)?, train)?;
         }
         Ok(up)
     }
@@ -232,7 +248,13 @@ impl Network {
     /// The forward pass. `geo_weight` scales the geometry features before
     /// they join the backbone features (the paper's linear warm-up: 0 to 1
     /// over the first epochs).
-    pub fn forward(&self, images: &Tensor, cams: &CameraBatch, geo_weight: f64, train: bool) -> Result<Outputs> {
+    pub fn forward(
+        &self,
+        images: &Tensor,
+        cams: &CameraBatch,
+        geo_weight: f64,
+        train: bool,
+    ) -> Result<Outputs> {
         let feats = self.backbone(images, train)?;
         let heatmap = self.heatmap.forward(&feats)?;
         let offset_2d = self.offset_2d.forward(&feats)?;
@@ -247,7 +269,9 @@ impl Network {
                 Some(Tensor::cat(&[&size_2d, &offset_3d, &size_3d, &heading], 1)?),
             ),
             mode => {
-                let (z, xyz) = self.geometry_maps(&heatmap, &size_2d, &offset_3d, &size_3d, &heading, cams, mode)?;
+                let (z, xyz) = self.geometry_maps(
+                    &heatmap, &size_2d, &offset_3d, &size_3d, &heading, cams, mode,
+                )?;
                 (Some(z), Some(xyz))
             }
         };
@@ -323,8 +347,12 @@ impl Network {
         let alpha = (bin.to_dtype(dtype)? * (std::f64::consts::TAU / HEADING_BINS as f64))?
             .add(&residuals.contiguous()?.gather(&bin.contiguous()?, 1)?)?;
         // Cell grid, output cells.
-        let cols = Tensor::arange(0u32, w as u32, dev)?.to_dtype(dtype)?.reshape((1, 1, 1, w))?;
-        let rows = Tensor::arange(0u32, h as u32, dev)?.to_dtype(dtype)?.reshape((1, 1, h, 1))?;
+        let cols = Tensor::arange(0u32, w as u32, dev)?
+            .to_dtype(dtype)?
+            .reshape((1, 1, 1, w))?;
+        let rows = Tensor::arange(0u32, h as u32, dev)?
+            .to_dtype(dtype)?
+            .reshape((1, 1, h, 1))?;
         // Projected 3D centre in image pixels: (cell + offset) * stride,
         // back through the affine resize.
         let to_image = |cells: &Tensor, t: &Tensor| -> Result<Tensor> {
@@ -350,8 +378,14 @@ impl Network {
         // [x, y, z] of the cell centre at that depth (pinhole with fu, fv).
         let uc = to_image(&(cols + 0.5)?, &cams.tx)?;
         let vc = to_image(&(rows + 0.5)?, &cams.ty)?;
-        let x = uc.broadcast_sub(&cams.cu)?.broadcast_div(&cams.fu)?.broadcast_mul(&z)?;
-        let y = vc.broadcast_sub(&cams.cv)?.broadcast_div(&cams.fv)?.broadcast_mul(&z)?;
+        let x = uc
+            .broadcast_sub(&cams.cu)?
+            .broadcast_div(&cams.fu)?
+            .broadcast_mul(&z)?;
+        let y = vc
+            .broadcast_sub(&cams.cv)?
+            .broadcast_div(&cams.fv)?
+            .broadcast_mul(&z)?;
         let xyz = (Tensor::cat(&[&x, &y, &z], 1)? / XYZ_SCALE)?;
         Ok((z, xyz))
     }

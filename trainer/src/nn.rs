@@ -30,7 +30,10 @@ impl Store {
 
     /// Overwrites every tensor from `tensors` (a checkpoint); every name
     /// must be present with its shape.
-    pub fn load(&self, tensors: &std::collections::HashMap<String, Tensor>) -> std::result::Result<(), String> {
+    pub fn load(
+        &self,
+        tensors: &std::collections::HashMap<String, Tensor>,
+    ) -> std::result::Result<(), String> {
         for (name, var) in self.params.iter().chain(self.buffers.iter()) {
             let t = tensors
                 .get(name)
@@ -42,7 +45,9 @@ impl Store {
                     var.dims()
                 ));
             }
-            let t = t.to_dtype(var.dtype()).and_then(|t| t.to_device(var.device()));
+            let t = t
+                .to_dtype(var.dtype())
+                .and_then(|t| t.to_device(var.device()));
             var.set(&t.map_err(|e| e.to_string())?)
                 .map_err(|e| format!("{name}: {e}"))?;
         }
@@ -150,27 +155,44 @@ pub enum Init {
     Head { bias: f64 },
 }
 
-/// A 2D convolution with bias, square kernel, zero padding `k / 2`.
+/// A 2D convolution, square kernel, zero padding `k / 2`, with or without
+/// bias. On the CPU it runs as im2col and a matrix product with fast
+/// backward kernels (`crate::ops`); elsewhere as candle's `conv2d`.
 pub struct Conv2d {
     weight: Tensor,
-    bias: Tensor,
+    /// The bias and a constant scale of ones for the per-channel affine op.
+    bias: Option<(Tensor, Tensor)>,
     stride: usize,
     padding: usize,
 }
 
 impl Conv2d {
-    pub fn new(b: &Builder, cin: usize, cout: usize, k: usize, stride: usize, init: Init) -> Result<Conv2d> {
+    pub fn new(
+        b: &Builder,
+        cin: usize,
+        cout: usize,
+        k: usize,
+        stride: usize,
+        bias: bool,
+        init: Init,
+    ) -> Result<Conv2d> {
         let fan_in = (cin * k * k) as f64;
         let shape = [cout, cin, k, k];
-        let (weight, bias) = match init {
+        let (weight, bias_value) = match init {
             Init::Default => (
                 b.uniform("weight", &shape, 1.0 / fan_in.sqrt())?,
-                b.uniform("bias", &[cout], 1.0 / fan_in.sqrt())?,
+                bias.then(|| b.uniform("bias", &[cout], 1.0 / fan_in.sqrt()))
+                    .transpose()?,
             ),
-            Init::Head { bias } => (
+            Init::Head { bias: value } => (
                 b.normal("weight", &shape, 0.001)?,
-                b.constant("bias", &[cout], bias)?,
+                bias.then(|| b.constant("bias", &[cout], value))
+                    .transpose()?,
             ),
+        };
+        let bias = match bias_value {
+            Some(t) => Some((t, Tensor::ones(cout, b.dtype, &b.device)?)),
+            None => None,
         };
         Ok(Conv2d {
             weight,
@@ -181,8 +203,18 @@ impl Conv2d {
     }
 
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        if x.device().is_cpu() {
+            let y = crate::ops::conv2d(x, &self.weight, self.stride)?;
+            return match &self.bias {
+                Some((bias, ones)) => y.apply_op3(ones, bias, crate::ops::ChannelAffine),
+                None => Ok(y),
+            };
+        }
         let y = x.conv2d(&self.weight, self.padding, self.stride, 1, 1)?;
-        y.broadcast_add(&self.bias.reshape((1, (), 1, 1))?)
+        match &self.bias {
+            Some((bias, _)) => y.broadcast_add(&bias.reshape((1, (), 1, 1))?),
+            None => Ok(y),
+        }
     }
 }
 
@@ -208,23 +240,41 @@ impl BatchNorm2d {
         })
     }
 
+    fn update_running(&self, mean: &Tensor, biased_var: &Tensor, count: usize) -> Result<()> {
+        let count = count as f64;
+        let unbiased = (biased_var.detach() * (count / (count - 1.0).max(1.0)))?;
+        let m = Self::MOMENTUM;
+        let new_mean =
+            ((self.running_mean.as_tensor() * (1.0 - m))? + (mean.detach().flatten_all()? * m)?)?;
+        let new_var =
+            ((self.running_var.as_tensor() * (1.0 - m))? + (unbiased.flatten_all()? * m)?)?;
+        self.running_mean.set(&new_mean)?;
+        self.running_var.set(&new_var)
+    }
+
     /// Batch statistics (and a running-statistics update) when `train`, the
     /// running statistics otherwise.
     pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        let (n, _, h, w) = x.dims4()?;
+        if x.device().is_cpu() {
+            let x = x.contiguous()?;
+            if train {
+                let stats = x.detach().apply_op1_no_bwd(&crate::ops::ChannelStats)?;
+                self.update_running(&stats.get(0)?, &stats.get(1)?, n * h * w)?;
+                return x.apply_op3(
+                    &self.gamma,
+                    &self.beta,
+                    crate::ops::BatchNormTrain { eps: Self::EPS },
+                );
+            }
+            let scale = (&self.gamma / (self.running_var.as_tensor() + Self::EPS)?.sqrt()?)?;
+            let shift = (&self.beta - (self.running_mean.as_tensor() * &scale)?)?;
+            return x.apply_op3(&scale, &shift, crate::ops::ChannelAffine);
+        }
         let (mean, var) = if train {
             let mean = x.mean_keepdim((0, 2, 3))?;
-            let centred = x.broadcast_sub(&mean)?;
-            let var = centred.sqr()?.mean_keepdim((0, 2, 3))?;
-            let (n, _, h, w) = x.dims4()?;
-            let count = (n * h * w) as f64;
-            let unbiased = (var.detach() * (count / (count - 1.0).max(1.0)))?;
-            let m = Self::MOMENTUM;
-            let new_mean = ((self.running_mean.as_tensor() * (1.0 - m))?
-                + (mean.detach().flatten_all()? * m)?)?;
-            let new_var = ((self.running_var.as_tensor() * (1.0 - m))?
-                + (unbiased.flatten_all()? * m)?)?;
-            self.running_mean.set(&new_mean)?;
-            self.running_var.set(&new_var)?;
+            let var = x.broadcast_sub(&mean)?.sqr()?.mean_keepdim((0, 2, 3))?;
+            self.update_running(&mean, &var, n * h * w)?;
             (mean, var)
         } else {
             (
@@ -239,6 +289,16 @@ impl BatchNorm2d {
     }
 }
 
+/// Nearest upsampling to `(h, w)`; the fast 2x kernel on the CPU.
+pub fn upsample(x: &Tensor, h: usize, w: usize) -> Result<Tensor> {
+    let (_, _, xh, xw) = x.dims4()?;
+    if x.device().is_cpu() && h == 2 * xh && w == 2 * xw {
+        x.contiguous()?.apply_op1(crate::ops::Upsample2)
+    } else {
+        x.upsample_nearest2d(h, w)
+    }
+}
+
 /// Convolution, batch normalisation, ReLU.
 pub struct ConvBnRelu {
     conv: Conv2d,
@@ -246,9 +306,16 @@ pub struct ConvBnRelu {
 }
 
 impl ConvBnRelu {
-    pub fn new(b: &Builder, cin: usize, cout: usize, k: usize, stride: usize) -> Result<ConvBnRelu> {
+    pub fn new(
+        b: &Builder,
+        cin: usize,
+        cout: usize,
+        k: usize,
+        stride: usize,
+    ) -> Result<ConvBnRelu> {
         Ok(ConvBnRelu {
-            conv: Conv2d::new(&b.sub("conv"), cin, cout, k, stride, Init::Default)?,
+            // No bias: the batch normalisation's shift takes its place.
+            conv: Conv2d::new(&b.sub("conv"), cin, cout, k, stride, false, Init::Default)?,
             bn: BatchNorm2d::new(&b.sub("bn"), cout)?,
         })
     }
@@ -267,8 +334,8 @@ pub struct Head {
 impl Head {
     pub fn new(b: &Builder, cin: usize, mid: usize, cout: usize, init: Init) -> Result<Head> {
         Ok(Head {
-            conv: Conv2d::new(&b.sub("conv"), cin, mid, 3, 1, Init::Default)?,
-            out: Conv2d::new(&b.sub("out"), mid, cout, 1, 1, init)?,
+            conv: Conv2d::new(&b.sub("conv"), cin, mid, 3, 1, true, Init::Default)?,
+            out: Conv2d::new(&b.sub("out"), mid, cout, 1, 1, true, init)?,
         })
     }
 
@@ -295,8 +362,19 @@ mod tests {
         let b = Builder::new(0, &dev, DType::F64);
         let bn = BatchNorm2d::new(&b, 2).unwrap();
         // Channel 0 holds 1..=4, channel 1 holds 10 everywhere.
-        let x = Tensor::from_vec(vec![1.0, 2.0, 3.0, 4.0, 10.0, 10.0, 10.0, 10.0], (1, 2, 2, 2), &dev).unwrap();
-        let y: Vec<f64> = bn.forward(&x, true).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let x = Tensor::from_vec(
+            vec![1.0, 2.0, 3.0, 4.0, 10.0, 10.0, 10.0, 10.0],
+            (1, 2, 2, 2),
+            &dev,
+        )
+        .unwrap();
+        let y: Vec<f64> = bn
+            .forward(&x, true)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         // mean 2.5, biased var 1.25.
         let expect0 = (1.0 - 2.5) / (1.25f64 + 1e-5).sqrt();
         assert!((y[0] - expect0).abs() < 1e-9);
@@ -307,7 +385,13 @@ mod tests {
         // unbiased var 5/3, momentum 0.1 from 1.
         assert!((rv[0] - (0.9 + 0.1 * 5.0 / 3.0)).abs() < 1e-12);
         // Evaluation uses the running statistics.
-        let e: Vec<f64> = bn.forward(&x, false).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let e: Vec<f64> = bn
+            .forward(&x, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         assert!((e[0] - (1.0 - 0.25) / (rv[0] + 1e-5).sqrt()).abs() < 1e-9);
         assert_eq!(b.store.borrow().params.len(), 2);
         assert_eq!(b.store.borrow().buffers.len(), 2);
@@ -319,24 +403,53 @@ mod tests {
         // backbone relies on.
         let dev = Device::Cpu;
         let b = Builder::new(3, &dev, DType::F64);
-        let conv = Conv2d::new(&b, 2, 3, 3, 2, Init::Default).unwrap();
+        let conv = Conv2d::new(&b, 2, 3, 3, 2, true, Init::Default).unwrap();
         let mut rng = Rng::new(5);
         let vals: Vec<f64> = (0..2 * 2 * 6 * 8).map(|_| rng.normal()).collect();
-        let x = Var::from_tensor(&Tensor::from_vec(vals.clone(), (2, 2, 6, 8), &dev).unwrap()).unwrap();
-        let weights = Tensor::from_vec((0..2 * 3 * 3 * 4).map(|i| (i as f64 * 0.37).sin()).collect::<Vec<_>>(), (2, 3, 3, 4), &dev).unwrap();
-        let f = |x: &Tensor| conv.forward(x).unwrap().mul(&weights).unwrap().sum_all().unwrap();
+        let x =
+            Var::from_tensor(&Tensor::from_vec(vals.clone(), (2, 2, 6, 8), &dev).unwrap()).unwrap();
+        let weights = Tensor::from_vec(
+            (0..2 * 3 * 3 * 4)
+                .map(|i| (i as f64 * 0.37).sin())
+                .collect::<Vec<_>>(),
+            (2, 3, 3, 4),
+            &dev,
+        )
+        .unwrap();
+        let f = |x: &Tensor| {
+            conv.forward(x)
+                .unwrap()
+                .mul(&weights)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+        };
         let grads = f(x.as_tensor()).backward().unwrap();
-        let g: Vec<f64> = grads.get(x.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let g: Vec<f64> = grads
+            .get(x.as_tensor())
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         for i in [0, 7, 13, 50, 95, 191] {
             let eps = 1e-5;
             let mut p = vals.clone();
             p[i] += eps;
             let mut m = vals.clone();
             m[i] -= eps;
-            let fp: f64 = f(&Tensor::from_vec(p, (2, 2, 6, 8), &dev).unwrap()).to_scalar().unwrap();
-            let fm: f64 = f(&Tensor::from_vec(m, (2, 2, 6, 8), &dev).unwrap()).to_scalar().unwrap();
+            let fp: f64 = f(&Tensor::from_vec(p, (2, 2, 6, 8), &dev).unwrap())
+                .to_scalar()
+                .unwrap();
+            let fm: f64 = f(&Tensor::from_vec(m, (2, 2, 6, 8), &dev).unwrap())
+                .to_scalar()
+                .unwrap();
             let fd = (fp - fm) / (2.0 * eps);
-            assert!((fd - g[i]).abs() < 1e-6, "element {i}: fd {fd} vs autograd {}", g[i]);
+            assert!(
+                (fd - g[i]).abs() < 1e-6,
+                "element {i}: fd {fd} vs autograd {}",
+                g[i]
+            );
         }
     }
 
@@ -344,7 +457,12 @@ mod tests {
     fn log_softmax_matches_the_closed_form() {
         let dev = Device::Cpu;
         let x = Tensor::from_vec(vec![1.0f64, 2.0, 3.0], (1, 3), &dev).unwrap();
-        let y: Vec<f64> = log_softmax_last(&x).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let y: Vec<f64> = log_softmax_last(&x)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
         let lse = (1f64.exp() + 2f64.exp() + 3f64.exp()).ln();
         for (k, v) in y.iter().enumerate() {
             assert!((v - ((k + 1) as f64 - lse)).abs() < 1e-12);

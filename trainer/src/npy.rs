@@ -216,7 +216,9 @@ mod tests {
 
     #[test]
     fn rejects_what_it_cannot_read() {
-        assert!(parse_header(b"PK\x03\x04 not numpy").unwrap_err().contains("magic"));
+        assert!(parse_header(b"PK\x03\x04 not numpy")
+            .unwrap_err()
+            .contains("magic"));
         let dict = b"{'descr': '<f4', 'fortran_order': True, 'shape': (2,), }\n";
         let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
         bytes.extend_from_slice(&(dict.len() as u16).to_le_bytes());

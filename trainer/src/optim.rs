@@ -85,7 +85,10 @@ mod tests {
         opt.step(&loss.backward().unwrap()).unwrap();
         // Bias-corrected first step moves every coordinate by lr.
         let v: Vec<f64> = x.as_tensor().to_vec1().unwrap();
-        assert!((v[0] - 2.9).abs() < 1e-6 && (v[1] + 1.9).abs() < 1e-6, "{v:?}");
+        assert!(
+            (v[0] - 2.9).abs() < 1e-6 && (v[1] + 1.9).abs() < 1e-6,
+            "{v:?}"
+        );
         for _ in 0..500 {
             let loss = x.as_tensor().sqr().unwrap().sum_all().unwrap();
             opt.step(&loss.backward().unwrap()).unwrap();
@@ -102,11 +105,19 @@ mod tests {
         // The loss depends on y only, with a zero gradient at y = 1: the
         // step is the decay's alone (Adam's first step has length lr). x
         // has no gradient and is left alone.
-        let loss = (y.as_tensor() - 1.0).unwrap().sqr().unwrap().sum_all().unwrap();
+        let loss = (y.as_tensor() - 1.0)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap();
         opt.step(&loss.backward().unwrap()).unwrap();
         let yv: Vec<f64> = y.as_tensor().to_vec1().unwrap();
         // Length lr * g / (|g| + eps) with g = 1e-5, eps = 1e-8.
-        assert!((yv[0] - (1.0 - 0.01 * 1e-5 / (1e-5 + 1e-8))).abs() < 1e-9, "{yv:?}");
+        assert!(
+            (yv[0] - (1.0 - 0.01 * 1e-5 / (1e-5 + 1e-8))).abs() < 1e-9,
+            "{yv:?}"
+        );
         assert_eq!(x.as_tensor().to_vec1::<f64>().unwrap(), vec![1.0]);
     }
 

@@ -91,7 +91,8 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
         progress.inc(1);
         let frame = (|| -> Result<String, String> {
             let calib_path = ds.calib_path(id);
-            let bytes = std::fs::read(&calib_path).map_err(|e| format!("{}: {e}", calib_path.display()))?;
+            let bytes =
+                std::fs::read(&calib_path).map_err(|e| format!("{}: {e}", calib_path.display()))?;
             let (calib, problems) = parse_calib(&bytes);
             let calib = calib.ok_or_else(|| {
                 let why: Vec<String> = problems
@@ -108,15 +109,31 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
             let (iw, ih) = (config.input.0 as usize, config.input.1 as usize);
             let x = Tensor::from_vec(input, (1, 3, ih, iw), &device).map_err(e)?;
             let p2f: Vec<f32> = p2.iter().map(|v| *v as f32).collect();
-            let aff = vec![affine.s as f32, 0.0, affine.tx as f32, 0.0, affine.s as f32, affine.ty as f32];
+            let aff = vec![
+                affine.s as f32,
+                0.0,
+                affine.tx as f32,
+                0.0,
+                affine.s as f32,
+                affine.ty as f32,
+            ];
             let cams = CameraBatch::new(&[p2f], &[aff], &device, DType::F32).map_err(e)?;
             let o = net.forward(&x, &cams, 1.0, false).map_err(e)?;
             let v = |t: &Tensor| -> Result<Vec<f32>, String> {
-                t.squeeze(0).and_then(|t| t.flatten_all()).and_then(|t| t.to_vec1::<f32>()).map_err(e)
+                t.squeeze(0)
+                    .and_then(|t| t.flatten_all())
+                    .and_then(|t| t.to_vec1::<f32>())
+                    .map_err(e)
             };
             let heat = v(&candle_nn::ops::sigmoid(&o.heatmap).map_err(e)?)?;
-            let (off2, size2, off3, size3, heading, depth) =
-                (v(&o.offset_2d)?, v(&o.size_2d)?, v(&o.offset_3d)?, v(&o.size_3d)?, v(&o.heading)?, v(&o.depth)?);
+            let (off2, size2, off3, size3, heading, depth) = (
+                v(&o.offset_2d)?,
+                v(&o.size_2d)?,
+                v(&o.offset_3d)?,
+                v(&o.size_3d)?,
+                v(&o.heading)?,
+                v(&o.depth)?,
+            );
             let (_, _, oh, ow) = o.heatmap.dims4().map_err(e)?;
             let maps = FrameMaps {
                 width: ow,
@@ -151,7 +168,8 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
             Ok(text) => {
                 detections += text.lines().count();
                 let path = args.out.join(format!("{id}.txt"));
-                kitti_prep::io::write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+                kitti_prep::io::write_atomic(&path, text.as_bytes())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
                 written += 1;
             }
             Err(msg) => {

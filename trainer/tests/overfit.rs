@@ -12,7 +12,10 @@ use kitti_prep::kitti::label::{parse_labels, ScoreField};
 use kitti_prep::kitti::ObjectClass;
 
 fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// The kitti-prep binary of this build profile, built if missing.
@@ -21,10 +24,21 @@ fn kitti_prep_bin() -> PathBuf {
     let profile_dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
     let bin = profile_dir.join(format!("kitti-prep{}", std::env::consts::EXE_SUFFIX));
     if !bin.is_file() {
-        let profile = profile_dir.file_name().unwrap().to_string_lossy().into_owned();
+        let profile = profile_dir
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
         let status = Command::new(env!("CARGO"))
             .current_dir(repo_root())
-            .args(["build", "-p", "kitti-prep", "--bin", "kitti-prep", "--profile"])
+            .args([
+                "build",
+                "-p",
+                "kitti-prep",
+                "--bin",
+                "kitti-prep",
+                "--profile",
+            ])
             .arg(if profile == "debug" { "dev" } else { &profile })
             .arg("--target-dir")
             .arg(profile_dir.parent().unwrap())
@@ -38,7 +52,11 @@ fn kitti_prep_bin() -> PathBuf {
 fn run(cmd: &mut Command) -> String {
     let out = cmd.output().expect("the command starts");
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "{cmd:?} failed ({}):\n{stderr}", out.status);
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed ({}):\n{stderr}",
+        out.status
+    );
     String::from_utf8_lossy(&out.stdout).into_owned() + &stderr
 }
 
@@ -59,7 +77,10 @@ fn car_ap40_2d(labels: &Path, results: &Path, ids: &[String]) -> f64 {
     let mut dontcare: Vec<Vec<[f64; 4]>> = Vec::new();
     let mut positives = 0;
     for (f, id) in ids.iter().enumerate() {
-        let gt = parse_labels(std::fs::read(labels.join(format!("{id}.txt"))).unwrap(), ScoreField::Optional);
+        let gt = parse_labels(
+            std::fs::read(labels.join(format!("{id}.txt"))).unwrap(),
+            ScoreField::Optional,
+        );
         let (mut g, mut dc) = (Vec::new(), Vec::new());
         for (_, l) in gt.objects() {
             let b = [l.bbox.x1, l.bbox.y1, l.bbox.x2, l.bbox.y2];
@@ -76,11 +97,18 @@ fn car_ap40_2d(labels: &Path, results: &Path, ids: &[String]) -> f64 {
         }
         gts.push(g);
         dontcare.push(dc);
-        let res = parse_labels(std::fs::read(results.join(format!("{id}.txt"))).unwrap(), ScoreField::Required);
+        let res = parse_labels(
+            std::fs::read(results.join(format!("{id}.txt"))).unwrap(),
+            ScoreField::Required,
+        );
         assert!(res.problems.is_empty(), "{id}: {:?}", res.problems);
         for (_, d) in res.objects() {
             if d.class == Some(ObjectClass::Car) {
-                dets.push((d.score.unwrap(), f, [d.bbox.x1, d.bbox.y1, d.bbox.x2, d.bbox.y2]));
+                dets.push((
+                    d.score.unwrap(),
+                    f,
+                    [d.bbox.x1, d.bbox.y1, d.bbox.x2, d.bbox.y2],
+                ));
             }
         }
     }
@@ -115,12 +143,19 @@ fn car_ap40_2d(labels: &Path, results: &Path, ids: &[String]) -> f64 {
                 }
             }
         }
-        curve.push((tp as f64 / positives as f64, tp as f64 / (tp + fp).max(1) as f64));
+        curve.push((
+            tp as f64 / positives as f64,
+            tp as f64 / (tp + fp).max(1) as f64,
+        ));
     }
     let ap: f64 = (1..=40)
         .map(|k| {
             let r = k as f64 / 40.0;
-            curve.iter().filter(|(rec, _)| *rec >= r - 1e-12).map(|(_, p)| *p).fold(0.0, f64::max)
+            curve
+                .iter()
+                .filter(|(rec, _)| *rec >= r - 1e-12)
+                .map(|(_, p)| *p)
+                .fold(0.0, f64::max)
         })
         .sum::<f64>()
         / 40.0;
@@ -160,10 +195,31 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
         .arg(&fixtures)
         .arg("--out")
         .arg(&out)
-        .args(["--epochs", &steps.to_string(), "--batch", "6", "--width", "8"])
-        .args(["--lr", "4e-3", "--lr-steps", "120", "--geo-warmup", "20", "--save-every", "80"]));
+        .args([
+            "--epochs",
+            &steps.to_string(),
+            "--batch",
+            "6",
+            "--width",
+            "8",
+        ])
+        .args([
+            "--lr",
+            "4e-3",
+            "--lr-steps",
+            "120",
+            "--geo-warmup",
+            "20",
+            "--save-every",
+            "80",
+        ]));
     eprintln!("{summary}");
-    for f in ["log.csv", "loss.png", "model.safetensors", "checkpoints/epoch_0080.safetensors"] {
+    for f in [
+        "log.csv",
+        "loss.png",
+        "model.safetensors",
+        "checkpoints/epoch_0080.safetensors",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
 
@@ -171,14 +227,28 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     // over the first and the last 10 steps).
     let (header, rows) = read_log(&out.join("log.csv"));
     assert_eq!(rows.len(), steps);
-    let mean = |col: usize, r: std::ops::Range<usize>| rows[r.clone()].iter().map(|x| x[col]).sum::<f64>() / r.len() as f64;
-    for name in ["total", "heatmap", "offset_2d", "size_2d", "offset_3d", "size_3d", "heading", "depth"] {
+    let mean = |col: usize, r: std::ops::Range<usize>| {
+        rows[r.clone()].iter().map(|x| x[col]).sum::<f64>() / r.len() as f64
+    };
+    for name in [
+        "total",
+        "heatmap",
+        "offset_2d",
+        "size_2d",
+        "offset_3d",
+        "size_3d",
+        "heading",
+        "depth",
+    ] {
         let col = header.iter().position(|h| h == name).unwrap();
         let (first, last) = (mean(col, 0..10), mean(col, steps - 10..steps));
         eprintln!("{name}: {first:.4} -> {last:.4}");
         assert!(last < first, "{name} did not go down: {first} -> {last}");
         if name == "total" {
-            assert!(last <= 0.5 * first, "total loss fell less than half: {first} -> {last}");
+            assert!(
+                last <= 0.5 * first,
+                "total loss fell less than half: {first} -> {last}"
+            );
         }
     }
 
@@ -197,25 +267,63 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     eprintln!("Car 2D AP|R40 moderate (test's computation): {ap:.2}");
     assert!(ap > 50.0, "Car 2D AP|R40 {ap:.2}");
 
-    // The project's evaluator, once this build has it.
+    // The project's evaluator, once this build has it. On three moderate
+    // cars the devkit's recall sampling caps AP|R40 at 5.0 even for perfect
+    // detections, so the predictions must reach what the labels themselves
+    // reach as predictions.
     let prep = kitti_prep_bin();
-    let has_eval = Command::new(&prep).args(["eval", "--help"]).output().map(|o| o.status.success()).unwrap_or(false);
+    let has_eval = Command::new(&prep)
+        .args(["eval", "--help"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
     if has_eval {
-        let json = run(Command::new(&prep)
-            .arg("eval")
-            .arg("--gt")
-            .arg(&labels)
-            .arg("--pred")
-            .arg(&pred)
-            .args(["--split", "trainval", "--classes", "Car", "--format", "json"]));
-        let start = json.find('{').unwrap();
-        let end = json.rfind('}').unwrap();
-        let v: serde_json::Value = serde_json::from_str(&json[start..=end]).unwrap();
-        let moderate = v["Car"]["2d"]["0.7"]["ap40"][1].as_f64().unwrap();
-        eprintln!("Car 2D AP|R40 moderate (kitti-prep eval): {moderate:.2}");
-        assert!(moderate > 50.0, "kitti-prep eval: Car 2D AP|R40 {moderate:.2}");
+        let perfect = tmp.path().join("labels_as_predictions");
+        std::fs::create_dir_all(&perfect).unwrap();
+        for id in &ids {
+            let text = std::fs::read_to_string(labels.join(format!("{id}.txt"))).unwrap();
+            let lines: String = text
+                .lines()
+                .filter(|l| !l.trim().is_empty() && !l.starts_with("DontCare"))
+                .map(|l| format!("{} 1.0\n", l.trim_end()))
+                .collect();
+            std::fs::write(perfect.join(format!("{id}.txt")), lines).unwrap();
+        }
+        let car_2d = |dir: &Path| -> Vec<f64> {
+            let json = run(Command::new(&prep)
+                .arg("eval")
+                .arg("--gt")
+                .arg(&labels)
+                .arg("--pred")
+                .arg(dir)
+                .args([
+                    "--split",
+                    "trainval",
+                    "--classes",
+                    "Car",
+                    "--format",
+                    "json",
+                ]));
+            let (start, end) = (json.find('{').unwrap(), json.rfind('}').unwrap());
+            let v: serde_json::Value = serde_json::from_str(&json[start..=end]).unwrap();
+            v["Car"]["2d"]["0.7"]["ap40"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let (ours, ceiling) = (car_2d(&pred), car_2d(&perfect));
+        eprintln!("kitti-prep eval Car 2D AP|R40 (easy, moderate, hard): {ours:?}, labels as predictions {ceiling:?}");
+        assert!(ceiling[1] > 0.0);
+        for k in 0..3 {
+            assert!(
+                ours[k] >= ceiling[k] - 1e-6,
+                "kitti-prep eval: {ours:?} below the labels' own {ceiling:?}"
+            );
+        }
     } else {
-        eprintln!("kitti-prep has no eval subcommand in this build: the test's own AP|R40 was used");
+        eprintln!("kitti-prep has no eval subcommand in this build: only the test's own AP|R40 was checked");
     }
 }
 
