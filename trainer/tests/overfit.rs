@@ -205,7 +205,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
         ])
         .args([
             "--lr",
-            "4e-3",
+            "2e-3",
             "--lr-steps",
             "120",
             "--geo-warmup",
