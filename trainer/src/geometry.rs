@@ -180,6 +180,7 @@ mod tests {
 
     /// The cell depth computed in plain f64 from the library's functions,
     /// for the finite-difference and agreement checks.
+    #[allow(clippy::too_many_arguments)]
     fn reference(
         fv: f64,
         fu: f64,

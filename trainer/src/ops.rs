@@ -192,12 +192,7 @@ pub fn conv2d(x: &Tensor, weight: &Tensor, stride: usize) -> Result<Tensor> {
 
 /// Per-channel sums over (B, H, W) of `[B, C, H*W]` data, of `f(i)` for
 /// the element index `i`: one value per channel.
-fn channel_sums<T: WithDType>(
-    b: usize,
-    c: usize,
-    hw: usize,
-    f: impl Fn(usize) -> f64 + Sync,
-) -> Vec<f64> {
+fn channel_sums(b: usize, c: usize, hw: usize, f: impl Fn(usize) -> f64 + Sync) -> Vec<f64> {
     (0..c)
         .into_par_iter()
         .map(|ch| {
@@ -225,11 +220,11 @@ fn stats<T: WithDType>(s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)
     let x = slice::<T>(s, l)?;
     let (b, c, hw) = dims_bchw(l)?;
     let n = (b * hw) as f64;
-    let mean: Vec<f64> = channel_sums::<T>(b, c, hw, |i| x[i].to_f64())
+    let mean: Vec<f64> = channel_sums(b, c, hw, |i| x[i].to_f64())
         .iter()
         .map(|s| s / n)
         .collect();
-    let var = channel_sums::<T>(b, c, hw, |i| {
+    let var = channel_sums(b, c, hw, |i| {
         let d = x[i].to_f64() - mean[(i / hw) % c];
         d * d
     });
@@ -271,11 +266,11 @@ fn bn_fwd<T: WithDType>(
     let beta = slice::<T>(s3, l3)?;
     let (b, c, hw) = dims_bchw(l1)?;
     let n = (b * hw) as f64;
-    let mean: Vec<f64> = channel_sums::<T>(b, c, hw, |i| x[i].to_f64())
+    let mean: Vec<f64> = channel_sums(b, c, hw, |i| x[i].to_f64())
         .iter()
         .map(|s| s / n)
         .collect();
-    let var = channel_sums::<T>(b, c, hw, |i| {
+    let var = channel_sums(b, c, hw, |i| {
         let d = x[i].to_f64() - mean[(i / hw) % c];
         d * d
     });
@@ -311,18 +306,18 @@ fn bn_grad<T: WithDType>(
     let gy = slice::<T>(s3, l3)?;
     let (b, c, hw) = dims_bchw(l1)?;
     let n = (b * hw) as f64;
-    let mean: Vec<f64> = channel_sums::<T>(b, c, hw, |i| x[i].to_f64())
+    let mean: Vec<f64> = channel_sums(b, c, hw, |i| x[i].to_f64())
         .iter()
         .map(|s| s / n)
         .collect();
-    let var = channel_sums::<T>(b, c, hw, |i| {
+    let var = channel_sums(b, c, hw, |i| {
         let d = x[i].to_f64() - mean[(i / hw) % c];
         d * d
     });
     let inv: Vec<f64> = var.iter().map(|v| 1.0 / (v / n + eps).sqrt()).collect();
     let xhat = |i: usize| (x[i].to_f64() - mean[(i / hw) % c]) * inv[(i / hw) % c];
-    let sum_g = channel_sums::<T>(b, c, hw, |i| gy[i].to_f64());
-    let sum_gx = channel_sums::<T>(b, c, hw, |i| gy[i].to_f64() * xhat(i));
+    let sum_g = channel_sums(b, c, hw, |i| gy[i].to_f64());
+    let sum_gx = channel_sums(b, c, hw, |i| gy[i].to_f64() * xhat(i));
     let total = x.len();
     let mut out = vec![T::zero(); total + 2 * c];
     out[..total]
@@ -446,8 +441,8 @@ fn affine_grad<T: WithDType>(
                 *v = *g * a;
             }
         });
-    let ds = channel_sums::<T>(b, c, hw, |i| gy[i].to_f64() * x[i].to_f64());
-    let dt = channel_sums::<T>(b, c, hw, |i| gy[i].to_f64());
+    let ds = channel_sums(b, c, hw, |i| gy[i].to_f64() * x[i].to_f64());
+    let dt = channel_sums(b, c, hw, |i| gy[i].to_f64());
     for ch in 0..c {
         out[total + ch] = T::from_f64(ds[ch]);
         out[total + c + ch] = T::from_f64(dt[ch]);
