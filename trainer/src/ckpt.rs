@@ -58,3 +58,53 @@ pub fn load(
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok((config, tensors))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{GeoMode, Network};
+    use crate::nn::Builder;
+    use candle_core::DType;
+
+    #[test]
+    fn a_checkpoint_round_trips_weights_statistics_and_config() {
+        let config = ModelConfig {
+            width: 2,
+            geo: GeoMode::Cat3d,
+            classes: vec!["Car".into()],
+            mean_sizes: vec![[1.5, 1.6, 3.9]],
+            input: (64, 32),
+            stride: 4,
+        };
+        let dev = Device::Cpu;
+        let a = Builder::new(1, &dev, DType::F32);
+        Network::new(&a, config.clone()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        save(&path, &a.store.borrow(), &config, &[("epoch", "3".into())]).unwrap();
+        let (back, tensors) = load(&path, &dev).unwrap();
+        assert_eq!(back, config);
+        // A network from another seed takes the saved values.
+        let b = Builder::new(2, &dev, DType::F32);
+        Network::new(&b, back).unwrap();
+        b.store.borrow().load(&tensors).unwrap();
+        let (sa, sb) = (a.store.borrow(), b.store.borrow());
+        assert_eq!(sa.params.len() + sa.buffers.len(), tensors.len());
+        for (name, var) in sa.params.iter().chain(sa.buffers.iter()) {
+            let other = sb.params.get(name).or_else(|| sb.buffers.get(name)).unwrap();
+            let d: f32 = (var.as_tensor() - other.as_tensor())
+                .unwrap()
+                .abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar()
+                .unwrap();
+            assert_eq!(d, 0.0, "{name}");
+        }
+        // A file without the config is refused with its name.
+        let bare = dir.path().join("bare.safetensors");
+        candle_core::safetensors::save(&tensors, &bare).unwrap();
+        assert!(load(&bare, &dev).unwrap_err().contains("bare.safetensors"));
+    }
+}

@@ -347,3 +347,92 @@ impl ImageCache {
         Ok(v)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn fixtures() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/kitti")
+    }
+
+    /// Targets of the six fixture frames at 160x48, written by the library.
+    fn make_targets(out: &Path) -> PathBuf {
+        let cli = kitti_prep::cli::Cli::try_parse_from([
+            "kitti-prep",
+            "targets",
+            fixtures().to_str().unwrap(),
+            "--split",
+            "trainval",
+            "--resolution",
+            "160x48",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .unwrap();
+        let kitti_prep::cli::Command::Targets(args) = cli.command else {
+            unreachable!()
+        };
+        kitti_prep::commands::targets::run(&args).unwrap();
+        out.join("trainval")
+    }
+
+    #[test]
+    fn reads_the_targets_and_images_into_batches() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = make_targets(tmp.path());
+        // The parent folder works too: it holds one split.
+        let set = TargetSet::open(tmp.path(), &fixtures()).unwrap();
+        assert_eq!(set.dir, dir);
+        assert_eq!((set.len(), set.input, set.stride), (6, (160, 48), 4));
+        assert_eq!(set.manifest.classes, vec!["Pedestrian", "Car", "Cyclist"]);
+        // MonoDLE's Car mean size (its 3.526 m length) by default.
+        assert!((set.mean_sizes[1][2] - 3.5258832).abs() < 1e-5);
+        let cache = ImageCache::new(set.len(), 3 * 160 * 48, 1 << 30);
+        let (images, cams, t) = set.batch(&[3, 0], &cache, &Device::Cpu, DType::F32).unwrap();
+        assert_eq!(images.dims(), &[2, 3, 48, 160]);
+        assert_eq!(t.heatmap.dims(), &[2, 3, 12, 40]);
+        assert_eq!(t.indices.dims(), &[2, 50]);
+        // Frame 000003 has one car in slot 0, its depth from the label.
+        let mask: Vec<Vec<f32>> = t.mask.to_vec2().unwrap();
+        assert_eq!(mask[0][0], 1.0);
+        assert_eq!(mask[0][1], 0.0);
+        let depth: Vec<Vec<f32>> = t.depth.to_vec2().unwrap();
+        assert!((depth[0][0] - 13.22).abs() < 1e-5);
+        let fu: Vec<f32> = cams.fu.flatten_all().unwrap().to_vec1().unwrap();
+        assert!((fu[0] - 721.5377).abs() < 1e-3);
+        // Normalised pixels: the image is inside the canvas, not black.
+        let px: Vec<f32> = images.flatten_all().unwrap().to_vec1().unwrap();
+        let mean = px.iter().sum::<f32>() / px.len() as f32;
+        assert!(mean.abs() < 3.0 && px.iter().any(|v| *v > 0.5));
+        // A second read comes from the cache and is identical.
+        let (again, _, _) = set.batch(&[3, 0], &cache, &Device::Cpu, DType::F32).unwrap();
+        let d: f32 = (images - again).unwrap().abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
+        assert_eq!(d, 0.0);
+    }
+
+    #[test]
+    fn inconsistent_targets_are_refused_with_the_file_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = make_targets(tmp.path());
+        let mpath = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&mpath).unwrap();
+        // The manifest claims another dtype for depth.npy.
+        let changed = text.replacen("\"float32\",\n      \"shape\": [\n        6,\n        50\n      ],\n      \"meaning\": \"labelled depth", "\"int64\",\n      \"shape\": [\n        6,\n        50\n      ],\n      \"meaning\": \"labelled depth", 1);
+        assert_ne!(changed, text);
+        std::fs::write(&mpath, changed).unwrap();
+        let err = TargetSet::open(&dir, &fixtures()).err().unwrap();
+        assert!(err.contains("depth.npy"), "{err}");
+        std::fs::write(&mpath, &text).unwrap();
+        // No images where they are looked for.
+        let err = TargetSet::open(&dir, tmp.path()).err().unwrap();
+        assert!(err.contains("no image for frame 000000"), "{err}");
+        // A truncated array.
+        let p = dir.join("heatmap.npy");
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+        let err = TargetSet::open(&dir, &fixtures()).err().unwrap();
+        assert!(err.contains("heatmap.npy"), "{err}");
+    }
+}

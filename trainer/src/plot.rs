@@ -36,6 +36,7 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
             chart
                 .configure_mesh()
                 .x_desc("step")
+                .x_label_formatter(&|x| format!("{x:.0}"))
                 .label_style((font, 12))
                 .draw()
                 .map_err(|e| e.to_string())?;
