@@ -91,7 +91,11 @@ mod tests {
         let (sa, sb) = (a.store.borrow(), b.store.borrow());
         assert_eq!(sa.params.len() + sa.buffers.len(), tensors.len());
         for (name, var) in sa.params.iter().chain(sa.buffers.iter()) {
-            let other = sb.params.get(name).or_else(|| sb.buffers.get(name)).unwrap();
+            let other = sb
+                .params
+                .get(name)
+                .or_else(|| sb.buffers.get(name))
+                .unwrap();
             let d: f32 = (var.as_tensor() - other.as_tensor())
                 .unwrap()
                 .abs()

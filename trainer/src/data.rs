@@ -390,7 +390,9 @@ mod tests {
         // MonoDLE's Car mean size (its 3.526 m length) by default.
         assert!((set.mean_sizes[1][2] - 3.5258832).abs() < 1e-5);
         let cache = ImageCache::new(set.len(), 3 * 160 * 48, 1 << 30);
-        let (images, cams, t) = set.batch(&[3, 0], &cache, &Device::Cpu, DType::F32).unwrap();
+        let (images, cams, t) = set
+            .batch(&[3, 0], &cache, &Device::Cpu, DType::F32)
+            .unwrap();
         assert_eq!(images.dims(), &[2, 3, 48, 160]);
         assert_eq!(t.heatmap.dims(), &[2, 3, 12, 40]);
         assert_eq!(t.indices.dims(), &[2, 50]);
@@ -407,8 +409,17 @@ mod tests {
         let mean = px.iter().sum::<f32>() / px.len() as f32;
         assert!(mean.abs() < 3.0 && px.iter().any(|v| *v > 0.5));
         // A second read comes from the cache and is identical.
-        let (again, _, _) = set.batch(&[3, 0], &cache, &Device::Cpu, DType::F32).unwrap();
-        let d: f32 = (images - again).unwrap().abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
+        let (again, _, _) = set
+            .batch(&[3, 0], &cache, &Device::Cpu, DType::F32)
+            .unwrap();
+        let d: f32 = (images - again)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar()
+            .unwrap();
         assert_eq!(d, 0.0);
     }
 

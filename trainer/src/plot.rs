@@ -37,6 +37,7 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
                 .configure_mesh()
                 .x_desc("step")
                 .x_label_formatter(&|x| format!("{x:.0}"))
+                .light_line_style(WHITE)
                 .label_style((font, 12))
                 .draw()
                 .map_err(|e| e.to_string())?;
@@ -55,7 +56,11 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
     }
     let mut png = Vec::new();
     image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut png),
+        image::codecs::png::PngEncoder::new_with_quality(
+            &mut png,
+            image::codecs::png::CompressionType::Best,
+            image::codecs::png::FilterType::Adaptive,
+        ),
         &buf,
         w,
         h,
@@ -63,4 +68,36 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
     )
     .map_err(|e| e.to_string())?;
     kitti_prep::io::write_atomic(path, &png).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_one_panel_per_series_into_a_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("loss.png");
+        let falling: Vec<f64> = (0..50).map(|i| 10.0 / (1.0 + i as f64)).collect();
+        let negative: Vec<f64> = (0..50).map(|i| 1.0 - i as f64 * 0.05).collect();
+        loss_plot(
+            &path,
+            &[("total", falling), ("depth", negative), ("empty", vec![])],
+        )
+        .unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!((img.width(), img.height()), (1400, 330));
+        // Blue curve pixels in the first two panels, none in the third.
+        let blue = |x0: u32, x1: u32| {
+            (x0..x1)
+                .flat_map(|x| (0..330).map(move |y| (x, y)))
+                .filter(|&(x, y)| {
+                    let p = img.get_pixel(x, y);
+                    p[2] > 200 && p[0] < 80 && p[1] < 80
+                })
+                .count()
+        };
+        assert!(blue(0, 350) > 50 && blue(350, 700) > 50);
+        assert_eq!(blue(700, 1050), 0);
+    }
 }
