@@ -34,11 +34,10 @@ pub struct ArrayRecord {
 }
 
 /// The arrays a training step reads, with their expected dtypes.
-const NEEDED: [(&str, Dtype); 14] = [
+const NEEDED: [(&str, Dtype); 13] = [
     ("heatmap", Dtype::F32),
     ("indices", Dtype::I64),
     ("mask", Dtype::U8),
-    ("cls_ids", Dtype::I64),
     ("offset_2d", Dtype::F32),
     ("size_2d", Dtype::F32),
     ("offset_3d", Dtype::F32),
