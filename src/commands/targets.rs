@@ -337,7 +337,7 @@ fn array_specs(cfg: &TargetConfig, maps: bool) -> Vec<ArraySpec> {
                 "object_map",
                 Dtype::I16,
                 vec![h, w],
-                "slot of the object owning each cell (nearest wins), -1 where none",
+                "slot + 1 of the object owning each cell (nearest wins), 0 where none",
             ),
             a(
                 "map_mask",
@@ -431,7 +431,7 @@ fn encode_into(
         data(slabs[i]);
         i += 1;
     };
-    put(&|o| heat.put_le(o));
+    put(&|o| heat.put_le_sparse(o, w));
     put(&|o| ints(&|t| t.index).put_le(o));
     put(&|o| mask.put_le(o));
     put(&|o| ints(&|t| t.class_id.unwrap() as i64).put_le(o));
@@ -467,11 +467,11 @@ fn encode_into(
     put(&|o| [kept.len() as i64].put_le(o));
     if maps {
         let dm = dense_maps(&targets, cam, size, cfg);
-        put(&|o| dm.depth.put_le(o));
-        put(&|o| dm.dz_max.put_le(o));
-        put(&|o| dm.xyz.put_le(o));
-        put(&|o| dm.object.put_le(o));
-        put(&|o| dm.mask.put_le(o));
+        put(&|o| dm.depth.put_le_sparse(o, w));
+        put(&|o| dm.dz_max.put_le_sparse(o, w));
+        put(&|o| dm.xyz.put_le_sparse(o, w));
+        put(&|o| dm.object.put_le_sparse(o, w));
+        put(&|o| dm.mask.put_le_sparse(o, w));
     }
     targets
 }

@@ -429,7 +429,7 @@ pub struct DenseMaps {
     pub dz_max: Vec<f32>,
     /// Channel-major `[3, H, W]`: x, y, z of the back-projected cell centre.
     pub xyz: Vec<f32>,
-    /// Slot of the object owning the cell, -1 where none.
+    /// Slot + 1 of the object owning the cell, 0 where none.
     pub object: Vec<i16>,
     pub mask: Vec<u8>,
 }
@@ -450,7 +450,7 @@ pub fn dense_maps(
         depth: vec![0.0; n],
         dz_max: vec![0.0; n],
         xyz: vec![0.0; 3 * n],
-        object: vec![-1; n],
+        object: vec![0; n],
         mask: vec![0; n],
     };
     let mut owner_z = vec![f64::INFINITY; n];
@@ -487,7 +487,7 @@ pub fn dense_maps(
                 maps.xyz[i] = p.x as f32;
                 maps.xyz[n + i] = p.y as f32;
                 maps.xyz[2 * n + i] = p.z as f32;
-                maps.object[i] = slot as i16;
+                maps.object[i] = slot as i16 + 1;
                 maps.mask[i] = 1;
             }
         }
@@ -720,12 +720,12 @@ mod tests {
         };
         assert_eq!(covered, count(b.x1, b.x2) * count(b.y1, b.y2));
         let i = targets[0].cell.1 as usize * w + targets[0].cell.0 as usize;
-        assert_eq!(maps.object[i], 0);
+        assert_eq!(maps.object[i], 1);
         assert!((maps.depth[i] - 20.0).abs() < 1e-4);
         assert!((maps.xyz[2 * w * h + i] - 20.0).abs() < 1e-4);
         // The cell centre (602, 214) back-projects to x = 2/700 * 20.
         assert!((maps.xyz[i] - (2.0 * 20.0 / 700.0) as f32).abs() < 1e-5);
         assert_eq!(maps.mask[0], 0);
-        assert_eq!(maps.object[0], -1);
+        assert_eq!(maps.object[0], 0);
     }
 }

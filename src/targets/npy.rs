@@ -5,7 +5,7 @@
 use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
 
-use memmap2::{Advice, MmapMut, UncheckedAdvice};
+use memmap2::{MmapMut, UncheckedAdvice};
 
 /// Element types the targets use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,12 +118,6 @@ impl NpyWriter {
         if self.frame_bytes == 0 {
             return (start..end).map(|_| &mut [][..]).collect();
         }
-        // Fault the whole slab in with one call instead of one page fault per
-        // 4 KiB page as the encoders write (a few times faster on ext4).
-        // Best effort: older kernels lack MADV_POPULATE_WRITE.
-        let page = 4096;
-        let pa = a / page * page;
-        let _ = self.map.advise_range(Advice::PopulateWrite, pa, b - pa);
         self.map[a..b].chunks_mut(self.frame_bytes).collect()
     }
 
@@ -156,6 +150,14 @@ impl NpyWriter {
 /// Writes little-endian values into a byte slab.
 pub trait PutLe {
     fn put_le(&self, out: &mut [u8]);
+
+    /// Like `put_le` into a slab that is still all zeros (a fresh file),
+    /// row by row, copying only the span between the first and the last
+    /// non-zero value of each row of `row_len` values. Heatmaps and dense
+    /// maps are mostly zeros, so most pages are never touched: they stay
+    /// holes of the sparse file, cost no page fault and no write-back, and
+    /// read back as zeros.
+    fn put_le_sparse(&self, out: &mut [u8], row_len: usize);
 }
 
 macro_rules! put_le_impl {
@@ -165,6 +167,17 @@ macro_rules! put_le_impl {
                 const N: usize = std::mem::size_of::<$t>();
                 for (v, o) in self.iter().zip(out.chunks_exact_mut(N)) {
                     o.copy_from_slice(&v.to_le_bytes());
+                }
+            }
+
+            fn put_le_sparse(&self, out: &mut [u8], row_len: usize) {
+                const N: usize = std::mem::size_of::<$t>();
+                let zero = <$t>::default().to_le_bytes();
+                for (r, row) in self.chunks(row_len).enumerate() {
+                    let Some(first) = row.iter().position(|v| v.to_le_bytes() != zero) else { continue };
+                    let last = row.iter().rposition(|v| v.to_le_bytes() != zero).unwrap();
+                    let base = r * row_len * N;
+                    row[first..=last].put_le(&mut out[base + first * N..base + (last + 1) * N]);
                 }
             }
         }
@@ -200,6 +213,10 @@ mod tests {
         }
         w.release(0, 3);
         w.finish().unwrap();
+        let mut sparse = vec![0u8; 12];
+        [0.0f32, 2.5, 0.0].put_le_sparse(&mut sparse, 3);
+        assert_eq!(&sparse[4..8], &2.5f32.to_le_bytes());
+        assert!(sparse[..4].iter().chain(&sparse[8..]).all(|b| *b == 0));
         let bytes = std::fs::read(&p).unwrap();
         let data = &bytes[npy_header(Dtype::I16, &[3, 2]).len()..];
         let vals: Vec<i16> = data

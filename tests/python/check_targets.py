@@ -78,7 +78,8 @@ def main(split_dir):
         mm = arrays["map_mask"]
         assert set(np.unique(mm)) <= {0, 1}
         assert (arrays["depth_map"][mm == 0] == 0).all()
-        assert (arrays["object_map"][mm == 0] == -1).all()
+        assert (arrays["object_map"][mm == 0] == 0).all()
+        assert (arrays["object_map"][mm == 1] >= 1).all()
         # The z channel of the back-projected points is the depth map.
         np.testing.assert_allclose(arrays["xyz_map"][:, 2][mm == 1], arrays["depth_map"][mm == 1], rtol=1e-5)
     print(f"ok: {n} frames, {len(kept)} objects, {len(arrays)} arrays; one heatmap frame read in {elapsed_ms:.3f} ms")
