@@ -8,7 +8,20 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Writes `bytes` to `path` atomically (temp file in the same folder, then
 /// rename).
+///
+/// A file that already holds exactly `bytes` is left alone: a re-run that
+/// changes nothing touches nothing, which also spares ext4 the flush it
+/// forces when a rename replaces an existing file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    if write_new_unnamed(path, bytes)? {
+        return Ok(());
+    }
+    if std::fs::metadata(path).is_ok_and(|m| m.len() == bytes.len() as u64)
+        && read_small(path).is_ok_and(|old| old == bytes)
+    {
+        return Ok(());
+    }
     let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
@@ -21,6 +34,55 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// The fast path of [`write_atomic`] for a file that does not exist yet:
+/// the data goes into an unnamed file (`O_TMPFILE`) that is linked into
+/// place whole, one directory update instead of a create and a rename.
+/// Returns `Ok(false)` when the path exists or the file system has no
+/// `O_TMPFILE`, and the caller falls back to temp file and rename.
+#[cfg(target_os = "linux")]
+fn write_new_unnamed(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
+    use std::ffi::CString;
+    use std::os::fd::FromRawFd;
+    use std::os::unix::ffi::OsStrExt;
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let (Ok(c_dir), Ok(c_path)) = (
+        CString::new(dir.as_os_str().as_bytes()),
+        CString::new(path.as_os_str().as_bytes()),
+    ) else {
+        return Ok(false);
+    };
+    // SAFETY: plain syscalls on NUL-terminated paths; the descriptor is
+    // owned by the File from here on.
+    let fd = unsafe {
+        libc::open(
+            c_dir.as_ptr(),
+            libc::O_TMPFILE | libc::O_WRONLY | libc::O_CLOEXEC,
+            0o644,
+        )
+    };
+    if fd < 0 {
+        return Ok(false);
+    }
+    let mut file = unsafe { std::fs::File::from_raw_fd(fd) };
+    file.write_all(bytes)?;
+    let proc_path = CString::new(format!("/proc/self/fd/{fd}")).expect("no NUL");
+    // SAFETY: as above; linkat gives the unnamed inode its name or fails
+    // with EEXIST, leaving any existing file alone.
+    let linked = unsafe {
+        libc::linkat(
+            libc::AT_FDCWD,
+            proc_path.as_ptr(),
+            libc::AT_FDCWD,
+            c_path.as_ptr(),
+            libc::AT_SYMLINK_FOLLOW,
+        )
+    };
+    Ok(linked == 0)
 }
 
 /// `dir/.name.tmp.PID.N`: hidden, in the target folder so the rename never
@@ -68,5 +130,12 @@ mod tests {
         write_atomic(&p, b"two").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        // Same bytes again: the file is not replaced (same inode).
+        use std::os::unix::fs::MetadataExt;
+        let ino = std::fs::metadata(&p).unwrap().ino();
+        write_atomic(&p, b"two").unwrap();
+        assert_eq!(std::fs::metadata(&p).unwrap().ino(), ino);
+        write_atomic(&p, b"three").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"three");
     }
 }
