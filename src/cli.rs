@@ -20,6 +20,7 @@ pub struct Cli {
 pub enum Command {
     Validate(crate::commands::validate::ValidateArgs),
     FixBoxes(crate::commands::fix_boxes::FixBoxesArgs),
+    Stats(crate::commands::stats::StatsArgs),
 }
 
 /// Where image sizes come from when a frame's PNG is absent.

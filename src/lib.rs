@@ -12,3 +12,4 @@ pub mod io;
 pub mod kitti;
 pub mod plot;
 pub mod problem;
+pub mod stats;

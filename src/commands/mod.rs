@@ -4,6 +4,7 @@
 
 pub mod fix_boxes;
 pub mod frame;
+pub mod stats;
 pub mod validate;
 
 use std::process::ExitCode;
@@ -36,6 +37,7 @@ pub fn run(command: Command) -> ExitCode {
     let result = match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
+        Command::Stats(args) => stats::run(&args),
     };
     match result {
         Ok(outcome) => outcome.into(),

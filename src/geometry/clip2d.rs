@@ -58,6 +58,17 @@ impl Rect {
             .max((self.x2 - other.x2).abs())
             .max((self.y2 - other.y2).abs())
     }
+
+    /// Signed shift of each edge from `self` to `to`, as
+    /// `[x1, y1, x2, y2]` of `to` minus those of `self`.
+    pub fn edge_shifts(&self, to: &Rect) -> [f64; 4] {
+        [
+            to.x1 - self.x1,
+            to.y1 - self.y1,
+            to.x2 - self.x2,
+            to.y2 - self.y2,
+        ]
+    }
 }
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -135,6 +146,15 @@ pub fn clip_polygon_to_rect(polygon: &[[f64; 2]], r: &Rect) -> Vec<[f64; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn edge_shifts_are_signed_and_per_edge() {
+        let annotated = Rect::new(100.0, 50.0, 200.0, 120.0);
+        let projected = Rect::new(97.5, 52.0, 204.0, 120.0);
+        assert_eq!(annotated.edge_shifts(&projected), [-2.5, 2.0, 4.0, 0.0]);
+        assert_eq!(projected.edge_shifts(&annotated), [2.5, -2.0, -4.0, 0.0]);
+        assert_eq!(annotated.max_edge_shift(&projected), 4.0);
+    }
 
     #[test]
     fn hull_drops_interior_and_collinear_points() {

@@ -111,10 +111,101 @@ pub fn depth_exact(fv: f64, h: f64, big_h: f64, dz: f64, t: f64) -> Option<(f64,
     solve_case(fv, h, big_h, dz, t, case).map(|z| (z, case))
 }
 
+/// The four depth estimates of one observed box (`None` where a formula
+/// has no real solution or `h <= 0`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FormulaDepths {
+    /// Eq. 1, the holistic formula.
+    pub full: Option<f64>,
+    /// Eq. 3.
+    pub v1: Option<f64>,
+    /// Eq. 2.
+    pub v2: Option<f64>,
+    /// [`depth_exact`] and the case it settled on.
+    pub exact: Option<(f64, GeometricCase)>,
+}
+
+impl FormulaDepths {
+    /// All four estimates from the same observation (see the module docs
+    /// for the notation).
+    pub fn compute(fv: f64, h: f64, big_h: f64, dz: f64, t: f64) -> Self {
+        FormulaDepths {
+            full: depth_full(fv, h, big_h, dz, t),
+            v1: depth_v1(fv, h, big_h, dz, t),
+            v2: depth_v2(fv, h, big_h),
+            exact: depth_exact(fv, h, big_h, dz, t),
+        }
+    }
+
+    /// The same estimates moved by `dz_frame` along the optical axis. The
+    /// formulas give depths from the projection centre; KITTI's P2 is
+    /// `K [I | t]`, so that centre sits at `-t` in the label frame and a
+    /// label depth is the formula's depth plus `-t_z` (about -5 mm).
+    pub fn shifted(self, dz_frame: f64) -> Self {
+        FormulaDepths {
+            full: self.full.map(|z| z + dz_frame),
+            v1: self.v1.map(|z| z + dz_frame),
+            v2: self.v2.map(|z| z + dz_frame),
+            exact: self.exact.map(|(z, c)| (z + dz_frame, c)),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::box3d::{box_corners, dz_max, Box3d};
+    use crate::geometry::projection::{project_box, Camera, ClipMode, Divisor};
+
+    /// P2 of KITTI frame 000000: `K [I | t]` with t = K^-1 P2[:, 3], whose
+    /// z component is P2[2, 3] = 4.981016e-03 m.
+    const P2_000000: [f64; 12] = [
+        7.070493e+02,
+        0.0,
+        6.040814e+02,
+        4.575831e+01,
+        0.0,
+        7.070493e+02,
+        1.805066e+02,
+        -3.454157e-01,
+        0.0,
+        0.0,
+        1.0,
+        4.981016e-03,
+    ];
+
+    #[test]
+    fn exact_variant_recovers_the_label_depth_through_a_real_p2() {
+        let cam = Camera::from_row_major(&P2_000000, Divisor::Homogeneous);
+        let tz = P2_000000[11];
+        let car = Box3d {
+            h: 1.49,
+            w: 1.62,
+            l: 3.91,
+            x: -4.2,
+            y: 1.68,
+            z: 23.4,
+            ry: 1.1,
+        };
+        let pb = project_box(&car, &cam, 1224, 370, ClipMode::Hull, 0.1);
+        let rect = pb.rect.unwrap();
+        assert_eq!(pb.status.as_str(), "inside");
+        let v_o = cam.project(&car.bottom_centre())[1];
+        let t = tan_beta(v_o, cam.cv(), cam.fv());
+        let dz = dz_max(car.l, car.w, car.ry);
+        let raw = FormulaDepths::compute(cam.fv(), rect.height(), car.h, dz, t);
+        let label = raw.shifted(-tz);
+        let (z, case) = label.exact.unwrap();
+        assert_eq!(case, GeometricCase::TopBelowCamera);
+        assert!((z - car.z).abs() < 1e-9, "exact gave {z}");
+        // Eq. 1 is the exact formula in this case, so it agrees too.
+        assert!((label.full.unwrap() - car.z).abs() < 1e-9);
+        // Without the frame shift the estimate is off by P2's t_z.
+        let unshifted = raw.exact.unwrap().0;
+        assert!((unshifted - car.z - tz).abs() < 1e-9);
+        // v2 ignores the pose and is off by metres at this depth.
+        assert!((label.v2.unwrap() - car.z).abs() > 0.5);
+    }
 
     const FV: f64 = 721.5377;
     const CV: f64 = 172.854;

@@ -4,6 +4,7 @@
 
 pub mod calib;
 pub mod dataset;
+pub mod difficulty;
 pub mod label;
 pub mod png;
 

@@ -1,0 +1,81 @@
+//! The statistics behind `kitti-prep stats`: an object table (labels,
+//! calibs and projected boxes) as a polars DataFrame, the five tables
+//! grouped from it, their Markdown / JSON / CSV / Parquet forms and the
+//! PNG plots. The math lives in `crate::geometry`; this module only
+//! assembles and groups.
+
+pub mod objects;
+pub mod plots;
+pub mod render;
+pub mod spread;
+pub mod tables;
+
+use crate::geometry::binning::Rounding;
+use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
+
+/// Which 2D box the height `h` of table 3 is measured on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoxSource {
+    /// The annotated box of the label (`y2 - y1`).
+    #[default]
+    Annotated,
+    /// The 2D box of the projected 3D box.
+    Projected,
+}
+
+/// How table 3 turns a box into an integer height.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SpreadHeight {
+    pub source: BoxSource,
+    pub rounding: Rounding,
+    /// Count pixel rows (`y2 - y1 + 1`) instead of the extent.
+    pub count_rows: bool,
+}
+
+impl SpreadHeight {
+    /// A short description for table headings, e.g. `floor(y2 - y1) of
+    /// the annotated box`.
+    pub fn describe(&self) -> String {
+        let extent = if self.count_rows {
+            "y2 - y1 + 1"
+        } else {
+            "y2 - y1"
+        };
+        let f = match self.rounding {
+            Rounding::Floor => "floor",
+            Rounding::Nearest => "round",
+            Rounding::Ceil => "ceil",
+        };
+        let b = match self.source {
+            BoxSource::Annotated => "annotated",
+            BoxSource::Projected => "projected",
+        };
+        format!("{f}({extent}) of the {b} box")
+    }
+}
+
+/// Everything the tables depend on besides the data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StatsOptions {
+    pub divisor: Divisor,
+    pub clip: ClipMode,
+    pub near: f64,
+    pub spread_height: SpreadHeight,
+    /// Bin width of the depth histogram (table 2), metres.
+    pub depth_bin_m: f64,
+    /// Bin width of tables 4 and 5, metres.
+    pub coarse_bin_m: f64,
+}
+
+impl Default for StatsOptions {
+    fn default() -> Self {
+        StatsOptions {
+            divisor: Divisor::Homogeneous,
+            clip: ClipMode::Hull,
+            near: DEFAULT_NEAR_PLANE,
+            spread_height: SpreadHeight::default(),
+            depth_bin_m: 5.0,
+            coarse_bin_m: 10.0,
+        }
+    }
+}
