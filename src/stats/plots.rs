@@ -8,6 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use polars::prelude::*;
 
+use super::objects::class_rank;
 use super::tables::{aggregate, non_null, Agg, VARIANTS};
 use crate::io::write_atomic;
 use crate::plot::{register_fonts, FONT_FAMILY};
@@ -106,7 +107,7 @@ fn de<E: std::fmt::Debug>(e: E) -> String {
     format!("plot: {e:?}")
 }
 
-/// Classes of `df` in the order of their first row.
+/// The classes of `df` in KITTI's class order.
 fn classes_in(df: &DataFrame) -> PolarsResult<Vec<String>> {
     let mut out: Vec<String> = Vec::new();
     for c in strs(df, "class")? {
@@ -114,7 +115,15 @@ fn classes_in(df: &DataFrame) -> PolarsResult<Vec<String>> {
             out.push(c);
         }
     }
+    out.sort_by_key(|c| class_rank(c));
     Ok(out)
+}
+
+/// Fewest objects a depth bin needs to be drawn as a point of a line.
+const MIN_BIN_OBJECTS: f64 = 5.0;
+
+fn int_label(v: &f64) -> String {
+    format!("{v:.0}")
 }
 
 /// Depth histogram: one panel per class, bars per depth bin.
@@ -152,6 +161,7 @@ pub fn depth_histogram(path: &Path, bins: &DataFrame, bin_m: f64) -> Result<(), 
                     (FONT_FAMILY, CAPTION),
                 )
                 .margin(12)
+                .margin_right(30)
                 .x_label_area_size(55)
                 .y_label_area_size(90)
                 .build_cartesian_2d(x_min..x_max, 0.0..y_max)
@@ -163,7 +173,8 @@ pub fn depth_histogram(path: &Path, bins: &DataFrame, bin_m: f64) -> Result<(), 
                 .axis_desc_style((FONT_FAMILY, AXIS_DESC))
                 .label_style((FONT_FAMILY, TICKS))
                 .x_labels(16)
-                .y_label_formatter(&|v| format!("{v:.0}"))
+                .x_label_formatter(&int_label)
+                .y_label_formatter(&int_label)
                 .draw()
                 .map_err(de)?;
             let colour = class_colour(class);
@@ -177,19 +188,40 @@ pub fn depth_histogram(path: &Path, bins: &DataFrame, bin_m: f64) -> Result<(), 
     })
 }
 
-/// Formula error against depth: per class, the median absolute error of
+/// Formula error against depth: per class, the mean absolute error of
 /// each variant per depth bin, for unclipped and for clipped boxes.
 pub fn formula_error_vs_depth(path: &Path, objects: &DataFrame, bin_m: f64) -> Result<(), String> {
     let classes = classes_in(objects).map_err(pe)?;
     let panels = classes.len().max(1);
-    render_png(path, (1500, 80 + 340 * panels as u32), |root| {
+    render_png(path, (1500, 130 + 340 * panels as u32), |root| {
         let root = root
             .titled(
-                "Depth formula error against labelled depth (median |z_formula - z| per bin)",
+                &format!(
+                    "Depth formula error: mean |z_formula - z| per {bin_m} m bin (bins with >= {MIN_BIN_OBJECTS} objects)"
+                ),
                 (FONT_FAMILY, TITLE),
             )
             .map_err(de)?;
-        let areas = root.split_evenly((panels, 2));
+        let (legend, body) = root.split_vertically(50);
+        // One legend for all panels, so no panel's lines are hidden by it.
+        for (k, (name, _)) in VARIANTS.iter().enumerate() {
+            let x = 300 + 240 * k as i32;
+            let colour = variant_colour(k);
+            legend
+                .draw(&PathElement::new(
+                    vec![(x, 25), (x + 50, 25)],
+                    colour.stroke_width(4),
+                ))
+                .map_err(de)?;
+            legend
+                .draw(&Text::new(
+                    name.to_string(),
+                    (x + 60, 13),
+                    (FONT_FAMILY, AXIS_DESC).into_font(),
+                ))
+                .map_err(de)?;
+        }
+        let areas = body.split_evenly((panels, 2));
         for (ci, class) in classes.iter().enumerate() {
             for (bi, (unclipped, what)) in [(true, "unclipped boxes"), (false, "clipped boxes")]
                 .iter()
@@ -215,17 +247,17 @@ pub fn formula_error_vs_depth(path: &Path, objects: &DataFrame, bin_m: f64) -> R
                         let g = aggregate(
                             &df,
                             &["depth_bin"],
-                            &[("median", Agg::Quantile(err, 0.5)), ("n", Agg::Count)],
+                            &[("mean", Agg::Mean(err)), ("n", Agg::Count)],
                         )
                         .map_err(pe)?;
-                        let (b, m) = (
+                        let (b, m, n) = (
                             f64s(&g, "depth_bin").map_err(pe)?,
-                            f64s(&g, "median").map_err(pe)?,
+                            f64s(&g, "mean").map_err(pe)?,
+                            f64s(&g, "n").map_err(pe)?,
                         );
-                        pts = b
-                            .iter()
-                            .zip(&m)
-                            .filter_map(|(b, m)| Some((b.as_ref()? + bin_m / 2.0, *m.as_ref()?)))
+                        pts = (0..b.len())
+                            .filter(|&i| n[i].unwrap_or(0.0) >= MIN_BIN_OBJECTS)
+                            .filter_map(|i| Some((b[i]? + bin_m / 2.0, m[i]?)))
                             .collect();
                         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                     }
@@ -243,6 +275,7 @@ pub fn formula_error_vs_depth(path: &Path, objects: &DataFrame, bin_m: f64) -> R
                 let mut chart = ChartBuilder::on(area)
                     .caption(format!("{class}, {what}"), (FONT_FAMILY, CAPTION))
                     .margin(12)
+                    .margin_right(30)
                     .x_label_area_size(55)
                     .y_label_area_size(90)
                     .build_cartesian_2d(0.0..x_max, 0.0..y_max)
@@ -250,34 +283,22 @@ pub fn formula_error_vs_depth(path: &Path, objects: &DataFrame, bin_m: f64) -> R
                 chart
                     .configure_mesh()
                     .x_desc("depth z (m)")
-                    .y_desc("median |error| (m)")
+                    .y_desc("mean |error| (m)")
                     .axis_desc_style((FONT_FAMILY, AXIS_DESC))
                     .label_style((FONT_FAMILY, TICKS))
+                    .x_label_formatter(&int_label)
                     .y_label_formatter(&|v| format!("{v:.2}"))
                     .draw()
                     .map_err(de)?;
                 for (k, pts) in lines.iter().enumerate() {
                     let colour = variant_colour(k);
-                    let style = colour.stroke_width(3);
                     chart
-                        .draw_series(LineSeries::new(pts.iter().copied(), style))
-                        .map_err(de)?
-                        .label(VARIANTS[k].0)
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 30, y)], colour.stroke_width(3))
-                        });
+                        .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(3)))
+                        .map_err(de)?;
                     chart
                         .draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))
                         .map_err(de)?;
                 }
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .label_font((FONT_FAMILY, TICKS))
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(de)?;
             }
         }
         Ok(())
@@ -312,6 +333,7 @@ pub fn iou_vs_depth(path: &Path, objects: &DataFrame, bin_m: f64) -> Result<(), 
             .y_desc("IoU (annotated, projected)")
             .axis_desc_style((FONT_FAMILY, AXIS_DESC))
             .label_style((FONT_FAMILY, TICKS))
+            .x_label_formatter(&int_label)
             .y_label_formatter(&|v| format!("{v:.1}"))
             .draw()
             .map_err(de)?;
@@ -391,7 +413,7 @@ pub fn h_vs_z(path: &Path, objects: &DataFrame, class: &str, h_desc: &str) -> Re
     let x_max = z.iter().flatten().fold(10.0f64, |a, &b| a.max(b)) * 1.02;
     let y_max = h.iter().flatten().fold(10.0f64, |a, &b| a.max(b)) * 1.05;
     render_png(path, (1400, 850), |root| {
-        let (plot, bar) = root.split_horizontally(1220);
+        let (plot, bar) = root.split_horizontally(1200);
         let mut chart = ChartBuilder::on(&plot)
             .caption(
                 format!("{class}: 2D height h against depth z, coloured by 3D height H"),
@@ -408,6 +430,8 @@ pub fn h_vs_z(path: &Path, objects: &DataFrame, class: &str, h_desc: &str) -> Re
             .y_desc(format!("h (px) = {h_desc}"))
             .axis_desc_style((FONT_FAMILY, AXIS_DESC))
             .label_style((FONT_FAMILY, TICKS))
+            .x_label_formatter(&int_label)
+            .y_label_formatter(&int_label)
             .draw()
             .map_err(de)?;
         chart
@@ -417,17 +441,18 @@ pub fn h_vs_z(path: &Path, objects: &DataFrame, class: &str, h_desc: &str) -> Re
             }))
             .map_err(de)?;
         let mut cb = ChartBuilder::on(&bar)
-            .caption("H (m)", (FONT_FAMILY, CAPTION))
-            .margin_top(70)
+            .margin_top(62)
             .margin_bottom(76)
             .margin_right(10)
-            .y_label_area_size(80)
+            .y_label_area_size(110)
             .build_cartesian_2d(0.0..1.0, lo..hi)
             .map_err(de)?;
         cb.configure_mesh()
             .disable_x_mesh()
             .disable_x_axis()
             .disable_y_mesh()
+            .y_desc("3D height H (m)")
+            .axis_desc_style((FONT_FAMILY, AXIS_DESC))
             .label_style((FONT_FAMILY, TICKS))
             .y_label_formatter(&|v| format!("{v:.2}"))
             .draw()
