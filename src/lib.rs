@@ -13,3 +13,4 @@ pub mod kitti;
 pub mod plot;
 pub mod problem;
 pub mod stats;
+pub mod targets;

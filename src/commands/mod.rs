@@ -5,6 +5,7 @@
 pub mod fix_boxes;
 pub mod frame;
 pub mod stats;
+pub mod targets;
 pub mod validate;
 
 use std::process::ExitCode;
@@ -38,6 +39,7 @@ pub fn run(command: Command) -> ExitCode {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
         Command::Stats(args) => stats::run(&args),
+        Command::Targets(args) => targets::run(&args),
     };
     match result {
         Ok(outcome) => outcome.into(),

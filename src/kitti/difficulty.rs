@@ -1,48 +1,16 @@
-//! The official devkit's difficulty levels and the truncation levels they
-//! imply, plus the training filter of MonoDLE (which the seed paper builds
-//! on).
+//! The KITTI devkit's difficulty levels.
 
-/// Minimum 2D box height (px), maximum occlusion and maximum truncation of
-/// easy, moderate and hard, from the devkit's `evaluate_object.cpp`.
-pub const MIN_HEIGHT: [f64; 3] = [40.0, 25.0, 25.0];
-pub const MAX_OCCLUSION: [i32; 3] = [0, 1, 2];
-pub const MAX_TRUNCATION: [f64; 3] = [0.15, 0.3, 0.5];
+use super::Label;
 
-/// The easiest devkit level an object counts in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Difficulty {
     Easy,
     Moderate,
     Hard,
-    /// Too small, too occluded or too truncated for every level: the devkit
-    /// ignores it (neither a true nor a false positive).
     Unknown,
 }
 
 impl Difficulty {
-    pub const ALL: [Difficulty; 4] = [
-        Difficulty::Easy,
-        Difficulty::Moderate,
-        Difficulty::Hard,
-        Difficulty::Unknown,
-    ];
-
-    /// The devkit's test, for the annotated box height `y2 - y1` (not
-    /// `+ 1`): level `i` keeps an object when
-    /// `height >= MIN_HEIGHT[i]`, `occluded <= MAX_OCCLUSION[i]` and
-    /// `truncated <= MAX_TRUNCATION[i]`.
-    pub fn of(height: f64, occluded: i32, truncated: f64) -> Difficulty {
-        let levels = [Difficulty::Easy, Difficulty::Moderate, Difficulty::Hard];
-        (0..3)
-            .find(|&i| {
-                height >= MIN_HEIGHT[i]
-                    && occluded <= MAX_OCCLUSION[i]
-                    && truncated <= MAX_TRUNCATION[i]
-            })
-            .map(|i| levels[i])
-            .unwrap_or(Difficulty::Unknown)
-    }
-
     pub fn as_str(&self) -> &'static str {
         match self {
             Difficulty::Easy => "easy",
@@ -51,6 +19,33 @@ impl Difficulty {
             Difficulty::Unknown => "unknown",
         }
     }
+}
+
+/// (min 2D height px, max occlusion, max truncation) of easy, moderate, hard.
+pub const LIMITS: [(f64, i32, f64); 3] = [(40.0, 0, 0.15), (25.0, 1, 0.3), (25.0, 2, 0.5)];
+
+/// How the 2D height of a box is measured for the difficulty rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HeightRule {
+    /// `y2 - y1`, as the official devkit measures it.
+    Devkit,
+    /// `y2 - y1 + 1`, as MonoDLE's `get_kitti_obj_level` does.
+    PlusOne,
+}
+
+/// The easiest level whose three limits the object meets.
+pub fn difficulty(label: &Label, rule: HeightRule) -> Difficulty {
+    let mut height = label.bbox.y2 - label.bbox.y1;
+    if rule == HeightRule::PlusOne {
+        height += 1.0;
+    }
+    let levels = [Difficulty::Easy, Difficulty::Moderate, Difficulty::Hard];
+    for (level, (min_h, max_occ, max_trunc)) in levels.into_iter().zip(LIMITS) {
+        if height >= min_h && label.occluded <= max_occ && label.truncated <= max_trunc {
+            return level;
+        }
+    }
+    Difficulty::Unknown
 }
 
 /// Truncation levels bounded by the devkit's limits: `0`, `(0, 0.15]`,
@@ -71,31 +66,73 @@ pub fn truncation_level(truncated: f64) -> usize {
         .unwrap_or(TRUNCATION_LEVELS.len() - 1)
 }
 
-/// Whether MonoDLE's training loader keeps an object of a wanted class: it
-/// drops unknown difficulty measured with `y2 - y1 + 1` (the row count) and
-/// depths outside `[2, 65]` m (see shared/docs/conventions.md, section 6).
-pub fn monodle_keeps(y1: f64, y2: f64, occluded: i32, truncated: f64, z: f64) -> bool {
-    let rows = y2 - y1 + 1.0;
-    rows >= MIN_HEIGHT[2]
-        && occluded <= MAX_OCCLUSION[2]
-        && truncated <= MAX_TRUNCATION[2]
-        && (2.0..=65.0).contains(&z)
+/// Depths (m) outside which MonoDLE's training loader drops an object.
+pub const MONODLE_DEPTH_RANGE: (f64, f64) = (2.0, 65.0);
+
+/// Whether MonoDLE's training loader keeps an object of a wanted class: a
+/// known difficulty by its `y2 - y1 + 1` height and a depth within
+/// [`MONODLE_DEPTH_RANGE`] (shared/docs/conventions.md, section 6).
+pub fn monodle_keeps(label: &Label) -> bool {
+    let (near, far) = MONODLE_DEPTH_RANGE;
+    difficulty(label, HeightRule::PlusOne) != Difficulty::Unknown
+        && label.z >= near
+        && label.z <= far
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kitti::label::{parse_labels, ScoreField};
+
+    fn label(trunc: f64, occ: i32, height: f64) -> Label {
+        let line = format!(
+            "Car {trunc} {occ} 0 100 100 200 {} 1.5 1.6 4 0 1.6 20 0",
+            100.0 + height
+        );
+        let f = parse_labels(line.into_bytes(), ScoreField::Optional);
+        let label = f.objects().next().unwrap().1.clone();
+        label
+    }
 
     #[test]
-    fn levels_by_hand() {
-        assert_eq!(Difficulty::of(40.0, 0, 0.15), Difficulty::Easy);
-        assert_eq!(Difficulty::of(39.99, 0, 0.0), Difficulty::Moderate);
-        assert_eq!(Difficulty::of(60.0, 1, 0.0), Difficulty::Moderate);
-        assert_eq!(Difficulty::of(60.0, 0, 0.16), Difficulty::Moderate);
-        assert_eq!(Difficulty::of(25.0, 2, 0.5), Difficulty::Hard);
-        assert_eq!(Difficulty::of(24.9, 0, 0.0), Difficulty::Unknown);
-        assert_eq!(Difficulty::of(100.0, 3, 0.0), Difficulty::Unknown);
-        assert_eq!(Difficulty::of(100.0, 0, 0.51), Difficulty::Unknown);
+    fn devkit_levels_at_their_bounds() {
+        assert_eq!(
+            difficulty(&label(0.15, 0, 40.0), HeightRule::Devkit),
+            Difficulty::Easy
+        );
+        assert_eq!(
+            difficulty(&label(0.16, 0, 40.0), HeightRule::Devkit),
+            Difficulty::Moderate
+        );
+        assert_eq!(
+            difficulty(&label(0.0, 0, 39.9), HeightRule::Devkit),
+            Difficulty::Moderate
+        );
+        assert_eq!(
+            difficulty(&label(0.3, 1, 25.0), HeightRule::Devkit),
+            Difficulty::Moderate
+        );
+        assert_eq!(
+            difficulty(&label(0.5, 2, 25.0), HeightRule::Devkit),
+            Difficulty::Hard
+        );
+        assert_eq!(
+            difficulty(&label(0.51, 2, 25.0), HeightRule::Devkit),
+            Difficulty::Unknown
+        );
+        assert_eq!(
+            difficulty(&label(0.0, 3, 100.0), HeightRule::Devkit),
+            Difficulty::Unknown
+        );
+        assert_eq!(
+            difficulty(&label(0.0, 0, 24.5), HeightRule::Devkit),
+            Difficulty::Unknown
+        );
+        // MonoDLE's +1 makes that 24.5 px box 25.5 px: moderate.
+        assert_eq!(
+            difficulty(&label(0.0, 0, 24.5), HeightRule::PlusOne),
+            Difficulty::Moderate
+        );
     }
 
     #[test]
@@ -110,13 +147,16 @@ mod tests {
 
     #[test]
     fn monodle_counts_rows_and_cuts_depth() {
-        // 24 px tall by y2 - y1 but 25 rows: kept by MonoDLE, unknown for
-        // the devkit.
-        assert!(monodle_keeps(100.0, 124.0, 0, 0.0, 30.0));
-        assert_eq!(Difficulty::of(24.0, 0, 0.0), Difficulty::Unknown);
-        assert!(!monodle_keeps(100.0, 123.5, 0, 0.0, 30.0));
-        assert!(!monodle_keeps(100.0, 200.0, 0, 0.0, 1.9));
-        assert!(!monodle_keeps(100.0, 200.0, 0, 0.0, 65.1));
-        assert!(!monodle_keeps(100.0, 200.0, 3, 0.0, 30.0));
+        // 24.5 px by y2 - y1 is unknown for the devkit, 25.5 rows for MonoDLE.
+        assert!(monodle_keeps(&label(0.0, 0, 24.5)));
+        assert!(!monodle_keeps(&label(0.0, 0, 23.5)));
+        assert!(!monodle_keeps(&label(0.0, 3, 100.0)));
+        let mut far = label(0.0, 0, 100.0);
+        far.z = 65.1;
+        assert!(!monodle_keeps(&far));
+        far.z = 1.9;
+        assert!(!monodle_keeps(&far));
+        far.z = 65.0;
+        assert!(monodle_keeps(&far));
     }
 }

@@ -8,7 +8,9 @@ use crate::geometry::binning::{bin_start, box_height_px, centimetres};
 use crate::geometry::depth::{tan_beta, FormulaDepths, GeometricCase};
 use crate::geometry::projection::{project_box, ProjectionStatus};
 use crate::geometry::{dz_max, Rect};
-use crate::kitti::difficulty::{monodle_keeps, truncation_level, Difficulty, TRUNCATION_LEVELS};
+use crate::kitti::difficulty::{
+    difficulty, monodle_keeps, truncation_level, Difficulty, HeightRule, TRUNCATION_LEVELS,
+};
 use crate::kitti::{Calib, LabelFile, ObjectClass};
 
 /// What is known about one object line after projecting its 3D box.
@@ -91,8 +93,8 @@ pub fn frame_records(
             class: label.class_name.clone(),
             truncated: label.truncated,
             occluded: label.occluded,
-            difficulty: Difficulty::of(bbox.height(), label.occluded, label.truncated),
-            monodle_kept: monodle_keeps(bbox.y1, bbox.y2, label.occluded, label.truncated, label.z),
+            difficulty: difficulty(label, HeightRule::Devkit),
+            monodle_kept: monodle_keeps(label),
             annotated: bbox,
             big_h: b.h,
             w: b.w,
