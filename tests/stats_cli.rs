@@ -33,7 +33,7 @@ fn rows<'a>(doc: &'a Value, table: &str) -> &'a Vec<Value> {
     doc["tables"][table].as_array().unwrap()
 }
 
-fn find<'a>(rows: &'a [Value], pred: impl Fn(&Value) -> bool) -> &'a Value {
+fn find(rows: &[Value], pred: impl Fn(&Value) -> bool) -> &Value {
     rows.iter().find(|r| pred(r)).expect("row")
 }
 

@@ -11,9 +11,12 @@ use serde_json::Value;
 
 const SHARED: &str = "../shared/kitti";
 
+/// (max, min, diff.) of one cell of the paper's table, in metres.
+type Cell = (f64, f64, f64);
+
 /// The paper's table, transcribed: for h = 30 and 35 px, the (max, min,
 /// diff.) depth of the "avg." column and of H = 1.49, 1.50, 1.51, 1.52 m.
-const PAPER: [(i64, [(f64, f64, f64); 5]); 2] = [
+const PAPER: [(i64, [Cell; 5]); 2] = [
     (
         30,
         [
@@ -71,7 +74,7 @@ fn run_cars(extra: &[&str]) -> Option<Value> {
 }
 
 /// (max, min, diff) of the avg. cell and the four H cells of row `h`.
-fn cells(doc: &Value, h: i64) -> Vec<Option<(f64, f64, f64)>> {
+fn cells(doc: &Value, h: i64) -> Vec<Option<Cell>> {
     let layout = &doc["paper_spread"][0];
     assert_eq!(layout["class"], "Car");
     let row = layout["rows"]

@@ -62,7 +62,7 @@ pub fn paper_layout(
                     && big_h.get(i).map(centimetres) == Some(cm)
             })
             .map(|i| Range {
-                count: n.get(i).unwrap_or(0) as u32,
+                count: n.get(i).unwrap_or(0),
                 max: hi.get(i).unwrap_or(f64::NAN),
                 min: lo.get(i).unwrap_or(f64::NAN),
                 diff: d.get(i).unwrap_or(f64::NAN),
@@ -116,7 +116,7 @@ impl PaperLayout {
                 }
                 s.push('\n');
             }
-            s.push_str(&format!("| | objects |"));
+            s.push_str("| | objects |");
             for c in cells {
                 s.push_str(&format!(" {} |", c.map_or(0, |r| r.count)));
             }
