@@ -20,6 +20,7 @@ pub struct Cli {
 pub enum Command {
     Validate(crate::commands::validate::ValidateArgs),
     FixBoxes(crate::commands::fix_boxes::FixBoxesArgs),
+    Stats(crate::commands::stats::StatsArgs),
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
 }

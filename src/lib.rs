@@ -14,4 +14,5 @@ pub mod io;
 pub mod kitti;
 pub mod plot;
 pub mod problem;
+pub mod stats;
 pub mod targets;

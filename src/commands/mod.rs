@@ -5,6 +5,7 @@
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
+pub mod stats;
 pub mod targets;
 pub mod validate;
 
@@ -38,6 +39,7 @@ pub fn run(command: Command) -> ExitCode {
     let result = match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
+        Command::Stats(args) => stats::run(&args),
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
     };
