@@ -21,6 +21,7 @@ pub enum Command {
     Validate(crate::commands::validate::ValidateArgs),
     FixBoxes(crate::commands::fix_boxes::FixBoxesArgs),
     Targets(crate::commands::targets::TargetsArgs),
+    Show(crate::commands::show::ShowArgs),
 }
 
 /// Where image sizes come from when a frame's PNG is absent.

@@ -4,6 +4,7 @@
 
 pub mod fix_boxes;
 pub mod frame;
+pub mod show;
 pub mod targets;
 pub mod validate;
 
@@ -38,6 +39,7 @@ pub fn run(command: Command) -> ExitCode {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
         Command::Targets(args) => targets::run(&args),
+        Command::Show(args) => show::run(&args),
     };
     match result {
         Ok(outcome) => outcome.into(),

@@ -509,10 +509,9 @@ struct Manifest<'a> {
     skipped: std::collections::BTreeMap<&'static str, usize>,
 }
 
-pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(Some(&args.split))?;
-    let sizes = args.sizes.load()?;
+/// The encoder configuration of a `targets` run; `Err` for flags that
+/// contradict each other. `kitti-prep show` uses it with the defaults.
+pub fn target_config(args: &TargetsArgs) -> Result<TargetConfig, String> {
     if args.stride == 0
         || args.resolution.0 % args.stride != 0
         || args.resolution.1 % args.stride != 0
@@ -531,7 +530,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
         (true, None) => return Err("--merge-classes needs Car among --classes".into()),
     };
-    let cfg = TargetConfig {
+    Ok(TargetConfig {
         input: args.resolution,
         stride: args.stride,
         classes: args.classes.clone(),
@@ -553,7 +552,14 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         skip_unknown_difficulty: !args.keep_unknown_difficulty,
         clip: args.clip.into(),
         near: args.near,
-    };
+    })
+}
+
+pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(Some(&args.split))?;
+    let sizes = args.sizes.load()?;
+    let cfg = target_config(args)?;
     let out_dir = args.out.join(&split.name);
     std::fs::create_dir_all(&out_dir)
         .map_err(|e| format!("{}: cannot create: {e}", out_dir.display()))?;

@@ -10,6 +10,7 @@ pub mod clip2d;
 pub mod depth;
 pub mod iou;
 pub mod projection;
+pub mod wireframe;
 
 pub use box3d::{box_corners, dz_max, Box3d};
 pub use clip2d::Rect;
