@@ -419,8 +419,8 @@ fn shifted_detections(dir: &Path, id: &str) -> Obj {
         .unwrap();
     let mut t = car.tokens.clone();
     t[11] = format!("{:.2}", car.xyz[0] + 2.0);
-    for k in 4..8 {
-        t[k] = format!("{:.2}", car.bbox[k - 4] + 40.0);
+    for (token, v) in t[4..8].iter_mut().zip(car.bbox) {
+        *token = format!("{:.2}", v + 40.0);
     }
     t.push("3.75".into());
     std::fs::write(dir.join(format!("{id}.txt")), t.join(" ") + "\n").unwrap();

@@ -164,7 +164,9 @@ pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], colour: Colour, w
 /// outlines are always drawn).
 pub fn dash_segments(a: [f64; 2], b: [f64; 2], dash: f64, gap: f64) -> Vec<([f64; 2], [f64; 2])> {
     let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-    if !(len > 0.0) || !(dash > 0.0) || gap < 0.0 {
+    // NaN lengths and patterns fall back to the whole segment too.
+    let usable = len > 0.0 && dash > 0.0 && gap >= 0.0;
+    if !usable {
         return vec![(a, b)];
     }
     let at = |s: f64| {
