@@ -25,7 +25,7 @@ use crate::draw::raster::{
     draw_line, draw_ring, fill_convex_polygon, fill_disc, fill_rect, hatch_rect, heat_colour,
     overlay_heat, stroke_line, stroke_polyline, stroke_rect, Colour, Stroke,
 };
-use crate::draw::text::{draw_label, draw_text, label_size, measure, place_label};
+use crate::draw::text::{draw_label, draw_text, label_size, measure, overlap_area, place_label};
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 use crate::geometry::wireframe::{footprint, project_wireframe, EdgeKind};
@@ -130,12 +130,13 @@ pub const DONTCARE_HATCH: Colour = Rgb([210, 210, 210]);
 pub const CANVAS: Colour = Rgb([60, 60, 66]);
 
 // Line widths in pixels. The projected box is wider than the annotated one
-// and drawn below it, and a second-set box equal to it is drawn 1 px wide
-// on top, so coinciding boxes show as one colour inside another.
+// and drawn below it; the second set's 2D boxes are thinner and drawn on
+// top (1 px where equal to the projected box), its wireframes below the
+// ground truth's, so coinciding lines show as one colour inside another.
 pub const ANNOTATED_WIDTH: f64 = 2.0;
 pub const PROJECTED_WIDTH: f64 = 3.0;
 pub const WIREFRAME_WIDTH: f64 = 2.0;
-pub const SECOND_WIDTH: f64 = 2.0;
+pub const SECOND_WIDTH: f64 = 1.5;
 /// Dash and gap of skipped objects, pixels.
 pub const DASH: (f64, f64) = (8.0, 5.0);
 /// Radius of the centre dot; its black outline adds 1.5 px.
@@ -438,6 +439,14 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         );
     }
     if opts.has(Layer::ThreeD) {
+        // The second set's wireframes below the ground truth's: they mostly
+        // overlap, and the ground truth is what the picture is about.
+        for o in second.iter().filter(|o| o.same_as.is_none()) {
+            let l = o.label;
+            if l.h > 0.0 && l.w > 0.0 && l.l > 0.0 {
+                draw_wireframe(&mut img, l, &cam, SECOND, SECOND, SECOND_WIDTH, false);
+            }
+        }
         for o in gt.iter().filter(|o| o.has_box()) {
             draw_wireframe(
                 &mut img,
@@ -479,9 +488,6 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
     }
     for o in &second {
         let l = o.label;
-        if opts.has(Layer::ThreeD) && o.same_as.is_none() && l.h > 0.0 && l.w > 0.0 && l.l > 0.0 {
-            draw_wireframe(&mut img, l, &cam, SECOND, SECOND, SECOND_WIDTH, false);
-        }
         if opts.has(Layer::Annotated) || opts.has(Layer::Projected) {
             let b = l.bbox;
             // A repaired box equal to the projected one is drawn as a thin
@@ -525,6 +531,7 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
     let anchor = |o: &GtObject| union(&o.label.bbox, &o.projected.unwrap_or(o.label.bbox));
     // Every box is kept clear, then every label placed.
     let mut taken: Vec<Rect> = gt.iter().map(anchor).collect();
+    let mut labels: Vec<Rect> = Vec::new();
     taken.extend(
         second
             .iter()
@@ -549,23 +556,30 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
             &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
         );
         taken.push(r);
+        labels.push(r);
     }
     for l in second
         .iter()
         .filter(|o| o.same_as.is_none())
         .map(|o| o.label)
     {
+        // Short (the score of a detection), and left out where it would
+        // cover another label: class and depth are in the object list.
         let text = match l.score {
-            Some(s) => format!("{} {} score {s:.2}", l.class_name, depth_text(l.z)),
+            Some(s) => format!("{s:.2}"),
             None => format!("{} {}", l.class_name, depth_text(l.z)),
         };
         let spans = [(text.as_str(), SECOND)];
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
         let r = place_label(wh, &l.bbox, bounds, &taken, true, 3.0);
+        if labels.iter().any(|p| overlap_area(&r, p) > 0.0) {
+            continue;
+        }
         draw_label(
             &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
         );
         taken.push(r);
+        labels.push(r);
     }
 
     let info = info_for(input, opts, &gt, &second, &summary);
@@ -604,8 +618,12 @@ struct Info {
     header: Vec<(String, Colour)>,
     summary: Vec<(String, Colour)>,
     legend: Vec<(Swatch, String)>,
-    lines: Vec<Vec<(String, Colour)>>,
+    /// One line per ground-truth object, then one per second-set object.
+    lines: Vec<Line>,
+    second_lines: Vec<Line>,
 }
+
+type Line = Vec<(String, Colour)>;
 
 fn info_for(
     input: &FrameInput,
@@ -652,7 +670,7 @@ fn info_for(
     if let Some(name) = &opts.second_name {
         legend.push((
             Swatch::Line(Stroke::solid(SECOND, 2.0)),
-            format!("second set: {name} (3D box and centre drawn where they differ)"),
+            format!("second set: {name} (2D box only where its 3D box is the ground truth's)"),
         ));
     }
     if opts.has(Layer::Heatmap) {
@@ -662,6 +680,7 @@ fn info_for(
         ));
     }
     let mut lines = Vec::new();
+    let mut second_lines = Vec::new();
     if opts.bev {
         for o in gt {
             let l = o.label;
@@ -701,10 +720,10 @@ fn info_for(
                         .score
                         .map(|s| format!("  score {s:.2}"))
                         .unwrap_or_default();
-                    format!("second: {}  z {:.2} m{score}", l.class_name, l.z)
+                    format!("second: {} {:.2} m{score}", l.class_name, l.z)
                 }
             };
-            lines.push(vec![(text, SECOND)]);
+            second_lines.push(vec![(text, SECOND)]);
         }
     }
     Info {
@@ -712,6 +731,7 @@ fn info_for(
         summary,
         legend,
         lines,
+        second_lines,
     }
 }
 
@@ -791,7 +811,8 @@ fn draw_info(width: u32, height: Option<u32>, info: &Info) -> RgbImage {
     let header_h = 46.0;
     let legend_top = PAD + header_h;
     let lines_top = legend_top + rows as f64 * row_h + 8.0;
-    let natural = lines_top + info.lines.len() as f64 * line_h + PAD;
+    let n_lines = info.lines.len() + info.second_lines.len();
+    let natural = lines_top + n_lines as f64 * line_h + PAD;
     let h = height.unwrap_or(natural.ceil() as u32);
     let mut img = RgbImage::from_pixel(width, h, PANEL);
     let mut cx = PAD;
@@ -809,22 +830,42 @@ fn draw_info(width: u32, height: Option<u32>, info: &Info) -> RgbImage {
         draw_text(&mut img, PAD + x + SWATCH_W + 6.0, y, text, LEGEND, TEXT);
     }
     let fit = ((h as f64 - PAD - lines_top) / line_h).floor().max(0.0) as usize;
-    let shown = if info.lines.len() > fit {
-        fit.saturating_sub(1)
-    } else {
-        info.lines.len()
+    let width_of = |lines: &[Line]| {
+        lines
+            .iter()
+            .map(|l| l.iter().map(|(t, _)| measure(t, LINE).width).sum::<f64>())
+            .fold(0.0, f64::max)
     };
-    for (k, line) in info.lines.iter().take(shown).enumerate() {
-        let y = lines_top + k as f64 * line_h;
-        let mut cx = PAD;
-        for (t, c) in spans_of(line) {
-            cx += draw_text(&mut img, cx, y, t, LINE, c);
+    // The second set in a column of its own when the lines do not fit
+    // below each other and the two columns fit side by side.
+    let col2 = PAD + width_of(&info.lines) + 24.0;
+    let two = n_lines > fit
+        && !info.second_lines.is_empty()
+        && col2 + width_of(&info.second_lines) <= width as f64 - PAD;
+    let mut draw_column = |x: f64, lines: Vec<&Line>| {
+        let shown = if lines.len() > fit {
+            fit.saturating_sub(1)
+        } else {
+            lines.len()
+        };
+        for (k, line) in lines.iter().take(shown).enumerate() {
+            let y = lines_top + k as f64 * line_h;
+            let mut cx = x;
+            for (t, c) in spans_of(line) {
+                cx += draw_text(&mut img, cx, y, t, LINE, c);
+            }
         }
-    }
-    if shown < info.lines.len() {
-        let y = lines_top + shown as f64 * line_h;
-        let more = format!("... and {} more", info.lines.len() - shown);
-        draw_text(&mut img, PAD, y, &more, LINE, DIM_TEXT);
+        if shown < lines.len() {
+            let y = lines_top + shown as f64 * line_h;
+            let more = format!("... and {} more", lines.len() - shown);
+            draw_text(&mut img, x, y, &more, LINE, DIM_TEXT);
+        }
+    };
+    if two {
+        draw_column(PAD, info.lines.iter().collect());
+        draw_column(col2, info.second_lines.iter().collect());
+    } else {
+        draw_column(PAD, info.lines.iter().chain(&info.second_lines).collect());
     }
     img
 }
@@ -945,12 +986,13 @@ fn render_bev(gt: &[GtObject], second: &[SecondObject], cam: &Camera, image_w: u
     img
 }
 
-/// Encodes a PNG in memory (best compression: these files are committed).
+/// Encodes a PNG in memory. The default compression level: `Best` made
+/// files 0.2% smaller at three times the cost (measured in docs/show.md).
 pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, String> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     use image::ImageEncoder;
     let mut buf = Vec::new();
-    PngEncoder::new_with_quality(&mut buf, CompressionType::Best, FilterType::Adaptive)
+    PngEncoder::new_with_quality(&mut buf, CompressionType::Default, FilterType::Adaptive)
         .write_image(
             img.as_raw(),
             img.width(),
@@ -1057,6 +1099,46 @@ fn read_frame(
     })
 }
 
+fn size_source(src: ImageSizeSource) -> &'static str {
+    match src {
+        ImageSizeSource::Table => "--image-sizes",
+        ImageSizeSource::Flag => "--image-size",
+        _ => "the default; give --image-size or --image-sizes",
+    }
+}
+
+/// One note for the frames drawn on a blank canvas: the frame itself when
+/// there is one, else a count with the first ids and where sizes came from.
+fn canvas_note(ds: &Dataset, canvases: &[(&str, (u32, u32), ImageSizeSource)]) -> Option<String> {
+    match canvases {
+        [] => None,
+        [(id, (w, h), src)] => Some(format!(
+            "{}: no image: drawn on a blank {w}x{h} canvas (size from {})",
+            ds.image_path(id).display(),
+            size_source(*src)
+        )),
+        _ => {
+            let first: Vec<&str> = canvases.iter().take(3).map(|c| c.0).collect();
+            let mut by_source: BTreeMap<ImageSizeSource, usize> = BTreeMap::new();
+            for c in canvases {
+                *by_source.entry(c.2).or_default() += 1;
+            }
+            let sources: Vec<String> = by_source
+                .iter()
+                .map(|(s, n)| format!("{n} from {}", size_source(*s)))
+                .collect();
+            Some(format!(
+                "{}: no image for {} frames ({}{}): drawn on blank canvases of their sizes ({})",
+                ds.image_dir.display(),
+                canvases.len(),
+                first.join(", "),
+                if canvases.len() > 3 { ", ..." } else { "" },
+                sources.join("; ")
+            ))
+        }
+    }
+}
+
 pub fn run(args: &ShowArgs) -> Result<Outcome, String> {
     let ds = Dataset::open(&args.root)?;
     let mut ids: Vec<String> = args.frames.clone();
@@ -1102,34 +1184,35 @@ pub fn run(args: &ShowArgs) -> Result<Outcome, String> {
                 .unwrap_or_else(|| d.display().to_string())
         }),
     };
-    let results: Vec<Result<String, Vec<String>>> = ids
+    type Drawn = (String, Option<((u32, u32), ImageSizeSource)>);
+    let results: Vec<Result<Drawn, Vec<String>>> = ids
         .par_iter()
         .map(|id| {
             let input = read_frame(&ds, id, &sizes, args.labels.as_deref())?;
-            if let Some(src) = input.canvas {
-                let (w, h) = input.image.dimensions();
-                eprintln!(
-                    "{}: no image: drawn on a blank {w}x{h} canvas (size from {})",
-                    ds.image_path(id).display(),
-                    match src {
-                        ImageSizeSource::Table => "--image-sizes",
-                        ImageSizeSource::Flag => "--image-size",
-                        _ => "the default; give --image-size or --image-sizes",
-                    }
-                );
-            }
+            let canvas = input.canvas.map(|src| (input.image.dimensions(), src));
             let (img, summary) = render(&input, &opts);
             let path = args.out.join(format!("{id}.png"));
             let bytes = encode_png(&img).map_err(|e| vec![format!("{}: {e}", path.display())])?;
             write_atomic(&path, &bytes)
                 .map_err(|e| vec![format!("{}: cannot write: {e}", path.display())])?;
-            Ok(format!("{id}: {} ({summary})", path.display()))
+            Ok((format!("{id}: {} ({summary})", path.display()), canvas))
         })
         .collect();
+    let canvases: Vec<(&str, (u32, u32), ImageSizeSource)> = ids
+        .iter()
+        .zip(&results)
+        .filter_map(|(id, r)| match r {
+            Ok((_, Some((size, src)))) => Some((id.as_str(), *size, *src)),
+            _ => None,
+        })
+        .collect();
+    if let Some(note) = canvas_note(&ds, &canvases) {
+        eprintln!("{note}");
+    }
     let mut failed = 0;
     for r in &results {
         match r {
-            Ok(line) => println!("{line}"),
+            Ok((line, _)) => println!("{line}"),
             Err(errors) => {
                 failed += 1;
                 for e in errors {
@@ -1176,6 +1259,31 @@ mod tests {
         assert_eq!(c.depth_range, (2.0, 65.0));
         assert!(c.skip_unknown_difficulty);
         assert!(c.merged.is_empty());
+    }
+
+    #[test]
+    fn frames_without_images_get_one_note() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(dir.path().join("label_2")).unwrap();
+        let ds = Dataset::open(dir.path()).unwrap();
+        assert_eq!(canvas_note(&ds, &[]), None);
+        let one = canvas_note(&ds, &[("000007", (1242, 375), ImageSizeSource::Default)]).unwrap();
+        assert!(one.ends_with("000007.png: no image: drawn on a blank 1242x375 canvas (size from the default; give --image-size or --image-sizes)"), "{one}");
+        let many = canvas_note(
+            &ds,
+            &[
+                ("000001", (1242, 375), ImageSizeSource::Table),
+                ("000002", (1224, 370), ImageSizeSource::Table),
+                ("000003", (1242, 375), ImageSizeSource::Flag),
+                ("000004", (1242, 375), ImageSizeSource::Table),
+            ],
+        )
+        .unwrap();
+        assert!(
+            many.contains("no image for 4 frames (000001, 000002, 000003, ...)")
+                && many.contains("3 from --image-sizes; 1 from --image-size"),
+            "{many}"
+        );
     }
 
     #[test]

@@ -126,7 +126,8 @@ pub fn draw_label(
     r
 }
 
-fn overlap(a: &Rect, b: &Rect) -> f64 {
+/// The number of pixels two pixel rectangles (inclusive bounds) share.
+pub fn overlap_area(a: &Rect, b: &Rect) -> f64 {
     let w = (a.x2.min(b.x2) - a.x1.max(b.x1) + 1.0).max(0.0);
     let h = (a.y2.min(b.y2) - a.y1.max(b.y1) + 1.0).max(0.0);
     w * h
@@ -170,7 +171,8 @@ pub fn place_label(
         let fits = y >= 0.0 && y <= max_y;
         let (x, y) = (x.clamp(0.0, max_x).round(), y.clamp(0.0, max_y).round());
         let r = Rect::new(x, y, x + w - 1.0, y + h - 1.0);
-        let cost = taken.iter().map(|t| overlap(&r, t)).sum::<f64>() + if fits { 0.0 } else { 1e9 };
+        let cost =
+            taken.iter().map(|t| overlap_area(&r, t)).sum::<f64>() + if fits { 0.0 } else { 1e9 };
         if cost == 0.0 {
             return r;
         }
