@@ -987,7 +987,7 @@ fn render_bev(gt: &[GtObject], second: &[SecondObject], cam: &Camera, image_w: u
 }
 
 /// Encodes a PNG in memory. The default compression level: `Best` made
-/// files 0.2% smaller at three times the cost (measured in docs/show.md).
+/// files 0.2% smaller at 2.8 times the CPU time (measured in docs/show.md).
 pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, String> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     use image::ImageEncoder;
