@@ -23,6 +23,7 @@ pub enum Command {
     Stats(crate::commands::stats::StatsArgs),
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
+    Show(crate::commands::show::ShowArgs),
 }
 
 /// Where image sizes come from when a frame's PNG is absent.

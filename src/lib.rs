@@ -3,11 +3,15 @@
 //!
 //! - [`geometry`]: pure math (boxes, projection, clipping, angles, depth).
 //! - [`kitti`]: the KITTI file formats and dataset layout.
+//! - [`targets`]: pure target encoders and the `.npy` writer.
+//! - [`stats`]: the object table and the statistics tables (polars).
 //! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
-//! - [`commands`]: one module per subcommand, each a thin layer over both.
+//! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
+//! - [`commands`]: one module per subcommand, each a thin layer over these.
 
 pub mod cli;
 pub mod commands;
+pub mod draw;
 pub mod eval;
 pub mod geometry;
 pub mod io;

@@ -73,6 +73,9 @@ fn fixture_targets_have_the_documented_arrays_and_values() {
         let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
         assert!(header.contains(&dims.join(", ")), "{header} vs {dims:?}");
     }
+    // objects.parquet is there, a Parquet file (magic bytes at both ends).
+    let parquet = std::fs::read(split.join("objects.parquet")).unwrap();
+    assert!(parquet.starts_with(b"PAR1") && parquet.ends_with(b"PAR1"));
     // The heatmap peaks at 1 on each kept object's cell (objects.csv).
     let (_, heat) = read_npy(&split.join("heatmap.npy"));
     let heat: Vec<f32> = heat

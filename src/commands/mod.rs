@@ -5,6 +5,7 @@
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
+pub mod show;
 pub mod stats;
 pub mod targets;
 pub mod validate;
@@ -42,6 +43,7 @@ pub fn run(command: Command) -> ExitCode {
         Command::Stats(args) => stats::run(&args),
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Show(args) => show::run(&args),
     };
     match result {
         Ok(outcome) => outcome.into(),

@@ -506,13 +506,13 @@ struct Manifest<'a> {
     failed_frames: Vec<FailedFrame>,
     arrays: Vec<ArrayRecord>,
     objects_csv: &'static str,
+    objects_parquet: &'static str,
     skipped: std::collections::BTreeMap<&'static str, usize>,
 }
 
-pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(Some(&args.split))?;
-    let sizes = args.sizes.load()?;
+/// The encoder configuration of a `targets` run; `Err` for flags that
+/// contradict each other. `kitti-prep show` uses it with the defaults.
+pub fn target_config(args: &TargetsArgs) -> Result<TargetConfig, String> {
     if args.stride == 0
         || args.resolution.0 % args.stride != 0
         || args.resolution.1 % args.stride != 0
@@ -531,7 +531,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
         (true, None) => return Err("--merge-classes needs Car among --classes".into()),
     };
-    let cfg = TargetConfig {
+    Ok(TargetConfig {
         input: args.resolution,
         stride: args.stride,
         classes: args.classes.clone(),
@@ -553,7 +553,14 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         skip_unknown_difficulty: !args.keep_unknown_difficulty,
         clip: args.clip.into(),
         near: args.near,
-    };
+    })
+}
+
+pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(Some(&args.split))?;
+    let sizes = args.sizes.load()?;
+    let cfg = target_config(args)?;
     let out_dir = args.out.join(&split.name);
     std::fs::create_dir_all(&out_dir)
         .map_err(|e| format!("{}: cannot create: {e}", out_dir.display()))?;
@@ -648,6 +655,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     let csv_bytes = objects_csv(&frames, &encoded).map_err(|e| e.to_string())?;
     let csv_path = out_dir.join("objects.csv");
     write_atomic(&csv_path, &csv_bytes).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    write_objects_parquet(&csv_bytes, &out_dir.join("objects.parquet"))?;
 
     let mut skipped = std::collections::BTreeMap::new();
     for t in encoded.iter().flatten() {
@@ -703,6 +711,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
             })
             .collect(),
         objects_csv: "objects.csv",
+        objects_parquet: "objects.parquet",
         skipped,
     };
     let json = serde_json::to_vec_pretty(&manifest).map_err(|e| e.to_string())?;
@@ -720,6 +729,29 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     } else {
         Outcome::DataErrors
     })
+}
+
+/// The object table as Parquet: the CSV read back by polars, so both files
+/// hold the same rows and columns (ids stay strings, empty fields nulls).
+fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> Result<(), String> {
+    use polars::prelude::*;
+    let text_columns = [
+        "frame",
+        "class",
+        "skip_reason",
+        "difficulty",
+        "box_status",
+        "geo_case",
+    ];
+    let schema = Schema::from_iter(text_columns.map(|c| Field::new(c.into(), DataType::String)));
+    let df = CsvReadOptions::default()
+        .with_has_header(true)
+        .with_infer_schema_length(None)
+        .with_schema_overwrite(Some(Arc::new(schema)))
+        .into_reader_with_file_handle(std::io::Cursor::new(csv_bytes.to_vec()))
+        .finish()
+        .map_err(|e| format!("objects table: {e}"))?;
+    crate::stats::render::write_parquet(&df, path)
 }
 
 /// Columns of objects.csv, in order.
