@@ -8,13 +8,14 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use rayon::prelude::*;
 
-use super::frame::load_frame;
+use super::frame::{load_frame, FrameParts};
 use super::Outcome;
 use crate::cli::{ClipArg, ImageSizeArgs, ProjectionArgs};
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{project_box, ClipMode, Divisor, ProjectionStatus};
 use crate::geometry::Rect;
 use crate::io::{same_dir, write_atomic};
+use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
 use crate::kitti::{Dataset, Label};
 use crate::problem::{Problem, Severity};
@@ -147,17 +148,12 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
         .par_iter()
         .map(|id| {
             let frame = load_frame(&ds, id, &sizes);
-            let errors: Vec<Problem> = frame
-                .problems
-                .iter()
-                .filter(|p| p.severity == Severity::Error)
-                .cloned()
-                .collect();
-            let (Some(labels), Some(calib), Some((size, _)), true) =
-                (&frame.labels, &frame.calib, frame.size, errors.is_empty())
-            else {
-                return Err(errors);
-            };
+            let FrameParts {
+                labels,
+                calib,
+                size,
+                ..
+            } = frame.parts()?;
             let cam = calib
                 .camera(divisor)
                 .expect("parse_calib returns calibs with P2");
@@ -293,16 +289,6 @@ pub const DEPTH_BINS: [(f64, f64, &str); 5] = [
     (40.0, f64::INFINITY, "40+ m"),
 ];
 
-/// Truncation levels of the summary; the upper bounds are the devkit's
-/// difficulty limits.
-pub const TRUNCATION_LEVELS: [(f64, &str); 5] = [
-    (0.0, "0"),
-    (0.15, "(0, 0.15]"),
-    (0.3, "(0.15, 0.3]"),
-    (0.5, "(0.3, 0.5]"),
-    (f64::INFINITY, "> 0.5"),
-];
-
 /// Edge shift beyond which an object counts as moved.
 pub const MOVED_PX: f64 = 2.0;
 
@@ -341,11 +327,7 @@ pub fn summary(fixes: &[ObjectFix]) -> String {
             .position(|(lo, hi, _)| f.depth >= *lo && f.depth < *hi)
             .unwrap_or(4)]
         .add(f);
-        by_trunc[TRUNCATION_LEVELS
-            .iter()
-            .position(|(hi, _)| f.truncated <= *hi)
-            .unwrap_or(4)]
-        .add(f);
+        by_trunc[truncation_level(f.truncated)].add(f);
     }
     let mut s = String::new();
     let row = |s: &mut String, name: &str, a: &Acc| {

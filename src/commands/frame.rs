@@ -15,9 +15,41 @@ pub struct LoadedFrame {
     pub problems: Vec<Problem>,
 }
 
+/// The parts of a frame that was read without errors.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameParts<'a> {
+    pub labels: &'a LabelFile,
+    pub calib: &'a Calib,
+    pub size: (u32, u32),
+    pub size_source: ImageSizeSource,
+}
+
 impl LoadedFrame {
     pub fn has_errors(&self) -> bool {
         self.problems.iter().any(|p| p.severity == Severity::Error)
+    }
+
+    /// The error-level problems of the frame.
+    pub fn errors(&self) -> Vec<Problem> {
+        self.problems
+            .iter()
+            .filter(|p| p.severity == Severity::Error)
+            .cloned()
+            .collect()
+    }
+
+    /// Labels, calib and image size, or the errors that keep a command from
+    /// using the frame: one place decides what a usable frame is.
+    pub fn parts(&self) -> Result<FrameParts<'_>, Vec<Problem>> {
+        match (&self.labels, &self.calib, self.size, self.has_errors()) {
+            (Some(labels), Some(calib), Some((size, size_source)), false) => Ok(FrameParts {
+                labels,
+                calib,
+                size,
+                size_source,
+            }),
+            _ => Err(self.errors()),
+        }
     }
 }
 

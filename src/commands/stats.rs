@@ -10,13 +10,13 @@ use polars::prelude::*;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
-use super::frame::load_frame;
+use super::frame::{load_frame, FrameParts};
 use super::Outcome;
 use crate::cli::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
 use crate::geometry::binning::{centimetres, Rounding};
 use crate::io::same_dir;
 use crate::kitti::{Dataset, ObjectClass};
-use crate::problem::{Problem, Severity};
+use crate::problem::Problem;
 use crate::stats::objects::{frame_records, frame_table, object_table, FrameRecord};
 use crate::stats::render::{json_rows, markdown, write_parquet, write_table, FloatStyle};
 use crate::stats::spread::paper_layout;
@@ -231,17 +231,12 @@ pub fn run(args: &StatsArgs) -> Result<Outcome, String> {
         .par_iter()
         .map(|id| {
             let frame = load_frame(&ds, id, &sizes);
-            let errors: Vec<Problem> = frame
-                .problems
-                .iter()
-                .filter(|p| p.severity == Severity::Error)
-                .cloned()
-                .collect();
-            let (Some(labels), Some(calib), Some((size, source)), true) =
-                (&frame.labels, &frame.calib, frame.size, errors.is_empty())
-            else {
-                return Err(errors);
-            };
+            let FrameParts {
+                labels,
+                calib,
+                size,
+                size_source: source,
+            } = frame.parts()?;
             let records = frame_records(id, labels, calib, size, &opts);
             let dontcare = labels.objects().filter(|(_, l)| l.is_dontcare()).count();
             Ok((

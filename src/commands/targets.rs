@@ -13,7 +13,6 @@ use crate::cli::{ClipArg, ImageSizeArgs};
 use crate::geometry::projection::{Camera, Divisor};
 use crate::io::write_atomic;
 use crate::kitti::{Dataset, ObjectClass};
-use crate::problem::Severity;
 use crate::targets::encode::{
     dense_maps, draw_gaussian, encode_frame, heatmap_channel, AffineResize, BoxSource, CenterMode,
     MeanSizes, ObjectTarget, TargetConfig,
@@ -575,15 +574,8 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     let mut failed = Vec::new();
     let mut frames = Vec::new();
     for f in loaded {
-        let errors: Vec<String> = f
-            .problems
-            .iter()
-            .filter(|p| p.severity == Severity::Error)
-            .map(|p| p.to_string())
-            .collect();
-        if errors.is_empty() && f.labels.is_some() && f.calib.is_some() && f.size.is_some() {
-            frames.push(f);
-        } else {
+        if let Err(problems) = f.parts() {
+            let errors: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
             for e in &errors {
                 eprintln!("{e}");
             }
@@ -591,6 +583,8 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
                 frame: f.id.clone(),
                 problems: errors,
             });
+        } else {
+            frames.push(f);
         }
     }
 
