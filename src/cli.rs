@@ -20,8 +20,10 @@ pub struct Cli {
 pub enum Command {
     Validate(crate::commands::validate::ValidateArgs),
     FixBoxes(crate::commands::fix_boxes::FixBoxesArgs),
+    Stats(crate::commands::stats::StatsArgs),
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
+    Show(crate::commands::show::ShowArgs),
 }
 
 /// Where image sizes come from when a frame's PNG is absent.

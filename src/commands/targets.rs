@@ -13,7 +13,6 @@ use crate::cli::{ClipArg, ImageSizeArgs};
 use crate::geometry::projection::{Camera, Divisor};
 use crate::io::write_atomic;
 use crate::kitti::{Dataset, ObjectClass};
-use crate::problem::Severity;
 use crate::targets::encode::{
     dense_maps, draw_gaussian, encode_frame, heatmap_channel, AffineResize, BoxSource, CenterMode,
     MeanSizes, ObjectTarget, TargetConfig,
@@ -337,7 +336,7 @@ fn array_specs(cfg: &TargetConfig, maps: bool) -> Vec<ArraySpec> {
                 "object_map",
                 Dtype::I16,
                 vec![h, w],
-                "slot of the object owning each cell (nearest wins), -1 where none",
+                "slot + 1 of the object owning each cell (nearest wins), 0 where none",
             ),
             a(
                 "map_mask",
@@ -431,7 +430,7 @@ fn encode_into(
         data(slabs[i]);
         i += 1;
     };
-    put(&|o| heat.put_le(o));
+    put(&|o| heat.put_le_sparse(o, w));
     put(&|o| ints(&|t| t.index).put_le(o));
     put(&|o| mask.put_le(o));
     put(&|o| ints(&|t| t.class_id.unwrap() as i64).put_le(o));
@@ -467,11 +466,11 @@ fn encode_into(
     put(&|o| [kept.len() as i64].put_le(o));
     if maps {
         let dm = dense_maps(&targets, cam, size, cfg);
-        put(&|o| dm.depth.put_le(o));
-        put(&|o| dm.dz_max.put_le(o));
-        put(&|o| dm.xyz.put_le(o));
-        put(&|o| dm.object.put_le(o));
-        put(&|o| dm.mask.put_le(o));
+        put(&|o| dm.depth.put_le_sparse(o, w));
+        put(&|o| dm.dz_max.put_le_sparse(o, w));
+        put(&|o| dm.xyz.put_le_sparse(o, w));
+        put(&|o| dm.object.put_le_sparse(o, w));
+        put(&|o| dm.mask.put_le_sparse(o, w));
     }
     targets
 }
@@ -506,13 +505,13 @@ struct Manifest<'a> {
     failed_frames: Vec<FailedFrame>,
     arrays: Vec<ArrayRecord>,
     objects_csv: &'static str,
+    objects_parquet: &'static str,
     skipped: std::collections::BTreeMap<&'static str, usize>,
 }
 
-pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(Some(&args.split))?;
-    let sizes = args.sizes.load()?;
+/// The encoder configuration of a `targets` run; `Err` for flags that
+/// contradict each other. `kitti-prep show` uses it with the defaults.
+pub fn target_config(args: &TargetsArgs) -> Result<TargetConfig, String> {
     if args.stride == 0
         || args.resolution.0 % args.stride != 0
         || args.resolution.1 % args.stride != 0
@@ -531,7 +530,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
         (true, None) => return Err("--merge-classes needs Car among --classes".into()),
     };
-    let cfg = TargetConfig {
+    Ok(TargetConfig {
         input: args.resolution,
         stride: args.stride,
         classes: args.classes.clone(),
@@ -553,7 +552,14 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         skip_unknown_difficulty: !args.keep_unknown_difficulty,
         clip: args.clip.into(),
         near: args.near,
-    };
+    })
+}
+
+pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(Some(&args.split))?;
+    let sizes = args.sizes.load()?;
+    let cfg = target_config(args)?;
     let out_dir = args.out.join(&split.name);
     std::fs::create_dir_all(&out_dir)
         .map_err(|e| format!("{}: cannot create: {e}", out_dir.display()))?;
@@ -568,15 +574,8 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     let mut failed = Vec::new();
     let mut frames = Vec::new();
     for f in loaded {
-        let errors: Vec<String> = f
-            .problems
-            .iter()
-            .filter(|p| p.severity == Severity::Error)
-            .map(|p| p.to_string())
-            .collect();
-        if errors.is_empty() && f.labels.is_some() && f.calib.is_some() && f.size.is_some() {
-            frames.push(f);
-        } else {
+        if let Err(problems) = f.parts() {
+            let errors: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
             for e in &errors {
                 eprintln!("{e}");
             }
@@ -584,6 +583,8 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
                 frame: f.id.clone(),
                 problems: errors,
             });
+        } else {
+            frames.push(f);
         }
     }
 
@@ -648,6 +649,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     let csv_bytes = objects_csv(&frames, &encoded).map_err(|e| e.to_string())?;
     let csv_path = out_dir.join("objects.csv");
     write_atomic(&csv_path, &csv_bytes).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    write_objects_parquet(&csv_bytes, &out_dir.join("objects.parquet"))?;
 
     let mut skipped = std::collections::BTreeMap::new();
     for t in encoded.iter().flatten() {
@@ -703,6 +705,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
             })
             .collect(),
         objects_csv: "objects.csv",
+        objects_parquet: "objects.parquet",
         skipped,
     };
     let json = serde_json::to_vec_pretty(&manifest).map_err(|e| e.to_string())?;
@@ -720,6 +723,29 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     } else {
         Outcome::DataErrors
     })
+}
+
+/// The object table as Parquet: the CSV read back by polars, so both files
+/// hold the same rows and columns (ids stay strings, empty fields nulls).
+fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> Result<(), String> {
+    use polars::prelude::*;
+    let text_columns = [
+        "frame",
+        "class",
+        "skip_reason",
+        "difficulty",
+        "box_status",
+        "geo_case",
+    ];
+    let schema = Schema::from_iter(text_columns.map(|c| Field::new(c.into(), DataType::String)));
+    let df = CsvReadOptions::default()
+        .with_has_header(true)
+        .with_infer_schema_length(None)
+        .with_schema_overwrite(Some(Arc::new(schema)))
+        .into_reader_with_file_handle(std::io::Cursor::new(csv_bytes.to_vec()))
+        .finish()
+        .map_err(|e| format!("objects table: {e}"))?;
+    crate::stats::render::write_parquet(&df, path)
 }
 
 /// Columns of objects.csv, in order.

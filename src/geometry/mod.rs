@@ -5,11 +5,13 @@
 //! unit tests beside each one can check it against closed forms.
 
 pub mod angles;
+pub mod binning;
 pub mod box3d;
 pub mod clip2d;
 pub mod depth;
 pub mod iou;
 pub mod projection;
+pub mod wireframe;
 
 pub use box3d::{box_corners, dz_max, Box3d};
 pub use clip2d::Rect;

@@ -50,6 +50,37 @@ pub fn difficulty(label: &Label, rule: HeightRule) -> Difficulty {
     Difficulty::Unknown
 }
 
+/// Truncation levels bounded by the devkit's limits: `0`, `(0, 0.15]`,
+/// `(0.15, 0.3]`, `(0.3, 0.5]`, `> 0.5`.
+pub const TRUNCATION_LEVELS: [(f64, &str); 5] = [
+    (0.0, "0"),
+    (0.15, "(0, 0.15]"),
+    (0.3, "(0.15, 0.3]"),
+    (0.5, "(0.3, 0.5]"),
+    (f64::INFINITY, "> 0.5"),
+];
+
+/// Index into [`TRUNCATION_LEVELS`] of a truncation value.
+pub fn truncation_level(truncated: f64) -> usize {
+    TRUNCATION_LEVELS
+        .iter()
+        .position(|(hi, _)| truncated <= *hi)
+        .unwrap_or(TRUNCATION_LEVELS.len() - 1)
+}
+
+/// Depths (m) outside which MonoDLE's training loader drops an object.
+pub const MONODLE_DEPTH_RANGE: (f64, f64) = (2.0, 65.0);
+
+/// Whether MonoDLE's training loader keeps an object of a wanted class: a
+/// known difficulty by its `y2 - y1 + 1` height and a depth within
+/// [`MONODLE_DEPTH_RANGE`] (shared/docs/conventions.md, section 6).
+pub fn monodle_keeps(label: &Label) -> bool {
+    let (near, far) = MONODLE_DEPTH_RANGE;
+    difficulty(label, HeightRule::PlusOne) != Difficulty::Unknown
+        && label.z >= near
+        && label.z <= far
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,5 +113,30 @@ mod tests {
         assert_eq!(devkit(0.0, 0, 24.5), Unknown);
         // MonoDLE's +1 makes that 24.5 px box 25.5 px: moderate.
         assert_eq!(monodle(0.0, 0, 24.5), Moderate);
+    }
+
+    #[test]
+    fn truncation_levels_use_the_devkit_limits() {
+        assert_eq!(truncation_level(0.0), 0);
+        assert_eq!(truncation_level(0.01), 1);
+        assert_eq!(truncation_level(0.15), 1);
+        assert_eq!(truncation_level(0.3), 2);
+        assert_eq!(truncation_level(0.5), 3);
+        assert_eq!(truncation_level(0.99), 4);
+    }
+
+    #[test]
+    fn monodle_counts_rows_and_cuts_depth() {
+        // 24.5 px by y2 - y1 is unknown for the devkit, 25.5 rows for MonoDLE.
+        assert!(monodle_keeps(&label(0.0, 0, 24.5)));
+        assert!(!monodle_keeps(&label(0.0, 0, 23.5)));
+        assert!(!monodle_keeps(&label(0.0, 3, 100.0)));
+        let mut far = label(0.0, 0, 100.0);
+        far.z = 65.1;
+        assert!(!monodle_keeps(&far));
+        far.z = 1.9;
+        assert!(!monodle_keeps(&far));
+        far.z = 65.0;
+        assert!(monodle_keeps(&far));
     }
 }
