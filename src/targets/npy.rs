@@ -26,6 +26,17 @@ impl Dtype {
         }
     }
 
+    /// The type of a numpy `descr` string (`|u1` and `<u1` both name uint8).
+    pub fn from_descr(descr: &str) -> Option<Dtype> {
+        match descr {
+            "<f4" => Some(Dtype::F32),
+            "<i8" => Some(Dtype::I64),
+            "<i2" => Some(Dtype::I16),
+            "|u1" | "<u1" => Some(Dtype::U8),
+            _ => None,
+        }
+    }
+
     /// numpy's `descr` string (little endian).
     pub fn descr(&self) -> &'static str {
         match self {

@@ -7,45 +7,9 @@ use std::path::{Path, PathBuf};
 
 use memmap2::Mmap;
 
-/// Element types of the targets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Dtype {
-    F32,
-    I64,
-    I16,
-    U8,
-}
-
-impl Dtype {
-    fn from_descr(descr: &str) -> Option<Dtype> {
-        match descr {
-            "<f4" => Some(Dtype::F32),
-            "<i8" => Some(Dtype::I64),
-            "<i2" => Some(Dtype::I16),
-            "|u1" | "<u1" => Some(Dtype::U8),
-            _ => None,
-        }
-    }
-
-    pub fn size(&self) -> usize {
-        match self {
-            Dtype::F32 => 4,
-            Dtype::I64 => 8,
-            Dtype::I16 => 2,
-            Dtype::U8 => 1,
-        }
-    }
-
-    /// The name the manifest uses.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Dtype::F32 => "float32",
-            Dtype::I64 => "int64",
-            Dtype::I16 => "int16",
-            Dtype::U8 => "uint8",
-        }
-    }
-}
+/// The element types are the writer's own, so reader and writer cannot
+/// disagree on a dtype.
+pub use kitti_prep::targets::npy::Dtype;
 
 /// The parsed header: element type, shape, and where the data starts.
 #[derive(Debug, Clone, PartialEq, Eq)]
