@@ -33,6 +33,17 @@ echo "machine: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg), $(uname -r
 time_runs "validate (7481 frames)" ":" "$BIN" validate "$KITTI" $SIZES
 time_runs "fix-boxes (7481 frames, fresh out)" "rm -rf $OUT/fix" "$BIN" fix-boxes "$KITTI" --out "$OUT/fix" -q $SIZES
 time_runs "python reference (7481 frames)" "rm -rf $OUT/py" "$PY" benches/fix_boxes_reference.py "$KITTI" "$OUT/py" $SIZES
+# The floor under both: creating the same 7481 files with the same bytes.
+"$BIN" fix-boxes "$KITTI" --out "$OUT/fix" -q $SIZES >/dev/null 2>&1 || true
+for mode in plain atomic; do
+    floor=()
+    for _ in 1 2 3 4 5; do
+        rm -rf "$OUT/floor"
+        floor+=("$("$PY" benches/write_floor.py "$OUT/fix" "$OUT/floor" --$mode)")
+    done
+    printf '%s\n' "${floor[@]}" | sort -g | awk -v n="file creation floor ($mode)" '{a[NR]=$1} END {printf "%-40s best %.3f s  median %.3f s\n", n, a[1], a[3]}'
+done
+rm -rf "$OUT/floor"
 "$CARGO_TARGET_DIR/release/examples/projection_bench" "$KITTI" "$KITTI/image_sizes_derived.tsv"
 "$PY" benches/fix_boxes_reference.py "$KITTI" "$OUT/unused" $SIZES --project-only
 time_runs "targets train (3712 frames)" "rm -rf $OUT/tg" "$BIN" targets "$KITTI" --split train --out "$OUT/tg" $SIZES
