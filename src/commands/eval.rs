@@ -11,10 +11,10 @@ use serde_json::{json, Map, Value};
 
 use super::Outcome;
 use crate::cli::ReportFormat;
-use crate::eval::curve::{R11Source, Sampling};
+use crate::eval::curve::{R11Source, RecallPoints, Sampling};
 use crate::eval::difficulty::Difficulty;
 use crate::eval::{
-    evaluate, ClassResult, ClassSpec, Detection, Evaluation, Frame, GroundTruth, Metric,
+    evaluate, ClassResult, ClassSpec, Detection, Evaluation, Frame, GroundTruth, Metric, Options,
 };
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
@@ -75,6 +75,17 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = R11Arg::Devkit)]
     pub r11: R11Arg,
 
+    /// Which score thresholds sample the recall axis: `devkit`, the
+    /// devkit's own (at most one per recall step, so a class with fewer
+    /// objects than steps is capped: 3 objects, all found, give AP|R40 =
+    /// 5), or `exact`, every true positive's score, the precision at each
+    /// recall step being the best at any recall at least as high (the
+    /// definition of AP|R40; not capped on small sets, within a fraction of
+    /// a point of `devkit` on large ones). With `exact`, AP|R11 is read off
+    /// the same curve and `--r11` has no effect.
+    #[arg(long, value_enum, default_value_t = RecallPointsArg::Devkit)]
+    pub recall_points: RecallPointsArg,
+
     /// Also write the precision-recall curves into DIR (created if needed):
     /// pr_<class>_<metric>.csv with every sampled point and a
     /// pr_<class>_<metric>.png plot, for metric 2d, bev, 3d and aos.
@@ -86,6 +97,21 @@ pub struct EvalArgs {
 pub enum R11Arg {
     Devkit,
     R40Steps,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecallPointsArg {
+    Devkit,
+    Exact,
+}
+
+impl From<RecallPointsArg> for RecallPoints {
+    fn from(a: RecallPointsArg) -> Self {
+        match a {
+            RecallPointsArg::Devkit => RecallPoints::Devkit,
+            RecallPointsArg::Exact => RecallPoints::Exact,
+        }
+    }
 }
 
 impl From<R11Arg> for R11Source {
@@ -272,7 +298,11 @@ pub fn run(args: &EvalArgs) -> Result<Outcome, String> {
         );
     }
 
-    let evaluation = evaluate(&frames, &specs, args.r11.into());
+    let options = Options {
+        r11: args.r11.into(),
+        recall_points: args.recall_points.into(),
+    };
+    let evaluation = evaluate(&frames, &specs, options);
     if !evaluation.orientation_valid {
         eprintln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
     }
@@ -339,7 +369,12 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
         e.frames,
         pred.display()
     );
-    if e.r11 == R11Source::R40Steps {
+    if e.options.recall_points == RecallPoints::Exact {
+        let _ = writeln!(
+            s,
+            "recall points: every true positive's score, AP read off the whole curve (--recall-points exact)"
+        );
+    } else if e.options.r11 == R11Source::R40Steps {
         let _ = writeln!(
             s,
             "AP|R11: every 4th step of the 41-step curve (--r11 r40-steps)"

@@ -56,6 +56,47 @@ pub enum R11Source {
     R40Steps,
 }
 
+/// Which score thresholds sample the recall axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RecallPoints {
+    /// The devkit's: at most one threshold per recall step, picked while
+    /// walking down the sorted true-positive scores ([`recall_thresholds`]).
+    /// With fewer objects than steps the list ends early and caps the AP:
+    /// 3 objects, all found with no false positive, give AP|R40 = 5.
+    #[default]
+    Devkit,
+    /// Every true positive's score is a threshold, and the precision at
+    /// recall step r is the best precision of any threshold whose recall is
+    /// at least r: the definition of AP|R40 (Simonelli et al., 2019) read
+    /// off the whole curve. Small sets are not capped; on large ones it
+    /// differs from the devkit's sampling by a fraction of a point
+    /// (docs/eval.md).
+    Exact,
+}
+
+/// For each recall step `k` (of `points`, step 0 at recall 0) that some
+/// threshold reaches, the index of the first such threshold. `tp` holds the
+/// true positives at each threshold, highest threshold first (so it never
+/// decreases); recall `tp / n_objects >= k / (points - 1)` is compared in
+/// integers, so no rounding decides whether a step is reached. The result
+/// is as long as the reached prefix of the steps.
+pub fn first_reaching(tp: &[u64], n_objects: usize, points: usize) -> Vec<usize> {
+    let steps = (points - 1) as u64;
+    let n = n_objects as u64;
+    let mut out = Vec::with_capacity(points);
+    let mut j = 0;
+    for k in 0..points as u64 {
+        while j < tp.len() && tp[j] * steps < k * n {
+            j += 1;
+        }
+        if j == tp.len() {
+            break;
+        }
+        out.push(j);
+    }
+    out
+}
+
 /// Score thresholds for `points` recall steps, from the scores of the true
 /// positives (sorted here, highest first) and the number of objects.
 ///
@@ -179,6 +220,34 @@ mod tests {
         // Step 0.1 is reached by the 10th detection (recall 0.10).
         assert_eq!(t[1], 91.0);
         assert_eq!(t[10], 1.0);
+    }
+
+    #[test]
+    fn first_reaching_compares_recall_in_integers() {
+        // 3 objects: recall 1/3, 2/3, 1 after each threshold. On 41 steps,
+        // steps 1..=13 (up to 0.325) are reached by the first threshold,
+        // 14..=26 (0.35 .. 0.65) by the second, 27..=40 by the third.
+        let f = first_reaching(&[1, 2, 3], 3, 41);
+        assert_eq!(f.len(), 41);
+        assert_eq!(f[0], 0);
+        assert_eq!(f[13], 0);
+        assert_eq!(f[14], 1);
+        assert_eq!(f[26], 1);
+        assert_eq!(f[27], 2);
+        assert_eq!(f[40], 2);
+        // 40 objects, 20 found: recall 0.5 exactly is step 20, which a
+        // float k / 40 comparison could miss; step 21 is not reached.
+        let tp: Vec<u64> = (1..=20).collect();
+        let f = first_reaching(&tp, 40, 41);
+        assert_eq!(f.len(), 21);
+        assert_eq!(f[20], 19);
+        assert_eq!(f[1], 0);
+        // A threshold with no true positive yet only serves step 0.
+        assert_eq!(
+            first_reaching(&[0, 0, 1], 1, 11),
+            vec![0; 1].into_iter().chain([2; 10]).collect::<Vec<_>>()
+        );
+        assert!(first_reaching(&[], 5, 41).is_empty());
     }
 
     #[test]

@@ -24,7 +24,9 @@ use rayon::prelude::*;
 
 use crate::geometry::{Box3d, Rect};
 use crate::kitti::{Label, ObjectClass};
-use curve::{interpolate, recall_thresholds, Counts, R11Source, Sampling};
+use curve::{
+    first_reaching, interpolate, recall_thresholds, Counts, R11Source, RecallPoints, Sampling,
+};
 use difficulty::Difficulty;
 use matching::{count_at_threshold, true_positive_scores, FrameView};
 use overlap::{
@@ -228,6 +230,42 @@ impl Curve {
         }
     }
 
+    /// The curve read off every threshold ([`RecallPoints::Exact`]):
+    /// `thresholds` are all true-positive scores, highest first, with their
+    /// `counts`. Step k keeps the first threshold that reaches recall
+    /// k / (points - 1), with its counts; its interpolated precision is the
+    /// best precision at that threshold or any lower one, which is the best
+    /// precision at any recall of at least k / (points - 1).
+    pub fn exact(
+        sampling: Sampling,
+        thresholds: &[f64],
+        counts: &[Counts],
+        n_objects: usize,
+        orientation: bool,
+    ) -> Curve {
+        let points = sampling.points();
+        let tp: Vec<u64> = counts.iter().map(|c| c.tp).collect();
+        let steps = first_reaching(&tp, n_objects, points);
+        let at_steps = |raw: Vec<f64>| {
+            let best = interpolate(&raw, raw.len());
+            let mut out = vec![0.0; points];
+            for (k, &j) in steps.iter().enumerate() {
+                out[k] = best[j];
+            }
+            out
+        };
+        let precision = at_steps(counts.iter().map(Counts::precision).collect());
+        let orientation = orientation
+            .then(|| at_steps(counts.iter().map(Counts::orientation_similarity).collect()));
+        Curve {
+            sampling,
+            thresholds: steps.iter().map(|&j| thresholds[j]).collect(),
+            counts: steps.iter().map(|&j| counts[j]).collect(),
+            precision,
+            orientation,
+        }
+    }
+
     /// An R11 curve made of steps 0, 4, ..., 40 of this R40 curve.
     pub fn every_fourth_step(&self) -> Curve {
         let fourth = |v: &[f64]| v.iter().step_by(4).copied().collect::<Vec<f64>>();
@@ -306,11 +344,19 @@ fn sampling_index(s: Sampling) -> usize {
     }
 }
 
+/// How the precision-recall curves are sampled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Options {
+    /// Where AP|R11 comes from (with [`RecallPoints::Devkit`] only).
+    pub r11: R11Source,
+    pub recall_points: RecallPoints,
+}
+
 /// The result of [`evaluate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Evaluation {
     pub frames: usize,
-    pub r11: R11Source,
+    pub options: Options,
     /// False when some detection has alpha = -10 (the devkit's "no
     /// orientation" value): AOS is then not computed, for any class.
     pub orientation_valid: bool,
@@ -504,7 +550,7 @@ impl Slice {
         kind: OverlapKind,
         min_overlap: f64,
         orientation: bool,
-        r11: R11Source,
+        options: Options,
     ) -> [Curve; 2] {
         let mut assigned = Vec::new();
         let mut scores = Vec::new();
@@ -516,6 +562,14 @@ impl Slice {
                 &mut scores,
             );
         }
+        if options.recall_points == RecallPoints::Exact {
+            scores.sort_unstable_by(|a, b| b.total_cmp(a));
+            scores.dedup();
+            let counts = self.count_all(kind, min_overlap, &scores, orientation);
+            let curve = |s| Curve::exact(s, &scores, &counts, self.n_valid, orientation);
+            return [curve(Sampling::R40), curve(Sampling::R11)];
+        }
+        let r11 = options.r11;
         let t40 = recall_thresholds(&mut scores, self.n_valid, Sampling::R40.points());
         let t11 = match r11 {
             R11Source::Devkit => {
@@ -582,14 +636,12 @@ impl Slice {
             let mut k = 0;
             while k < n {
                 let active = sorted.iter().take_while(|&&s| s >= thresholds[k]).count();
-                let mut end = k + 1;
-                while end < n
-                    && sorted
-                        .get(active)
-                        .map_or(true, |&next| next < thresholds[end])
-                {
-                    end += 1;
-                }
+                // The run ends at the first threshold that lets the next
+                // detection in (thresholds are sorted highest first).
+                let end = match sorted.get(active) {
+                    Some(&next) => k + 1 + thresholds[k + 1..].partition_point(|&t| t > next),
+                    None => n,
+                };
                 let c = count_at_threshold(
                     &view,
                     min_overlap,
@@ -701,9 +753,9 @@ impl SubView {
 }
 
 /// Evaluates `frames` for `classes` with every overlap kind, both IoU
-/// thresholds, all difficulties and both samplings, AP|R11 taken from
-/// `r11`.
-pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], r11: R11Source) -> Evaluation {
+/// thresholds, all difficulties and both samplings, sampled as `options`
+/// say.
+pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], options: Options) -> Evaluation {
     let orientation_valid = frames
         .iter()
         .flat_map(|f| &f.detections)
@@ -727,7 +779,7 @@ pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], r11: R11Source) -> Eval
         .map(|&(s, kind, iou)| {
             let spec = &classes[slice_keys[s].0];
             let orientation = orientation_valid && kind == OverlapKind::Image;
-            Some(slices[s].curves(kind, spec.ious[iou], orientation, r11))
+            Some(slices[s].curves(kind, spec.ious[iou], orientation, options))
         })
         .collect();
     let mut take = |s: usize, kind: OverlapKind, iou: usize| {
@@ -767,7 +819,7 @@ pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], r11: R11Source) -> Eval
         .collect();
     Evaluation {
         frames: frames.len(),
-        r11,
+        options,
         orientation_valid,
         classes: classes_out,
     }

@@ -189,7 +189,7 @@ fn ground_truth_as_detections_gives_100_everywhere() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs(), R11Source::Devkit);
+    let e = evaluate(&frames, &specs(), Options::default());
     assert!(e.orientation_valid);
     for c in &e.classes {
         // Over 40 objects each, so that all 41 recall steps are reached.
@@ -232,7 +232,7 @@ fn missing_half_the_objects_halves_recall() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs()[..1], R11Source::Devkit);
+    let e = evaluate(&frames, &specs()[..1], Options::default());
     let c = &e.classes[0];
     assert_eq!(c.n_objects, [80, 80, 80]);
     // Precision is 1 up to recall 0.5: R40 counts the 20 steps 0.025..0.5.
@@ -266,8 +266,8 @@ fn false_positives_lower_precision_by_hand() {
             })
             .collect()
     };
-    let low = evaluate(&build(1.0), &specs()[..1], R11Source::Devkit);
-    let high = evaluate(&build(3.0), &specs()[..1], R11Source::Devkit);
+    let low = evaluate(&build(1.0), &specs()[..1], Options::default());
+    let high = evaluate(&build(3.0), &specs()[..1], Options::default());
     for m in [Metric::TwoD, Metric::Bev, Metric::ThreeD] {
         let a = low.classes[0]
             .ap(m, 0, Difficulty::Easy, Sampling::R40)
@@ -316,7 +316,7 @@ fn vans_and_dontcare_are_neither_hits_nor_false_positives() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs()[..1], R11Source::Devkit);
+    let e = evaluate(&frames, &specs()[..1], Options::default());
     let c = &e.classes[0];
     // 2D: the detections on the van and in the DontCare region are ignored.
     for d in Difficulty::ALL {
@@ -346,7 +346,7 @@ fn alpha_minus_ten_disables_orientation() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs(), R11Source::Devkit);
+    let e = evaluate(&frames, &specs(), Options::default());
     assert!(!e.orientation_valid);
     let c = &e.classes[0];
     assert_eq!(c.ap(Metric::Aos, 0, Difficulty::Easy, Sampling::R40), None);
@@ -369,38 +369,45 @@ fn grouped_counting_equals_counting_each_threshold() {
         for d in Difficulty::ALL {
             let slice = Slice::build(&frames, &prepared, spec, d);
             for kind in OverlapKind::ALL {
+                // The devkit's thresholds, and every score (what
+                // `RecallPoints::Exact` counts at: long runs of thresholds).
                 let mut scores: Vec<f64> = slice.det_score.clone();
-                let thresholds = recall_thresholds(&mut scores, slice.n_valid, 41);
-                let grouped = slice.count_all(kind, spec.ious[1], &thresholds, true);
-                let mut assigned = Vec::new();
-                for (k, &t) in thresholds.iter().enumerate() {
-                    let mut sum = Counts::default();
-                    for span in &slice.spans {
-                        let c = count_at_threshold(
-                            &slice.view(span, kind),
-                            spec.ious[1],
-                            t,
-                            true,
-                            &mut assigned,
+                let devkit = recall_thresholds(&mut scores, slice.n_valid, 41);
+                let mut every = slice.det_score.clone();
+                every.sort_unstable_by(|a, b| b.total_cmp(a));
+                every.dedup();
+                for thresholds in [devkit, every] {
+                    let grouped = slice.count_all(kind, spec.ious[1], &thresholds, true);
+                    let mut assigned = Vec::new();
+                    for (k, &t) in thresholds.iter().enumerate() {
+                        let mut sum = Counts::default();
+                        for span in &slice.spans {
+                            let c = count_at_threshold(
+                                &slice.view(span, kind),
+                                spec.ious[1],
+                                t,
+                                true,
+                                &mut assigned,
+                            );
+                            sum.tp += c.tp;
+                            sum.fp += c.fp;
+                            sum.fn_ += c.fn_;
+                            sum.similarity += c.similarity;
+                        }
+                        let g = grouped[k];
+                        assert_eq!(
+                            (g.tp, g.fp, g.fn_),
+                            (sum.tp, sum.fp, sum.fn_),
+                            "threshold {k}"
                         );
-                        sum.tp += c.tp;
-                        sum.fp += c.fp;
-                        sum.fn_ += c.fn_;
-                        sum.similarity += c.similarity;
+                        assert!((g.similarity - sum.similarity).abs() < 1e-9);
+                        checked += 1;
                     }
-                    let g = grouped[k];
-                    assert_eq!(
-                        (g.tp, g.fp, g.fn_),
-                        (sum.tp, sum.fp, sum.fn_),
-                        "threshold {k}"
-                    );
-                    assert!((g.similarity - sum.similarity).abs() < 1e-9);
-                    checked += 1;
                 }
             }
         }
     }
-    assert!(checked > 500, "{checked}");
+    assert!(checked > 5000, "{checked}");
 }
 
 #[test]
@@ -424,7 +431,7 @@ fn small_detections_of_other_classes_take_part_in_the_devkit_way() {
             }
         })
         .collect();
-    let e = evaluate(&frames, &specs()[..1], R11Source::Devkit);
+    let e = evaluate(&frames, &specs()[..1], Options::default());
     let c = &e.classes[0];
     assert_eq!(c.n_objects, [80, 80, 80]);
     let ap = |m: Metric, d: Difficulty| c.ap(m, 0, d, Sampling::R40).unwrap();
@@ -454,8 +461,15 @@ fn r11_from_every_fourth_r40_step_loses_the_unreached_last_step() {
             }
         })
         .collect();
-    let devkit = evaluate(&frames, &specs()[..1], R11Source::Devkit);
-    let steps = evaluate(&frames, &specs()[..1], R11Source::R40Steps);
+    let devkit = evaluate(&frames, &specs()[..1], Options::default());
+    let steps = evaluate(
+        &frames,
+        &specs()[..1],
+        Options {
+            r11: R11Source::R40Steps,
+            ..Options::default()
+        },
+    );
     let ap = |e: &Evaluation, s| {
         e.classes[0]
             .ap(Metric::ThreeD, 0, Difficulty::Easy, s)
@@ -470,4 +484,127 @@ fn r11_from_every_fourth_r40_step_loses_the_unreached_last_step() {
         .curve(Metric::TwoD, 0, Difficulty::Easy, Sampling::R11)
         .unwrap();
     assert_eq!((c.precision.len(), c.thresholds.len()), (11, 10));
+}
+
+fn exact() -> Options {
+    Options {
+        recall_points: RecallPoints::Exact,
+        ..Options::default()
+    }
+}
+
+#[test]
+fn exact_recall_points_are_not_capped_by_three_objects() {
+    // Three easy cars, each found with its own box and no false positive.
+    // The devkit's sampling stops after three thresholds: AP|R40 averages
+    // steps 1 and 2 only (2 of 40 = 5), AP|R11 steps 0..2 (3 of 11).
+    // Read off the whole curve, precision is 1 up to recall 1: 100.
+    let frames: Vec<Frame> = (0..3)
+        .map(|i| {
+            let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+            Frame {
+                detections: vec![as_detection(&g, 1.0 + i as f64)],
+                ground_truth: vec![g],
+            }
+        })
+        .collect();
+    let ap = |o: Options, s: Sampling| {
+        evaluate(&frames, &specs()[..1], o).classes[0]
+            .ap(Metric::TwoD, 0, Difficulty::Easy, s)
+            .unwrap()
+    };
+    assert!((ap(Options::default(), Sampling::R40) - 5.0).abs() < 1e-9);
+    assert!((ap(Options::default(), Sampling::R11) - 300.0 / 11.0).abs() < 1e-9);
+    assert!((ap(exact(), Sampling::R40) - 100.0).abs() < 1e-9);
+    assert!((ap(exact(), Sampling::R11) - 100.0).abs() < 1e-9);
+}
+
+#[test]
+fn exact_recall_points_by_hand() {
+    // Four easy cars in four frames. Detections by score: 0.9 hit, 0.8
+    // false, 0.7 hit, 0.6 false, 0.5 hit; the fourth car is missed. At the
+    // three true-positive thresholds (recall, precision) is (1/4, 1),
+    // (1/2, 2/3), (3/4, 3/5). AP|R40: steps 1-10 take 1, 11-20 take 2/3,
+    // 21-30 take 3/5, 31-40 nothing: (10 + 20/3 + 6) / 40. AP|R11: steps
+    // 0-2 take 1, 3-5 take 2/3, 6-7 take 3/5: (3 + 2 + 1.2) / 11.
+    let gt = || car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
+    let miss = |score: f64| {
+        let mut d = as_detection(&gt(), score);
+        d.bbox = Rect::new(100.0, 170.0, 200.0, 230.0);
+        d.box3d.x = -12.0;
+        d
+    };
+    let frames = vec![
+        Frame {
+            ground_truth: vec![gt()],
+            detections: vec![as_detection(&gt(), 0.9), miss(0.8)],
+        },
+        Frame {
+            ground_truth: vec![gt()],
+            detections: vec![as_detection(&gt(), 0.7), miss(0.6)],
+        },
+        Frame {
+            ground_truth: vec![gt()],
+            detections: vec![as_detection(&gt(), 0.5)],
+        },
+        Frame {
+            ground_truth: vec![gt()],
+            detections: vec![],
+        },
+    ];
+    let e = evaluate(&frames, &specs()[..1], exact());
+    let c = &e.classes[0];
+    for m in [Metric::TwoD, Metric::Bev, Metric::ThreeD] {
+        let r40 = c.ap(m, 0, Difficulty::Easy, Sampling::R40).unwrap();
+        let r11 = c.ap(m, 0, Difficulty::Easy, Sampling::R11).unwrap();
+        assert!(
+            (r40 - (10.0 + 20.0 / 3.0 + 6.0) / 40.0 * 100.0).abs() < 1e-9,
+            "{m:?} {r40}"
+        );
+        assert!((r11 - 6.2 / 11.0 * 100.0).abs() < 1e-9, "{m:?} {r11}");
+    }
+    // Each step keeps the first threshold that reaches it, with its counts.
+    let curve = c
+        .curve(Metric::TwoD, 0, Difficulty::Easy, Sampling::R40)
+        .unwrap();
+    assert_eq!(curve.thresholds.len(), 31);
+    assert_eq!((curve.thresholds[10], curve.thresholds[11]), (0.9, 0.7));
+    assert_eq!(curve.thresholds[30], 0.5);
+    assert_eq!((curve.counts[30].tp, curve.counts[30].fp), (3, 2));
+}
+
+#[test]
+fn exact_recall_points_give_100_for_perfect_detections() {
+    // Perfect detections with over 60 objects per class: both samplings
+    // reach every step with precision 1.
+    let mut rng = Rng(7);
+    let frames: Vec<Frame> = separated_frames(&mut rng, 600)
+        .into_iter()
+        .map(|f| {
+            let detections = f
+                .ground_truth
+                .iter()
+                .filter(|g| g.class != ObjectClass::DontCare)
+                .enumerate()
+                .map(|(k, g)| as_detection(g, 1.0 + k as f64))
+                .collect();
+            Frame {
+                ground_truth: f.ground_truth,
+                detections,
+            }
+        })
+        .collect();
+    let e = evaluate(&frames, &specs(), exact());
+    for c in &e.classes {
+        for d in Difficulty::ALL {
+            for s in Sampling::ALL {
+                let ap = c.ap(Metric::ThreeD, 0, d, s).unwrap();
+                assert!(
+                    (ap - 100.0).abs() < 1e-9,
+                    "{:?} {d:?} {s:?}: {ap}",
+                    c.spec.class
+                );
+            }
+        }
+    }
 }
