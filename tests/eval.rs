@@ -187,6 +187,57 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
             v["Car"]["3d"]["0.7"]["ap40"][d]
         );
     }
+    // Read off the whole curve (--recall-points exact), the same perfect
+    // detections are not capped: 100 for every Car figure, whatever --r11.
+    for r11 in ["devkit", "r40-steps"] {
+        let o = run(&[
+            "--gt",
+            FIXTURE_LABELS,
+            "--pred",
+            dir.path().to_str().unwrap(),
+            "--format",
+            "json",
+            "--recall-points",
+            "exact",
+            "--r11",
+            r11,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let exact = json_of(&o);
+        for metric in ["2d", "bev", "3d", "aos"] {
+            for iou in ["0.7", "0.5"] {
+                for sampling in ["ap40", "ap11"] {
+                    for d in 0..3 {
+                        let ap = exact["Car"][metric][iou][sampling][d].as_f64().unwrap();
+                        assert!(
+                            (ap - 100.0).abs() < 1e-9,
+                            "{metric} {iou} {sampling} {d}: {ap}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        dir.path().to_str().unwrap(),
+        "--recall-points",
+        "exact",
+        "--classes",
+        "car",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("--recall-points exact"), "{text}");
+    assert!(
+        text.lines().any(|l| l.starts_with("car_detection ")
+            && l.contains("AP|R40:")
+            && l.contains("100.0000")),
+        "{text}"
+    );
+
     // JSON shape: classes, metrics and the IoU keys as written.
     let classes: Vec<&String> = v.as_object().unwrap().keys().collect();
     assert_eq!(classes.len(), 3);

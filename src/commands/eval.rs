@@ -76,13 +76,16 @@ pub struct EvalArgs {
     pub r11: R11Arg,
 
     /// Which score thresholds sample the recall axis: `devkit`, the
-    /// devkit's own (at most one per recall step, so a class with fewer
-    /// objects than steps is capped: 3 objects, all found, give AP|R40 =
-    /// 5), or `exact`, every true positive's score, the precision at each
-    /// recall step being the best at any recall at least as high (the
-    /// definition of AP|R40; not capped on small sets, within a fraction of
-    /// a point of `devkit` on large ones). With `exact`, AP|R11 is read off
-    /// the same curve and `--r11` has no effect.
+    /// devkit's own (what papers report; at most one per recall step, so a
+    /// class with fewer objects than steps is capped: 3 objects, all found,
+    /// give AP|R40 = 5), or `exact`, every true positive's score, the
+    /// precision at each recall step being the best at any recall at least
+    /// as high (the definition of AP|R40, for small sets such as overfitting
+    /// checks). On the full val split `exact` came out 2.3 points below to
+    /// 0.3 above `devkit` on AP|R40 (8.4 below to 2.7 above on AP|R11),
+    /// mostly below because the devkit gives the last true positive a recall
+    /// step of its own. With `exact`, AP|R11 is read off the same curve and
+    /// `--r11` has no effect.
     #[arg(long, value_enum, default_value_t = RecallPointsArg::Devkit)]
     pub recall_points: RecallPointsArg,
 

@@ -68,9 +68,10 @@ pub enum RecallPoints {
     /// Every true positive's score is a threshold, and the precision at
     /// recall step r is the best precision of any threshold whose recall is
     /// at least r: the definition of AP|R40 (Simonelli et al., 2019) read
-    /// off the whole curve. Small sets are not capped; on large ones it
-    /// differs from the devkit's sampling by a fraction of a point
-    /// (docs/eval.md).
+    /// off the whole curve. Small sets are not capped. It is mostly below
+    /// the devkit's figure, which credits the last true positive with a
+    /// recall step of its own even when its recall falls short of that
+    /// step (up to 1/40 of AP|R40, 1/11 of AP|R11; docs/eval.md).
     Exact,
 }
 

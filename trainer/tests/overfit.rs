@@ -1,9 +1,8 @@
 //! End to end on the six fixture frames at 320x96: `kitti-prep targets`,
 //! `kitti-train fit` (every loss term goes down, the total by at least
 //! half), `kitti-train predict`, then 2D AP|R40 of the cars on the same
-//! frames (an overfitting check that targets, trainer and decoder agree).
-//! The AP comes from `kitti-prep eval` when the binary has it, and from the
-//! small devkit-style computation below in any case.
+//! frames (an overfitting check that targets, trainer and decoder agree),
+//! from `kitti-prep eval` and from the small independent computation below.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -267,63 +266,65 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     eprintln!("Car 2D AP|R40 moderate (test's computation): {ap:.2}");
     assert!(ap > 50.0, "Car 2D AP|R40 {ap:.2}");
 
-    // The project's evaluator, once this build has it. On three moderate
-    // cars the devkit's recall sampling caps AP|R40 at 5.0 even for perfect
-    // detections, so the predictions must reach what the labels themselves
-    // reach as predictions.
+    // The project's evaluator. Read off the whole curve (--recall-points
+    // exact) it must also give more than 50. With the devkit's own recall
+    // sampling, three moderate cars cap AP|R40 at 5.0 even for perfect
+    // detections, so there the predictions must reach what the labels
+    // themselves reach as predictions.
     let prep = kitti_prep_bin();
-    let has_eval = Command::new(&prep)
-        .args(["eval", "--help"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if has_eval {
-        let perfect = tmp.path().join("labels_as_predictions");
-        std::fs::create_dir_all(&perfect).unwrap();
-        for id in &ids {
-            let text = std::fs::read_to_string(labels.join(format!("{id}.txt"))).unwrap();
-            let lines: String = text
-                .lines()
-                .filter(|l| !l.trim().is_empty() && !l.starts_with("DontCare"))
-                .map(|l| format!("{} 1.0\n", l.trim_end()))
-                .collect();
-            std::fs::write(perfect.join(format!("{id}.txt")), lines).unwrap();
-        }
-        let car_2d = |dir: &Path| -> Vec<f64> {
-            let json = run(Command::new(&prep)
-                .arg("eval")
-                .arg("--gt")
-                .arg(&labels)
-                .arg("--pred")
-                .arg(dir)
-                .args([
-                    "--split",
-                    "trainval",
-                    "--classes",
-                    "Car",
-                    "--format",
-                    "json",
-                ]));
-            let (start, end) = (json.find('{').unwrap(), json.rfind('}').unwrap());
-            let v: serde_json::Value = serde_json::from_str(&json[start..=end]).unwrap();
-            v["Car"]["2d"]["0.7"]["ap40"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect()
-        };
-        let (ours, ceiling) = (car_2d(&pred), car_2d(&perfect));
-        eprintln!("kitti-prep eval Car 2D AP|R40 (easy, moderate, hard): {ours:?}, labels as predictions {ceiling:?}");
-        assert!(ceiling[1] > 0.0);
-        for k in 0..3 {
-            assert!(
-                ours[k] >= ceiling[k] - 1e-6,
-                "kitti-prep eval: {ours:?} below the labels' own {ceiling:?}"
-            );
-        }
-    } else {
-        eprintln!("kitti-prep has no eval subcommand in this build: only the test's own AP|R40 was checked");
+    let perfect = tmp.path().join("labels_as_predictions");
+    std::fs::create_dir_all(&perfect).unwrap();
+    for id in &ids {
+        let text = std::fs::read_to_string(labels.join(format!("{id}.txt"))).unwrap();
+        let lines: String = text
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.starts_with("DontCare"))
+            .map(|l| format!("{} 1.0\n", l.trim_end()))
+            .collect();
+        std::fs::write(perfect.join(format!("{id}.txt")), lines).unwrap();
+    }
+    let car_2d = |dir: &Path, recall_points: &str| -> Vec<f64> {
+        let json = run(Command::new(&prep)
+            .arg("eval")
+            .arg("--gt")
+            .arg(&labels)
+            .arg("--pred")
+            .arg(dir)
+            .args([
+                "--split",
+                "trainval",
+                "--classes",
+                "Car",
+                "--format",
+                "json",
+                "--recall-points",
+                recall_points,
+            ]));
+        let (start, end) = (json.find('{').unwrap(), json.rfind('}').unwrap());
+        let v: serde_json::Value = serde_json::from_str(&json[start..=end]).unwrap();
+        v["Car"]["2d"]["0.7"]["ap40"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let exact = car_2d(&pred, "exact");
+    eprintln!(
+        "kitti-prep eval --recall-points exact, Car 2D AP|R40 (easy, moderate, hard): {exact:?}"
+    );
+    assert!(
+        exact[1] > 50.0,
+        "kitti-prep eval: Car 2D AP|R40 moderate {exact:?}"
+    );
+    let (ours, ceiling) = (car_2d(&pred, "devkit"), car_2d(&perfect, "devkit"));
+    eprintln!("kitti-prep eval (devkit sampling) Car 2D AP|R40: {ours:?}, labels as predictions {ceiling:?}");
+    assert!(ceiling[1] > 0.0);
+    for k in 0..3 {
+        assert!(
+            ours[k] >= ceiling[k] - 1e-6,
+            "kitti-prep eval: {ours:?} below the labels' own {ceiling:?}"
+        );
     }
 }
 
