@@ -13,6 +13,11 @@ SIZES="--image-sizes $KITTI/image_sizes_derived.tsv"
 OUT="$(mktemp -d)"
 trap 'rm -rf "$OUT"' EXIT
 
+# summarise NAME: best and median of the times (seconds) on stdin.
+summarise() {
+    sort -g | awk -v n="$1" '{a[NR]=$1} END {printf "%-40s best %.3f s  median %.3f s\n", n, a[1], a[int((NR+1)/2)]}'
+}
+
 # time_runs NAME PREP CMD...: PREP runs before each timed run (untimed).
 time_runs() {
     local name="$1" prep="$2"; shift 2
@@ -25,7 +30,7 @@ time_runs() {
         t1=$(date +%s.%N)
         times+=("$(echo "$t1 - $t0" | bc)")
     done
-    printf '%s\n' "${times[@]}" | sort -g | awk -v n="$name" '{a[NR]=$1} END {printf "%-40s best %.3f s  median %.3f s\n", n, a[1], a[3]}'
+    printf '%s\n' "${times[@]}" | summarise "$name"
 }
 
 echo "machine: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg), $(uname -r)"
@@ -33,15 +38,14 @@ echo "machine: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg), $(uname -r
 time_runs "validate (7481 frames)" ":" "$BIN" validate "$KITTI" $SIZES
 time_runs "fix-boxes (7481 frames, fresh out)" "rm -rf $OUT/fix" "$BIN" fix-boxes "$KITTI" --out "$OUT/fix" -q $SIZES
 time_runs "python reference (7481 frames)" "rm -rf $OUT/py" "$PY" benches/fix_boxes_reference.py "$KITTI" "$OUT/py" $SIZES
-# The floor under both: creating the same 7481 files with the same bytes.
-"$BIN" fix-boxes "$KITTI" --out "$OUT/fix" -q $SIZES >/dev/null 2>&1 || true
+# The floor under both: creating the same 7481 files with the same bytes
+# (those of the last timed fix-boxes run, still in $OUT/fix).
 for mode in plain atomic; do
-    floor=()
+    flag=(); [ "$mode" = atomic ] && flag=(--atomic)
     for _ in 1 2 3 4 5; do
         rm -rf "$OUT/floor"
-        floor+=("$("$PY" benches/write_floor.py "$OUT/fix" "$OUT/floor" --$mode)")
-    done
-    printf '%s\n' "${floor[@]}" | sort -g | awk -v n="file creation floor ($mode)" '{a[NR]=$1} END {printf "%-40s best %.3f s  median %.3f s\n", n, a[1], a[3]}'
+        "$PY" benches/write_floor.py "$OUT/fix" "$OUT/floor" "${flag[@]}"
+    done | summarise "file creation floor ($mode)"
 done
 rm -rf "$OUT/floor"
 "$CARGO_TARGET_DIR/release/examples/projection_bench" "$KITTI" "$KITTI/image_sizes_derived.tsv"

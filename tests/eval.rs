@@ -124,16 +124,15 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
     let dir = tempfile::tempdir().unwrap();
     let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
     labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
-    let o = run(&[
-        "--gt",
-        FIXTURE_LABELS,
-        "--pred",
-        dir.path().to_str().unwrap(),
-        "--format",
-        "json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v = json_of(&o);
+    let pred = dir.path().to_str().unwrap();
+    let eval_json = |extra: &[&str]| {
+        let mut args = vec!["--gt", FIXTURE_LABELS, "--pred", pred, "--format", "json"];
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        json_of(&o)
+    };
+    let v = eval_json(&[]);
     for metric in ["2d", "bev", "3d", "aos"] {
         for iou in ["0.7", "0.5"] {
             let car = &v["Car"][metric][iou];
@@ -167,18 +166,7 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
     }
     // With --r11 r40-steps, AP|R11 is the mean of steps 0, 4, ..., 40 of the
     // 41-step curve: only step 0 is reached, for every difficulty.
-    let o = run(&[
-        "--gt",
-        FIXTURE_LABELS,
-        "--pred",
-        dir.path().to_str().unwrap(),
-        "--format",
-        "json",
-        "--r11",
-        "r40-steps",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let steps = json_of(&o);
+    let steps = eval_json(&["--r11", "r40-steps"]);
     for d in 0..3 {
         let r11 = steps["Car"]["3d"]["0.7"]["ap11"][d].as_f64().unwrap();
         assert!((r11 - 100.0 / 11.0).abs() < 1e-9, "{d}: {r11}");
@@ -190,39 +178,18 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
     // Read off the whole curve (--recall-points exact), the same perfect
     // detections are not capped: 100 for every Car figure, whatever --r11.
     for r11 in ["devkit", "r40-steps"] {
-        let o = run(&[
-            "--gt",
-            FIXTURE_LABELS,
-            "--pred",
-            dir.path().to_str().unwrap(),
-            "--format",
-            "json",
-            "--recall-points",
-            "exact",
-            "--r11",
-            r11,
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let exact = json_of(&o);
-        for metric in ["2d", "bev", "3d", "aos"] {
-            for iou in ["0.7", "0.5"] {
-                for sampling in ["ap40", "ap11"] {
-                    for d in 0..3 {
-                        let ap = exact["Car"][metric][iou][sampling][d].as_f64().unwrap();
-                        assert!(
-                            (ap - 100.0).abs() < 1e-9,
-                            "{metric} {iou} {sampling} {d}: {ap}"
-                        );
-                    }
-                }
-            }
+        let exact = eval_json(&["--recall-points", "exact", "--r11", r11]);
+        let car = all_values(&serde_json::json!({"Car": exact["Car"].clone()}));
+        assert_eq!(car.len(), 4 * 2 * 2 * 3);
+        for (name, ap) in car {
+            assert!((ap - 100.0).abs() < 1e-9, "{name}: {ap}");
         }
     }
     let o = run(&[
         "--gt",
         FIXTURE_LABELS,
         "--pred",
-        dir.path().to_str().unwrap(),
+        pred,
         "--recall-points",
         "exact",
         "--classes",

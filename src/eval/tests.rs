@@ -171,24 +171,30 @@ fn separated_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
         .collect()
 }
 
-#[test]
-fn ground_truth_as_detections_gives_100_everywhere() {
-    let mut rng = Rng(7);
-    let frames: Vec<Frame> = separated_frames(&mut rng, 1500)
+/// `n` separated random frames whose objects (DontCare aside) are detected
+/// with their own boxes, the k-th object of a frame with score `score(k)`.
+fn perfectly_detected_frames(seed: u64, n: usize, score: impl Fn(usize) -> f64) -> Vec<Frame> {
+    separated_frames(&mut Rng(seed), n)
         .into_iter()
         .map(|f| {
             let detections = f
                 .ground_truth
                 .iter()
                 .filter(|g| g.class != ObjectClass::DontCare)
-                .map(|g| as_detection(g, 1.0))
+                .enumerate()
+                .map(|(k, g)| as_detection(g, score(k)))
                 .collect();
             Frame {
                 ground_truth: f.ground_truth,
                 detections,
             }
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn ground_truth_as_detections_gives_100_everywhere() {
+    let frames = perfectly_detected_frames(7, 1500, |_| 1.0);
     let e = evaluate(&frames, &specs(), Options::default());
     assert!(e.orientation_valid);
     for c in &e.classes {
@@ -577,23 +583,7 @@ fn exact_recall_points_by_hand() {
 fn exact_recall_points_give_100_for_perfect_detections() {
     // Perfect detections with over 60 objects per class: both samplings
     // reach every step with precision 1.
-    let mut rng = Rng(7);
-    let frames: Vec<Frame> = separated_frames(&mut rng, 600)
-        .into_iter()
-        .map(|f| {
-            let detections = f
-                .ground_truth
-                .iter()
-                .filter(|g| g.class != ObjectClass::DontCare)
-                .enumerate()
-                .map(|(k, g)| as_detection(g, 1.0 + k as f64))
-                .collect();
-            Frame {
-                ground_truth: f.ground_truth,
-                detections,
-            }
-        })
-        .collect();
+    let frames = perfectly_detected_frames(7, 600, |k| 1.0 + k as f64);
     let e = evaluate(&frames, &specs(), exact());
     for c in &e.classes {
         for d in Difficulty::ALL {
