@@ -5,11 +5,11 @@
 
 use std::time::Instant;
 
-use kitti_prep::commands::fix_boxes::fix_object;
 use kitti_prep::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 use kitti_prep::kitti::calib::parse_calib;
 use kitti_prep::kitti::dataset::parse_size_table;
 use kitti_prep::kitti::label::{parse_labels, ScoreField};
+use kitti_prep::kitti::repair::fix_box;
 use kitti_prep::kitti::{Dataset, ImageSizes, Label};
 
 fn main() {
@@ -42,8 +42,8 @@ fn main() {
         boxes = jobs
             .iter()
             .filter(|(cam, size, l)| {
-                fix_object(l, cam, *size, ClipMode::Hull, DEFAULT_NEAR_PLANE)
-                    .0
+                fix_box(l, cam, *size, ClipMode::Hull, DEFAULT_NEAR_PLANE)
+                    .rect
                     .is_some()
             })
             .count();

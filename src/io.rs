@@ -1,10 +1,35 @@
 //! Output helpers: every file kitti-prep writes goes through a temporary
 //! file in the same folder and a rename, so readers never see half a file
-//! and an interrupted run leaves the old file intact.
+//! and an interrupted run leaves the old file intact. Standard output is
+//! written through [`write_stdout`], whose errors (a closed pipe, a full
+//! disk) reach `main` as values instead of the panic of `println!`, and
+//! messages go to standard error through [`errln!`](crate::errln), which
+//! never fails.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Writes `text` to standard output and flushes it. A reader that closed
+/// the pipe (`kitti-prep validate | head`) gives an error of kind
+/// `BrokenPipe`, which `main` turns into a quiet exit.
+pub fn write_stdout(text: &str) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("cannot write to standard output")
+}
+
+/// `eprintln!` that never panics: a message that cannot be written to a
+/// closed or full standard error is dropped, and the run goes on.
+#[macro_export]
+macro_rules! errln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), $($arg)*);
+    }};
+}
 
 /// Writes `bytes` to `path` atomically (temp file in the same folder, then
 /// rename).

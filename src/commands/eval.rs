@@ -4,18 +4,21 @@
 
 use std::path::{Path, PathBuf};
 
+use anyhow::Context as _;
 use clap::Args;
 use image::ImageEncoder;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
+use super::args::ReportFormat;
 use super::Outcome;
-use crate::cli::ReportFormat;
+use crate::errln;
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
-use crate::eval::difficulty::Difficulty;
 use crate::eval::{
-    evaluate, ClassResult, ClassSpec, Detection, Evaluation, Frame, GroundTruth, Metric, Options,
+    evaluate, ClassResult, ClassSpec, Detection, Difficulty, Evaluation, Frame, GroundTruth,
+    Metric, Options,
 };
+use crate::io::write_stdout;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
@@ -54,10 +57,12 @@ pub struct EvalArgs {
     #[arg(
         long,
         value_name = "LIST",
+        value_enum,
+        ignore_case = true,
         value_delimiter = ',',
         default_value = "Car,Pedestrian,Cyclist"
     )]
-    pub classes: Vec<String>,
+    pub classes: Vec<ObjectClass>,
 
     /// Report format on stdout: the devkit-style summary, or one JSON object
     /// {"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m,
@@ -138,23 +143,22 @@ pub fn imagesets_for(gt: &Path) -> Option<PathBuf> {
     candidates.into_iter().find(|p| p.is_dir())
 }
 
-/// Parses `--classes`; case-insensitive.
-pub fn parse_classes(names: &[String]) -> Result<Vec<ClassSpec>, String> {
+/// The evaluated classes of `--classes`, each once, in the order given.
+pub fn class_specs(classes: &[ObjectClass]) -> anyhow::Result<Vec<ClassSpec>> {
     let mut out: Vec<ClassSpec> = Vec::new();
-    for name in names.iter().map(|n| n.trim()).filter(|n| !n.is_empty()) {
-        let spec = ClassSpec::EVALUATED
-            .iter()
-            .find(|c| c.name().eq_ignore_ascii_case(name))
-            .and_then(|&c| ClassSpec::of(c))
-            .ok_or_else(|| {
-                format!("--classes: '{name}' is not an evaluated class (Car, Pedestrian, Cyclist)")
-            })?;
+    for &class in classes {
+        let Some(spec) = ClassSpec::of(class) else {
+            anyhow::bail!(
+                "--classes: '{}' is not an evaluated class (Car, Pedestrian, Cyclist)",
+                class.name()
+            );
+        };
         if !out.iter().any(|s| s.class == spec.class) {
             out.push(spec);
         }
     }
     if out.is_empty() {
-        return Err("--classes: no class given".into());
+        anyhow::bail!("--classes: no class given");
     }
     Ok(out)
 }
@@ -251,11 +255,15 @@ fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
     }
 }
 
-pub fn run(args: &EvalArgs) -> Result<Outcome, String> {
-    let specs = parse_classes(&args.classes)?;
+pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
+    let specs = class_specs(&args.classes)?;
+    let options = Options {
+        r11: args.r11.into(),
+        recall_points: args.recall_points.into(),
+    };
     for (flag, dir) in [("--gt", &args.gt), ("--pred", &args.pred)] {
         if !dir.is_dir() {
-            return Err(format!("{flag} {}: not a directory", dir.display()));
+            anyhow::bail!("{flag} {}: not a directory", dir.display());
         }
     }
     let data_dir = args.gt.parent().unwrap_or(Path::new(".")).to_path_buf();
@@ -270,7 +278,7 @@ pub fn run(args: &EvalArgs) -> Result<Outcome, String> {
     };
     let split = ds.split(args.split.as_deref())?;
     if split.ids.is_empty() {
-        return Err(format!("split '{}' has no frames", split.name));
+        anyhow::bail!("split '{}' has no frames", split.name);
     }
 
     let loaded: Vec<LoadedFrame> = split
@@ -291,36 +299,30 @@ pub fn run(args: &EvalArgs) -> Result<Outcome, String> {
         .filter(|p| p.severity == Severity::Error)
         .count();
     for p in &problems {
-        eprintln!("{p}");
+        errln!("{p}");
     }
     if missing > 0 {
-        eprintln!(
+        errln!(
             "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
             frames.len(),
             args.pred.display()
         );
     }
 
-    let options = Options {
-        r11: args.r11.into(),
-        recall_points: args.recall_points.into(),
-    };
     let evaluation = evaluate(&frames, &specs, options);
     if !evaluation.orientation_valid {
-        eprintln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
+        errln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
     }
-    match args.format {
-        ReportFormat::Json => println!(
-            "{}",
-            serde_json::to_string_pretty(&to_json(&evaluation)).map_err(|e| e.to_string())?
-        ),
-        ReportFormat::Text => print!("{}", to_text(&evaluation, &split.name, &args.pred)),
-    }
+    let report = match args.format {
+        ReportFormat::Json => serde_json::to_string_pretty(&to_json(&evaluation))? + "\n",
+        ReportFormat::Text => to_text(&evaluation, &split.name, &args.pred),
+    };
+    write_stdout(&report)?;
     if let Some(dir) = &args.out {
         write_curves(&evaluation, dir)?;
     }
     if errors > 0 {
-        eprintln!(
+        errln!(
             "kitti-prep eval: {errors} errors: the lines named above were left out, so these figures are not the devkit's"
         );
         Ok(Outcome::DataErrors)
@@ -421,8 +423,8 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
 }
 
 /// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric.
-fn write_curves(e: &Evaluation, dir: &Path) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let jobs: Vec<(&ClassResult, Metric)> = e
         .classes
         .iter()
@@ -440,7 +442,8 @@ fn write_curves(e: &Evaluation, dir: &Path) -> Result<(), String> {
             crate::io::write_atomic(&png_path, &png)
                 .map_err(|e| format!("{}: {e}", png_path.display()))
         })
-        .collect::<Result<Vec<()>, String>>()?;
+        .collect::<Result<Vec<()>, String>>()
+        .map_err(anyhow::Error::msg)?;
     Ok(())
 }
 

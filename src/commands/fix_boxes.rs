@@ -8,16 +8,20 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use rayon::prelude::*;
 
+use anyhow::Context as _;
+
+use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs};
 use super::frame::{load_frame, FrameParts};
 use super::Outcome;
-use crate::cli::{ClipArg, ImageSizeArgs, ProjectionArgs};
+use crate::errln;
 use crate::geometry::iou::iou_2d;
-use crate::geometry::projection::{project_box, ClipMode, Divisor, ProjectionStatus};
+use crate::geometry::projection::{ClipMode, Divisor};
 use crate::geometry::Rect;
-use crate::io::{same_dir, write_atomic};
+use crate::io::{same_dir, write_atomic, write_stdout};
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
-use crate::kitti::{Dataset, Label};
+use crate::kitti::repair::{fix_box, FixStatus};
+use crate::kitti::Dataset;
 use crate::problem::{Problem, Severity};
 
 /// Replace misaligned 2D annotations by the 2D boxes of the projected 3D
@@ -75,7 +79,7 @@ pub struct ObjectFix {
     pub annotated: Rect,
     /// The box as written (rounded to two decimals), `None` when kept.
     pub new: Option<Rect>,
-    pub status: &'static str,
+    pub status: FixStatus,
     pub near_clipped: bool,
 }
 
@@ -85,33 +89,26 @@ impl ObjectFix {
     }
 }
 
-fn round2(v: f64) -> f64 {
-    format_coord(v).parse().unwrap()
+/// What a fix-boxes run does, from its flags.
+#[derive(Debug, Clone, Copy)]
+pub struct FixConfig {
+    pub divisor: Divisor,
+    pub clip: ClipMode,
+    pub near: f64,
 }
 
-/// The new box of one object, or why it is kept as annotated.
-pub fn fix_object(
-    label: &Label,
-    cam: &crate::geometry::Camera,
-    image: (u32, u32),
-    mode: ClipMode,
-    near: f64,
-) -> (Option<Rect>, &'static str, bool) {
-    if label.h <= 0.0 || label.w <= 0.0 || label.l <= 0.0 {
-        return (None, "kept_invalid_box", false);
-    }
-    let pb = project_box(&label.box3d(), cam, image.0, image.1, mode, near);
-    match (pb.rect, pb.status) {
-        (Some(r), status) => {
-            let r = Rect::new(round2(r.x1), round2(r.y1), round2(r.x2), round2(r.y2));
-            (Some(r), status.as_str(), pb.near_clipped)
+impl From<&FixBoxesArgs> for FixConfig {
+    fn from(args: &FixBoxesArgs) -> Self {
+        FixConfig {
+            divisor: args.projection.projection.into(),
+            clip: args.clip.into(),
+            near: args.projection.near,
         }
-        (None, ProjectionStatus::BehindCamera) => (None, "kept_behind_camera", pb.near_clipped),
-        (None, _) => (None, "kept_outside_image", pb.near_clipped),
     }
 }
 
-pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
+pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
+    let config = FixConfig::from(args);
     let ds = Dataset::open(&args.root)?;
     // The report's folder too: a report written into label_2/ would
     // overwrite a label file or add a file that is not one.
@@ -121,27 +118,24 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
     });
     for input in [&ds.label_dir, &ds.calib_dir, &ds.image_dir] {
         if same_dir(&args.out, input) {
-            return Err(format!(
+            anyhow::bail!(
                 "--out {} is the input folder {}: fix-boxes never modifies its inputs",
                 args.out.display(),
                 input.display()
-            ));
+            );
         }
         if report_dir.is_some_and(|d| same_dir(d, input)) {
-            return Err(format!(
+            anyhow::bail!(
                 "--report {} is in the input folder {}: fix-boxes never modifies its inputs",
                 args.report.as_ref().unwrap().display(),
                 input.display()
-            ));
+            );
         }
     }
     let split = ds.split(args.split.as_deref())?;
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
-        .map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
-    let divisor: Divisor = args.projection.projection.into();
-    let mode: ClipMode = args.clip.into();
-    let near = args.projection.near;
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
 
     let results: Vec<Result<Vec<ObjectFix>, Vec<Problem>>> = split
         .ids
@@ -155,13 +149,13 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
                 ..
             } = frame.parts()?;
             let cam = calib
-                .camera(divisor)
+                .camera(config.divisor)
                 .expect("parse_calib returns calibs with P2");
             let mut fixes = Vec::new();
             let mut boxes = Vec::new();
             for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
-                let (new, status, near_clipped) = fix_object(label, &cam, size, mode, near);
-                if let Some(r) = new {
+                let fix = fix_box(label, &cam, size, config.clip, config.near);
+                if let Some(r) = fix.rect {
                     boxes.push((line, r));
                 }
                 fixes.push(ObjectFix {
@@ -172,9 +166,9 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
                     occluded: label.occluded,
                     depth: label.z,
                     annotated: label.bbox,
-                    new,
-                    status,
-                    near_clipped,
+                    new: fix.rect,
+                    status: fix.status,
+                    near_clipped: fix.near_clipped,
                 });
             }
             let out = args.out.join(format!("{id}.txt"));
@@ -198,7 +192,7 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
             Err(problems) => {
                 failed += 1;
                 for p in problems {
-                    eprintln!("{p}");
+                    errln!("{p}");
                 }
             }
         }
@@ -207,8 +201,9 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
         write_report(path, &fixes)?;
     }
     if !args.quiet {
-        print!("{}", summary(&fixes));
-        println!(
+        let mut out = summary(&fixes);
+        let _ = writeln!(
+            out,
             "\nwrote {} of {} frames to {}{}",
             split.ids.len() - failed,
             split.ids.len(),
@@ -219,8 +214,9 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
                 String::new()
             }
         );
+        write_stdout(&out)?;
     } else if failed > 0 {
-        eprintln!(
+        errln!(
             "kitti-prep: {failed} of {} frames failed and were not written",
             split.ids.len()
         );
@@ -232,9 +228,9 @@ pub fn run(args: &FixBoxesArgs) -> Result<Outcome, String> {
     })
 }
 
-fn write_report(path: &Path, fixes: &[ObjectFix]) -> Result<(), String> {
+fn write_report(path: &Path, fixes: &[ObjectFix]) -> anyhow::Result<()> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let err = |e: csv::Error| e.to_string();
+    let err = |e: csv::Error| anyhow::anyhow!("{}: {e}", path.display());
     w.write_record([
         "frame",
         "line",
@@ -272,12 +268,14 @@ fn write_report(path: &Path, fixes: &[ObjectFix]) -> Result<(), String> {
                 .map(|v| format_coord(*v)),
         );
         rec.push(f.iou().map(|v| format!("{v:.4}")).unwrap_or_default());
-        rec.push(f.status.to_string());
+        rec.push(f.status.as_str().to_string());
         rec.push(f.near_clipped.to_string());
         w.write_record(&rec).map_err(err)?;
     }
-    let bytes = w.into_inner().map_err(|e| e.to_string())?;
-    write_atomic(path, &bytes).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    let bytes = w
+        .into_inner()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    write_atomic(path, &bytes).with_context(|| format!("{}: cannot write", path.display()))
 }
 
 /// Depth bins of the summary, in metres.
@@ -318,7 +316,7 @@ pub fn summary(fixes: &[ObjectFix]) -> String {
     let mut kept: std::collections::BTreeMap<&str, usize> = Default::default();
     for f in fixes {
         if f.new.is_none() {
-            *kept.entry(f.status).or_default() += 1;
+            *kept.entry(f.status.as_str()).or_default() += 1;
             continue;
         }
         all.add(f);

@@ -1,7 +1,10 @@
-//! One module per subcommand. Each has its clap `Args` struct and a `run`
-//! that wires the formats and the geometry together and returns an
-//! [`Outcome`]; none of them does math of its own.
+//! One module per subcommand. Each has its clap `Args` struct, turns it into
+//! a typed configuration once, and its `run` wires the formats and the
+//! library's rules together and returns an [`Outcome`]. A command never
+//! imports another command: what two of them share lives in [`args`] (flag
+//! groups), [`frame`] (reading one frame) or the library.
 
+pub mod args;
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
@@ -14,42 +17,74 @@ use std::process::ExitCode;
 
 use crate::cli::Command;
 
-/// How a run ended, mapped onto the process exit code.
+/// How a run ended. The exit codes, in one place:
+///
+/// | code | meaning |
+/// |---:|---|
+/// | 0 | success: everything checked or written; also a closed stdout pipe (`kitti-prep validate ... \| head`) |
+/// | 1 | problems in the data: errors found (`validate`), or some frames or lines could not be used; the others were still processed and written |
+/// | 2 | the command could not run: bad flags, a missing root, an output refused, an I/O error (a full disk, an unwritable folder) |
+///
+/// clap's own usage errors also exit 2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
     /// 0: everything checked or written.
     Success,
     /// 1: problems in the data (some frames failed, or errors were found).
     DataErrors,
-    /// 2: the command itself could not run (bad flags, missing root, ...).
-    Usage,
 }
 
-impl From<Outcome> for ExitCode {
-    fn from(o: Outcome) -> Self {
-        ExitCode::from(match o {
+impl Outcome {
+    pub fn exit_code(self) -> u8 {
+        match self {
             Outcome::Success => 0,
             Outcome::DataErrors => 1,
-            Outcome::Usage => 2,
-        })
+        }
     }
 }
 
-/// Runs a subcommand; an `Err` is a usage error, printed here.
-pub fn run(command: Command) -> ExitCode {
-    let result = match command {
+/// The exit code of a run that could not run at all.
+pub const EXIT_ERROR: u8 = 2;
+
+impl From<Outcome> for ExitCode {
+    fn from(o: Outcome) -> Self {
+        ExitCode::from(o.exit_code())
+    }
+}
+
+/// Runs a subcommand. An `Err` is an error that stopped the command
+/// (usage, I/O); `main` prints it with its context.
+pub fn run(command: Command) -> anyhow::Result<Outcome> {
+    match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
         Command::Stats(args) => stats::run(&args),
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Show(args) => show::run(&args),
-    };
-    match result {
+    }
+}
+
+/// Whether an error is a closed pipe on the way out (standard output's
+/// reader went away): the run ends quietly with 0, as ripgrep does.
+pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// Runs a command and maps its result onto the process exit code: the
+/// outcome's code, 0 for a closed pipe, 2 with one line naming the error
+/// (and its causes) for anything else.
+pub fn run_to_exit_code(command: Command) -> ExitCode {
+    match run(command) {
         Ok(outcome) => outcome.into(),
-        Err(msg) => {
-            eprintln!("kitti-prep: error: {msg}");
-            Outcome::Usage.into()
+        Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
+        Err(err) => {
+            crate::errln!("kitti-prep: error: {err:#}");
+            ExitCode::from(EXIT_ERROR)
         }
     }
 }

@@ -10,11 +10,14 @@ use polars::prelude::*;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
+use anyhow::Context as _;
+
+use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::frame::{load_frame, FrameParts};
 use super::Outcome;
-use crate::cli::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
+use crate::errln;
 use crate::geometry::binning::{centimetres, Rounding};
-use crate::io::same_dir;
+use crate::io::{same_dir, write_stdout};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::Problem;
 use crate::stats::objects::{frame_records, frame_table, object_table, FrameRecord};
@@ -40,16 +43,24 @@ pub struct StatsArgs {
     #[arg(long, value_name = "SPLIT")]
     pub split: Option<String>,
 
-    /// Classes of tables 2-5 and the plots, comma-separated KITTI names, or
-    /// `all` for every class but DontCare. The dataset summary (table 1)
-    /// always counts every class.
+    /// Classes of tables 2-5 and the plots, comma-separated KITTI names
+    /// (case does not matter). The dataset summary (table 1) always counts
+    /// every class.
     #[arg(
         long,
         value_name = "CLASS,...",
+        value_enum,
+        ignore_case = true,
         value_delimiter = ',',
-        default_value = "Car,Pedestrian,Cyclist"
+        default_value = "Car,Pedestrian,Cyclist",
+        conflicts_with = "all_classes"
     )]
-    pub classes: Vec<String>,
+    pub classes: Vec<ObjectClass>,
+
+    /// Tables 2-5 and the plots for every class but DontCare, in place of
+    /// --classes.
+    #[arg(long)]
+    pub all_classes: bool,
 
     /// Output folder for the CSV, Parquet and PNG files (created if needed;
     /// never one of the input folders).
@@ -127,6 +138,15 @@ pub enum SpreadBoxArg {
     Projected,
 }
 
+impl From<SpreadBoxArg> for BoxSource {
+    fn from(b: SpreadBoxArg) -> Self {
+        match b {
+            SpreadBoxArg::Annotated => BoxSource::Annotated,
+            SpreadBoxArg::Projected => BoxSource::Projected,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RoundingArg {
     /// Towards minus infinity (an int() cast).
@@ -147,30 +167,6 @@ impl From<RoundingArg> for Rounding {
     }
 }
 
-/// The classes to analyse; an empty list means all.
-fn parse_classes(names: &[String]) -> Result<Vec<String>, String> {
-    if names.iter().any(|n| n == "all") {
-        return Ok(Vec::new());
-    }
-    let mut out = Vec::new();
-    for n in names {
-        match ObjectClass::from_name(n) {
-            Some(ObjectClass::DontCare) => {
-                return Err("--classes: DontCare regions are not objects".into())
-            }
-            Some(_) => out.push(n.clone()),
-            None => {
-                let known: Vec<&str> = ObjectClass::ALL[..8].iter().map(|c| c.name()).collect();
-                return Err(format!(
-                    "--classes: unknown class '{n}' (KITTI classes: {}, or all)",
-                    known.join(", ")
-                ));
-            }
-        }
-    }
-    Ok(out)
-}
-
 /// The tables of one run, in output order: file stem, title, frame.
 struct Tables {
     list: Vec<(&'static str, &'static str, DataFrame)>,
@@ -182,41 +178,47 @@ impl Tables {
     }
 }
 
-pub fn run(args: &StatsArgs) -> Result<Outcome, String> {
-    let classes = parse_classes(&args.classes)?;
+pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
+    // An empty list means every class.
+    let classes: Vec<String> = if args.all_classes {
+        Vec::new()
+    } else {
+        let mut names: Vec<String> = Vec::new();
+        for c in &args.classes {
+            if !names.iter().any(|n| n == c.name()) {
+                names.push(c.name().to_string());
+            }
+        }
+        names
+    };
     for (flag, v) in [
         ("--depth-bin", args.depth_bin),
         ("--coarse-bin", args.coarse_bin),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(format!(
-                "{flag} must be a positive number of metres, got {v}"
-            ));
+            anyhow::bail!("{flag} must be a positive number of metres, got {v}");
         }
     }
     let ds = Dataset::open(&args.root)?;
     for input in [&ds.label_dir, &ds.calib_dir, &ds.image_dir] {
         if same_dir(&args.out, input) {
-            return Err(format!(
+            anyhow::bail!(
                 "--out {} is the input folder {}: stats never writes into its inputs",
                 args.out.display(),
                 input.display()
-            ));
+            );
         }
     }
     let split = ds.split(args.split.as_deref())?;
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
-        .map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let opts = StatsOptions {
         divisor: args.projection.projection.into(),
         clip: args.clip.into(),
         near: args.projection.near,
         spread_height: SpreadHeight {
-            source: match args.spread_box {
-                SpreadBoxArg::Annotated => BoxSource::Annotated,
-                SpreadBoxArg::Projected => BoxSource::Projected,
-            },
+            source: args.spread_box.into(),
             rounding: args.spread_rounding.into(),
             count_rows: args.spread_count_rows,
         },
@@ -263,13 +265,13 @@ pub fn run(args: &StatsArgs) -> Result<Outcome, String> {
             Err(problems) => {
                 failed += 1;
                 for p in problems {
-                    eprintln!("{p}");
+                    errln!("{p}");
                 }
             }
         }
     }
 
-    let pe = |e: PolarsError| format!("stats: {e}");
+    let pe = |e: PolarsError| anyhow::anyhow!("stats: {e}");
     let objects = object_table(&records, &classes, &opts).map_err(pe)?;
     let frames_df = frame_table(&frames).map_err(pe)?;
     let selected = tables::where_true(&objects, "selected").map_err(pe)?;
@@ -365,19 +367,22 @@ pub fn run(args: &StatsArgs) -> Result<Outcome, String> {
             &p("depth_histogram.png"),
             t.get("depth_bins"),
             opts.depth_bin_m,
-        )?;
+        )
+        .map_err(anyhow::Error::msg)?;
         written.push(p("depth_histogram.png"));
         plots::formula_error_vs_depth(
             &p("formula_error_vs_depth.png"),
             &selected,
             opts.depth_bin_m,
-        )?;
+        )
+        .map_err(anyhow::Error::msg)?;
         written.push(p("formula_error_vs_depth.png"));
         plots::iou_vs_depth(
             &p("misalignment_iou_vs_depth.png"),
             &selected,
             opts.depth_bin_m,
-        )?;
+        )
+        .map_err(anyhow::Error::msg)?;
         written.push(p("misalignment_iou_vs_depth.png"));
         if classes.is_empty() || classes.iter().any(|c| c == "Car") {
             plots::h_vs_z(
@@ -385,7 +390,8 @@ pub fn run(args: &StatsArgs) -> Result<Outcome, String> {
                 &selected,
                 "Car",
                 &opts.spread_height.describe(),
-            )?;
+            )
+            .map_err(anyhow::Error::msg)?;
             written.push(p("h_vs_z_car.png"));
         }
     }
@@ -413,19 +419,16 @@ pub fn run(args: &StatsArgs) -> Result<Outcome, String> {
                 "paper_spread": layouts.iter().map(|l| l.json()).collect::<Vec<_>>(),
                 "plots": written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
             });
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?
-            );
+            write_stdout(&(serde_json::to_string_pretty(&doc)? + "\n"))?;
         }
         ReportFormat::Text => {
             let text = markdown_report(args, &split.name, &class_list, &opts, &t, &layouts, failed)
                 .map_err(pe)?;
-            print!("{text}");
+            write_stdout(&text)?;
         }
     }
     if failed > 0 {
-        eprintln!(
+        errln!(
             "kitti-prep: {failed} of {} frames could not be read and are not in the tables",
             split.ids.len()
         );

@@ -5,18 +5,22 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use rayon::prelude::*;
-use serde::Serialize;
 
+use anyhow::Context as _;
+
+use super::args::{ClipArg, ImageSizeArgs};
 use super::frame::{load_frame, LoadedFrame};
 use super::Outcome;
-use crate::cli::{ClipArg, ImageSizeArgs};
+use crate::errln;
 use crate::geometry::projection::{Camera, Divisor};
 use crate::io::write_atomic;
-use crate::kitti::{Dataset, ObjectClass};
+use crate::kitti::difficulty::difficulty_name;
+use crate::kitti::{Dataset, Label, ObjectClass};
 use crate::targets::encode::{
-    dense_maps, draw_gaussian, encode_frame, heatmap_channel, AffineResize, BoxSource, CenterMode,
-    MeanSizes, ObjectTarget, TargetConfig,
+    dense_maps, encode_frame, heatmaps, AffineResize, BoxSource, CenterMode, DenseMaps, MeanSizes,
+    ObjectTarget, TargetConfig,
 };
+use crate::targets::manifest::{self, ArrayRecord, FailedFrame, Manifest, TargetOptions};
 use crate::targets::npy::{Dtype, NpyWriter, PutLe};
 
 /// Build CenterNet/MonoDLE-style training targets with the paper's changes
@@ -48,8 +52,15 @@ pub struct TargetsArgs {
     #[arg(long, default_value_t = 4)]
     pub stride: u32,
 
-    /// Heatmap channels in order (channel i = class i).
-    #[arg(long, value_delimiter = ',', default_value = "Pedestrian,Car,Cyclist", value_parser = parse_class)]
+    /// Heatmap channels in order (channel i = class i); case does not
+    /// matter.
+    #[arg(
+        long,
+        value_enum,
+        ignore_case = true,
+        value_delimiter = ',',
+        default_value = "Pedestrian,Car,Cyclist"
+    )]
     pub classes: Vec<ObjectClass>,
 
     /// Heatmap centre: the projected 3D centre or the 2D box centre.
@@ -102,7 +113,7 @@ pub struct TargetsArgs {
     pub sizes: ImageSizeArgs,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum CenterArg {
     #[value(name = "3d")]
     ThreeD,
@@ -110,20 +121,43 @@ pub enum CenterArg {
     TwoD,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BoxesArg {
     Projected,
     Annotated,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MeanSizeArg {
     Monodle,
     Gupnet,
 }
 
-fn parse_class(s: &str) -> Result<ObjectClass, String> {
-    ObjectClass::from_name(s.trim()).ok_or_else(|| format!("'{s}' is not a KITTI class"))
+impl From<CenterArg> for CenterMode {
+    fn from(c: CenterArg) -> Self {
+        match c {
+            CenterArg::ThreeD => CenterMode::Projected3d,
+            CenterArg::TwoD => CenterMode::Box2d,
+        }
+    }
+}
+
+impl From<BoxesArg> for BoxSource {
+    fn from(b: BoxesArg) -> Self {
+        match b {
+            BoxesArg::Projected => BoxSource::Projected,
+            BoxesArg::Annotated => BoxSource::Annotated,
+        }
+    }
+}
+
+impl From<MeanSizeArg> for MeanSizes {
+    fn from(m: MeanSizeArg) -> Self {
+        match m {
+            MeanSizeArg::Monodle => MeanSizes::Monodle,
+            MeanSizeArg::Gupnet => MeanSizes::Gupnet,
+        }
+    }
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
@@ -144,425 +178,471 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
     Ok((a, b))
 }
 
-/// One array of the output: its name, element type, shape after the frame
-/// axis, and what it holds (written into the manifest).
-pub struct ArraySpec {
-    pub name: &'static str,
-    pub dtype: Dtype,
-    pub frame_shape: Vec<usize>,
-    pub meaning: &'static str,
-}
+/// The encoder configuration of a `targets` run, checked once; `Err` for
+/// flags that contradict each other.
+impl TryFrom<&TargetsArgs> for TargetConfig {
+    type Error = anyhow::Error;
 
-fn array_specs(cfg: &TargetConfig, maps: bool) -> Vec<ArraySpec> {
-    let (w, h) = cfg.output_size();
-    let m = cfg.max_objects;
-    let c = cfg.classes.len();
-    let a = |name, dtype, frame_shape: Vec<usize>, meaning| ArraySpec {
-        name,
-        dtype,
-        frame_shape,
-        meaning,
-    };
-    let mut v = vec![
-        a(
-            "heatmap",
-            Dtype::F32,
-            vec![c, h, w],
-            "class heatmaps at output resolution, Gaussian peaks of 1 at the heatmap centres",
-        ),
-        a(
-            "indices",
-            Dtype::I64,
-            vec![m],
-            "heatmap cell of each slot: row * W_out + col",
-        ),
-        a(
-            "mask",
-            Dtype::U8,
-            vec![m],
-            "1 where the slot holds an object",
-        ),
-        a(
-            "cls_ids",
-            Dtype::I64,
-            vec![m],
-            "class id (heatmap channel) of each slot",
-        ),
-        a(
-            "offset_2d",
-            Dtype::F32,
-            vec![m, 2],
-            "2D box centre minus the heatmap cell, output cells (x, y)",
-        ),
-        a(
-            "size_2d",
-            Dtype::F32,
-            vec![m, 2],
-            "2D box width and height, output cells",
-        ),
-        a(
-            "box_2d",
-            Dtype::F32,
-            vec![m, 4],
-            "2D ground-truth box x1, y1, x2, y2, output cells",
-        ),
-        a(
-            "offset_3d",
-            Dtype::F32,
-            vec![m, 2],
-            "projected 3D centre minus the heatmap cell, output cells (x, y)",
-        ),
-        a(
-            "depth",
-            Dtype::F32,
-            vec![m],
-            "labelled depth z of the bottom centre, metres",
-        ),
-        a("size_3d", Dtype::F32, vec![m, 3], "3D size h, w, l, metres"),
-        a(
-            "size_3d_residual",
-            Dtype::F32,
-            vec![m, 3],
-            "3D size minus the class mean size (h, w, l)",
-        ),
-        a(
-            "heading_bin",
-            Dtype::I64,
-            vec![m],
-            "alpha's bin of 12 (bin k centred on k pi/6)",
-        ),
-        a(
-            "heading_res",
-            Dtype::F32,
-            vec![m],
-            "alpha minus its bin centre, radians",
-        ),
-        a(
-            "rotation_y",
-            Dtype::F32,
-            vec![m],
-            "rotation_y of the label, radians",
-        ),
-        a("alpha", Dtype::F32, vec![m], "alpha of the label, radians"),
-        a(
-            "dz_max",
-            Dtype::F32,
-            vec![m],
-            "(l |sin ry| + w |cos ry|) / 2, metres",
-        ),
-        a(
-            "tan_beta",
-            Dtype::F32,
-            vec![m],
-            "(v_bottom - c_v) / f_v of the projected bottom centre",
-        ),
-        a(
-            "box_h",
-            Dtype::F32,
-            vec![m],
-            "height of the 2D ground-truth box, image pixels (the h of Eq. 1)",
-        ),
-        a(
-            "depth_eq1",
-            Dtype::F32,
-            vec![m],
-            "geometric depth by the paper's Eq. 1 (full), metres",
-        ),
-        a(
-            "depth_v1",
-            Dtype::F32,
-            vec![m],
-            "geometric depth by Eq. 3 (v1), metres",
-        ),
-        a(
-            "depth_v2",
-            Dtype::F32,
-            vec![m],
-            "geometric depth by Eq. 2 (v2, f_v H / h), metres",
-        ),
-        a(
-            "depth_exact",
-            Dtype::F32,
-            vec![m],
-            "geometric depth by the exact case-aware solution, metres",
-        ),
-        a(
-            "geo_case",
-            Dtype::U8,
-            vec![m],
-            "0 top below camera, 1 top above camera, 2 bottom above camera",
-        ),
-        a(
-            "calib",
-            Dtype::F32,
-            vec![3, 4],
-            "P2 of the frame (original image pixels)",
-        ),
-        a(
-            "affine",
-            Dtype::F32,
-            vec![2, 3],
-            "image pixel to network input pixel: [[s, 0, tx], [0, s, ty]]",
-        ),
-        a(
-            "image_size",
-            Dtype::I64,
-            vec![2],
-            "original image width, height",
-        ),
-        a("num_objects", Dtype::I64, vec![], "slots used"),
-    ];
-    if maps {
-        v.extend([
-            a(
-                "depth_map",
-                Dtype::F32,
-                vec![h, w],
-                "Eq. 1 depth of the object owning each cell, 0 where none",
-            ),
-            a(
-                "dz_map",
-                Dtype::F32,
-                vec![h, w],
-                "dz_max of the object owning each cell, 0 where none",
-            ),
-            a(
-                "xyz_map",
-                Dtype::F32,
-                vec![3, h, w],
-                "cell centre back-projected at depth_map: x, y, z in metres",
-            ),
-            a(
-                "object_map",
-                Dtype::I16,
-                vec![h, w],
-                "slot + 1 of the object owning each cell (nearest wins), 0 where none",
-            ),
-            a(
-                "map_mask",
-                Dtype::U8,
-                vec![h, w],
-                "1 where a cell is covered by an object",
-            ),
-        ]);
-    }
-    v
-}
-
-fn case_code(t: &ObjectTarget) -> u8 {
-    use crate::geometry::depth::GeometricCase::*;
-    match t.geometry.case {
-        TopBelowCamera => 0,
-        TopAboveCamera => 1,
-        BottomAboveCamera => 2,
+    fn try_from(args: &TargetsArgs) -> anyhow::Result<TargetConfig> {
+        if args.stride == 0
+            || args.resolution.0 % args.stride != 0
+            || args.resolution.1 % args.stride != 0
+        {
+            anyhow::bail!(
+                "--resolution {}x{} is not a multiple of --stride {}",
+                args.resolution.0,
+                args.resolution.1,
+                args.stride
+            );
+        }
+        if args.classes.is_empty() {
+            anyhow::bail!("--classes is empty");
+        }
+        let car = args.classes.iter().position(|c| *c == ObjectClass::Car);
+        let merged = match (args.merge_classes, car) {
+            (false, _) => vec![],
+            (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
+            (true, None) => anyhow::bail!("--merge-classes needs Car among --classes"),
+        };
+        Ok(TargetConfig {
+            input: args.resolution,
+            stride: args.stride,
+            classes: args.classes.clone(),
+            merged,
+            center: args.center.into(),
+            boxes: args.boxes.into(),
+            max_objects: args.max_objects,
+            depth_range: args.depth_range,
+            mean_sizes: args.mean_size.into(),
+            skip_unknown_difficulty: !args.keep_unknown_difficulty,
+            clip: args.clip.into(),
+            near: args.near,
+        })
     }
 }
 
-/// Fills one frame's slabs (in `array_specs` order) and returns its
-/// encoded objects.
+/// One frame's targets, as every array row reads them.
+struct FrameArrays<'a> {
+    /// The objects with a slot, with their labels.
+    kept: Vec<(&'a ObjectTarget, &'a Label)>,
+    heat: Vec<f32>,
+    maps: Option<DenseMaps>,
+    calib: &'a crate::kitti::Calib,
+    size: (u32, u32),
+    affine: AffineResize,
+    cfg: &'a TargetConfig,
+}
+
+impl FrameArrays<'_> {
+    /// A `[max_objects, N]` float array: `get` of every object in its slot,
+    /// zeros in the free slots.
+    fn slots<const N: usize>(&self, get: impl Fn(&ObjectTarget, &Label) -> [f64; N]) -> Vec<f32> {
+        let mut v = vec![0f32; self.cfg.max_objects * N];
+        for (t, l) in &self.kept {
+            let s = t.slot.expect("kept objects have slots");
+            for (k, x) in get(t, l).into_iter().enumerate() {
+                v[s * N + k] = x as f32;
+            }
+        }
+        v
+    }
+
+    /// A `[max_objects]` integer array, as [`FrameArrays::slots`].
+    fn slot_ints<T: Copy + Default>(&self, get: impl Fn(&ObjectTarget) -> T) -> Vec<T> {
+        let mut v = vec![T::default(); self.cfg.max_objects];
+        for (t, _) in &self.kept {
+            v[t.slot.expect("kept objects have slots")] = get(t);
+        }
+        v
+    }
+
+    fn out_w(&self) -> usize {
+        self.cfg.output_size().0
+    }
+
+    fn maps(&self) -> &DenseMaps {
+        self.maps
+            .as_ref()
+            .expect("map arrays are written with --maps only")
+    }
+}
+
+/// Where an array's per-frame shape comes from.
+#[derive(Debug, Clone, Copy)]
+enum Dim {
+    /// A fixed length.
+    N(usize),
+    /// `max_objects`.
+    Slots,
+    /// The number of heatmap channels.
+    Classes,
+    /// The output height, the output width.
+    OutH,
+    OutW,
+}
+
+/// One array of the output, declared once: its name, element type, shape
+/// after the frame axis, meaning (written into the manifest) and how a
+/// frame fills it. The table order is the file order; nothing else ties
+/// a row to its data.
+struct ArraySpec {
+    name: &'static str,
+    dtype: Dtype,
+    shape: &'static [Dim],
+    meaning: &'static str,
+    /// Only with `--maps`.
+    dense: bool,
+    fill: fn(&FrameArrays, &mut [u8]),
+}
+
+impl ArraySpec {
+    fn frame_shape(&self, cfg: &TargetConfig) -> Vec<usize> {
+        let (w, h) = cfg.output_size();
+        self.shape
+            .iter()
+            .map(|d| match d {
+                Dim::N(n) => *n,
+                Dim::Slots => cfg.max_objects,
+                Dim::Classes => cfg.classes.len(),
+                Dim::OutH => h,
+                Dim::OutW => w,
+            })
+            .collect()
+    }
+}
+
+use Dim::{Classes, OutH, OutW, Slots, N};
+
+/// Every array `targets` writes.
+const ARRAYS: &[ArraySpec] = &[
+    ArraySpec {
+        name: "heatmap",
+        dtype: Dtype::F32,
+        shape: &[Classes, OutH, OutW],
+        meaning: "class heatmaps at output resolution, Gaussian peaks of 1 at the heatmap centres",
+        dense: false,
+        fill: |f, o| f.heat.put_le_sparse(o, f.out_w()),
+    },
+    ArraySpec {
+        name: "indices",
+        dtype: Dtype::I64,
+        shape: &[Slots],
+        meaning: "heatmap cell of each slot: row * W_out + col",
+        dense: false,
+        fill: |f, o| f.slot_ints(|t| t.index).put_le(o),
+    },
+    ArraySpec {
+        name: "mask",
+        dtype: Dtype::U8,
+        shape: &[Slots],
+        meaning: "1 where the slot holds an object",
+        dense: false,
+        fill: |f, o| f.slot_ints(|_| 1u8).put_le(o),
+    },
+    ArraySpec {
+        name: "cls_ids",
+        dtype: Dtype::I64,
+        shape: &[Slots],
+        meaning: "class id (heatmap channel) of each slot",
+        dense: false,
+        fill: |f, o| {
+            f.slot_ints(|t| t.class_id.expect("kept objects have a class") as i64)
+                .put_le(o)
+        },
+    },
+    ArraySpec {
+        name: "offset_2d",
+        dtype: Dtype::F32,
+        shape: &[Slots, N(2)],
+        meaning: "2D box centre minus the heatmap cell, output cells (x, y)",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.offset_2d.0, t.offset_2d.1]).put_le(o),
+    },
+    ArraySpec {
+        name: "size_2d",
+        dtype: Dtype::F32,
+        shape: &[Slots, N(2)],
+        meaning: "2D box width and height, output cells",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.size_2d.0, t.size_2d.1]).put_le(o),
+    },
+    ArraySpec {
+        name: "box_2d",
+        dtype: Dtype::F32,
+        shape: &[Slots, N(4)],
+        meaning: "2D ground-truth box x1, y1, x2, y2, output cells",
+        dense: false,
+        fill: |f, o| {
+            let s = f.cfg.stride as f64;
+            f.slots(|t, _| {
+                let (x1, y1) = f.affine.apply(t.box_2d.x1, t.box_2d.y1);
+                let (x2, y2) = f.affine.apply(t.box_2d.x2, t.box_2d.y2);
+                [x1 / s, y1 / s, x2 / s, y2 / s]
+            })
+            .put_le(o)
+        },
+    },
+    ArraySpec {
+        name: "offset_3d",
+        dtype: Dtype::F32,
+        shape: &[Slots, N(2)],
+        meaning: "projected 3D centre minus the heatmap cell, output cells (x, y)",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.offset_3d.0, t.offset_3d.1]).put_le(o),
+    },
+    ArraySpec {
+        name: "depth",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "labelled depth z of the bottom centre, metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.depth]).put_le(o),
+    },
+    ArraySpec {
+        name: "size_3d",
+        dtype: Dtype::F32,
+        shape: &[Slots, N(3)],
+        meaning: "3D size h, w, l, metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| t.size_3d).put_le(o),
+    },
+    ArraySpec {
+        name: "size_3d_residual",
+        dtype: Dtype::F32,
+        shape: &[Slots, N(3)],
+        meaning: "3D size minus the class mean size (h, w, l)",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| t.size_3d_residual).put_le(o),
+    },
+    ArraySpec {
+        name: "heading_bin",
+        dtype: Dtype::I64,
+        shape: &[Slots],
+        meaning: "alpha's bin of 12 (bin k centred on k pi/6)",
+        dense: false,
+        fill: |f, o| f.slot_ints(|t| t.heading_bin as i64).put_le(o),
+    },
+    ArraySpec {
+        name: "heading_res",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "alpha minus its bin centre, radians",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.heading_res]).put_le(o),
+    },
+    ArraySpec {
+        name: "rotation_y",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "rotation_y of the label, radians",
+        dense: false,
+        fill: |f, o| f.slots(|_, l| [l.ry]).put_le(o),
+    },
+    ArraySpec {
+        name: "alpha",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "alpha of the label, radians",
+        dense: false,
+        fill: |f, o| f.slots(|_, l| [l.alpha]).put_le(o),
+    },
+    ArraySpec {
+        name: "dz_max",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "(l |sin ry| + w |cos ry|) / 2, metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.dz_max]).put_le(o),
+    },
+    ArraySpec {
+        name: "tan_beta",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "(v_bottom - c_v) / f_v of the projected bottom centre",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.tan_beta]).put_le(o),
+    },
+    ArraySpec {
+        name: "box_h",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "height of the 2D ground-truth box, image pixels (the h of Eq. 1)",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.box_h]).put_le(o),
+    },
+    ArraySpec {
+        name: "depth_eq1",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "geometric depth by the paper's Eq. 1 (full), metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.depth_eq1]).put_le(o),
+    },
+    ArraySpec {
+        name: "depth_v1",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "geometric depth by Eq. 3 (v1), metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.depth_v1]).put_le(o),
+    },
+    ArraySpec {
+        name: "depth_v2",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "geometric depth by Eq. 2 (v2, f_v H / h), metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.depth_v2]).put_le(o),
+    },
+    ArraySpec {
+        name: "depth_exact",
+        dtype: Dtype::F32,
+        shape: &[Slots],
+        meaning: "geometric depth by the exact case-aware solution, metres",
+        dense: false,
+        fill: |f, o| f.slots(|t, _| [t.geometry.depth_exact]).put_le(o),
+    },
+    ArraySpec {
+        name: "geo_case",
+        dtype: Dtype::U8,
+        shape: &[Slots],
+        meaning: "0 top below camera, 1 top above camera, 2 bottom above camera",
+        dense: false,
+        fill: |f, o| f.slot_ints(|t| t.geometry.case.code()).put_le(o),
+    },
+    ArraySpec {
+        name: "calib",
+        dtype: Dtype::F32,
+        shape: &[N(3), N(4)],
+        meaning: "P2 of the frame (original image pixels)",
+        dense: false,
+        fill: |f, o| {
+            let p2 = f.calib.p[2].expect("usable frames have P2");
+            p2.map(|v| v as f32).put_le(o)
+        },
+    },
+    ArraySpec {
+        name: "affine",
+        dtype: Dtype::F32,
+        shape: &[N(2), N(3)],
+        meaning: "image pixel to network input pixel: [[s, 0, tx], [0, s, ty]]",
+        dense: false,
+        fill: |f, o| {
+            let m: Vec<f32> = f
+                .affine
+                .matrix()
+                .iter()
+                .flatten()
+                .map(|v| *v as f32)
+                .collect();
+            m.put_le(o)
+        },
+    },
+    ArraySpec {
+        name: "image_size",
+        dtype: Dtype::I64,
+        shape: &[N(2)],
+        meaning: "original image width, height",
+        dense: false,
+        fill: |f, o| [f.size.0 as i64, f.size.1 as i64].put_le(o),
+    },
+    ArraySpec {
+        name: "num_objects",
+        dtype: Dtype::I64,
+        shape: &[],
+        meaning: "slots used",
+        dense: false,
+        fill: |f, o| [f.kept.len() as i64].put_le(o),
+    },
+    ArraySpec {
+        name: "depth_map",
+        dtype: Dtype::F32,
+        shape: &[OutH, OutW],
+        meaning: "Eq. 1 depth of the object owning each cell, 0 where none",
+        dense: true,
+        fill: |f, o| f.maps().depth.put_le_sparse(o, f.out_w()),
+    },
+    ArraySpec {
+        name: "dz_map",
+        dtype: Dtype::F32,
+        shape: &[OutH, OutW],
+        meaning: "dz_max of the object owning each cell, 0 where none",
+        dense: true,
+        fill: |f, o| f.maps().dz_max.put_le_sparse(o, f.out_w()),
+    },
+    ArraySpec {
+        name: "xyz_map",
+        dtype: Dtype::F32,
+        shape: &[N(3), OutH, OutW],
+        meaning: "cell centre back-projected at depth_map: x, y, z in metres",
+        dense: true,
+        fill: |f, o| f.maps().xyz.put_le_sparse(o, f.out_w()),
+    },
+    ArraySpec {
+        name: "object_map",
+        dtype: Dtype::I16,
+        shape: &[OutH, OutW],
+        meaning: "slot + 1 of the object owning each cell (nearest wins), 0 where none",
+        dense: true,
+        fill: |f, o| f.maps().object.put_le_sparse(o, f.out_w()),
+    },
+    ArraySpec {
+        name: "map_mask",
+        dtype: Dtype::U8,
+        shape: &[OutH, OutW],
+        meaning: "1 where a cell is covered by an object",
+        dense: true,
+        fill: |f, o| f.maps().mask.put_le_sparse(o, f.out_w()),
+    },
+];
+
+/// The arrays of a run: all, or all but the dense maps.
+fn array_specs(maps: bool) -> impl Iterator<Item = &'static ArraySpec> {
+    ARRAYS.iter().filter(move |s| maps || !s.dense)
+}
+
+/// Encodes one frame and fills its slab of every array in `specs`
+/// (`slabs[i]` belongs to `specs[i]`); returns its encoded objects.
 fn encode_into(
     frame: &LoadedFrame,
     cfg: &TargetConfig,
     cam: &Camera,
-    maps: bool,
+    specs: &[&ArraySpec],
     slabs: &mut [&mut [u8]],
 ) -> Vec<ObjectTarget> {
-    let labels = frame.labels.as_ref().expect("frames with labels only");
-    let calib = frame.calib.as_ref().expect("frames with calibs only");
-    let (size, _) = frame.size.expect("frames with sizes only");
-    let objects: Vec<_> = labels.objects().collect();
-    let targets = encode_frame(&objects, cam, calib, size, cfg);
-    let (w, h) = cfg.output_size();
-    let m = cfg.max_objects;
-    let mut heat = vec![0f32; cfg.classes.len() * w * h];
-    for (t, (_, label)) in targets.iter().zip(&objects) {
-        if let Some(ch) = heatmap_channel(t, label.class, cfg) {
-            draw_gaussian(
-                &mut heat[ch * w * h..(ch + 1) * w * h],
-                w,
-                h,
-                t.cell.0 as usize,
-                t.cell.1 as usize,
-                t.radius,
-            );
-        }
-    }
-    let kept: Vec<(&ObjectTarget, f64, f64)> = targets
-        .iter()
-        .zip(&objects)
-        .filter(|(t, _)| t.slot.is_some())
-        .map(|(t, (_, l))| (t, l.ry, l.alpha))
-        .collect();
-    let per = |n: usize, get: &dyn Fn(&ObjectTarget, f64, f64) -> Vec<f64>| -> Vec<f32> {
-        let mut v = vec![0f32; m * n];
-        for (t, ry, alpha) in &kept {
-            let s = t.slot.unwrap();
-            for (k, x) in get(t, *ry, *alpha).into_iter().enumerate() {
-                v[s * n + k] = x as f32;
-            }
-        }
-        v
+    let parts = frame.parts().expect("usable frames only");
+    let objects: Vec<_> = parts.labels.objects().collect();
+    let targets = encode_frame(&objects, cam, parts.calib, parts.size, cfg);
+    let with_maps = specs.iter().any(|s| s.dense);
+    let arrays = FrameArrays {
+        kept: targets
+            .iter()
+            .zip(&objects)
+            .filter(|(t, _)| t.slot.is_some())
+            .map(|(t, (_, l))| (t, *l))
+            .collect(),
+        heat: heatmaps(&targets, &objects, cfg),
+        maps: with_maps.then(|| dense_maps(&targets, cam, parts.size, cfg)),
+        calib: parts.calib,
+        size: parts.size,
+        affine: AffineResize::new(parts.size, cfg.input),
+        cfg,
     };
-    let ints = |get: &dyn Fn(&ObjectTarget) -> i64| -> Vec<i64> {
-        let mut v = vec![0i64; m];
-        for (t, _, _) in &kept {
-            v[t.slot.unwrap()] = get(t);
-        }
-        v
-    };
-    let mut mask = vec![0u8; m];
-    let mut cases = vec![0u8; m];
-    for (t, _, _) in &kept {
-        mask[t.slot.unwrap()] = 1;
-        cases[t.slot.unwrap()] = case_code(t);
+    for (spec, slab) in specs.iter().zip(slabs.iter_mut()) {
+        (spec.fill)(&arrays, slab);
     }
-    let affine = AffineResize::new(size, cfg.input);
-    let s = cfg.stride as f64;
-    let p2: Vec<f32> = calib.p[2].unwrap().iter().map(|v| *v as f32).collect();
-    let aff: Vec<f32> = affine
-        .matrix()
-        .iter()
-        .flatten()
-        .map(|v| *v as f32)
-        .collect();
-    let mut i = 0;
-    let mut put = |data: &dyn Fn(&mut [u8])| {
-        data(slabs[i]);
-        i += 1;
-    };
-    put(&|o| heat.put_le_sparse(o, w));
-    put(&|o| ints(&|t| t.index).put_le(o));
-    put(&|o| mask.put_le(o));
-    put(&|o| ints(&|t| t.class_id.unwrap() as i64).put_le(o));
-    put(&|o| per(2, &|t, _, _| vec![t.offset_2d.0, t.offset_2d.1]).put_le(o));
-    put(&|o| per(2, &|t, _, _| vec![t.size_2d.0, t.size_2d.1]).put_le(o));
-    put(&|o| {
-        per(4, &|t, _, _| {
-            let (x1, y1) = affine.apply(t.box_2d.x1, t.box_2d.y1);
-            let (x2, y2) = affine.apply(t.box_2d.x2, t.box_2d.y2);
-            vec![x1 / s, y1 / s, x2 / s, y2 / s]
-        })
-        .put_le(o)
-    });
-    put(&|o| per(2, &|t, _, _| vec![t.offset_3d.0, t.offset_3d.1]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.depth]).put_le(o));
-    put(&|o| per(3, &|t, _, _| t.size_3d.to_vec()).put_le(o));
-    put(&|o| per(3, &|t, _, _| t.size_3d_residual.to_vec()).put_le(o));
-    put(&|o| ints(&|t| t.heading_bin as i64).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.heading_res]).put_le(o));
-    put(&|o| per(1, &|_, ry, _| vec![ry]).put_le(o));
-    put(&|o| per(1, &|_, _, a| vec![a]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.dz_max]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.tan_beta]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.box_h]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.depth_eq1]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.depth_v1]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.depth_v2]).put_le(o));
-    put(&|o| per(1, &|t, _, _| vec![t.geometry.depth_exact]).put_le(o));
-    put(&|o| cases.put_le(o));
-    put(&|o| p2.put_le(o));
-    put(&|o| aff.put_le(o));
-    put(&|o| [size.0 as i64, size.1 as i64].put_le(o));
-    put(&|o| [kept.len() as i64].put_le(o));
-    if maps {
-        let dm = dense_maps(&targets, cam, size, cfg);
-        put(&|o| dm.depth.put_le_sparse(o, w));
-        put(&|o| dm.dz_max.put_le_sparse(o, w));
-        put(&|o| dm.xyz.put_le_sparse(o, w));
-        put(&|o| dm.object.put_le_sparse(o, w));
-        put(&|o| dm.mask.put_le_sparse(o, w));
-    }
+    drop(arrays);
     targets
 }
 
-/// The manifest's record of one array.
-#[derive(Debug, Serialize)]
-struct ArrayRecord {
-    name: &'static str,
-    file: String,
-    dtype: &'static str,
-    shape: Vec<usize>,
-    meaning: &'static str,
-}
-
-#[derive(Debug, Serialize)]
-struct FailedFrame {
-    frame: String,
-    problems: Vec<String>,
-}
-
-#[derive(Debug, Serialize)]
-struct Manifest<'a> {
-    schema: &'static str,
-    tool: &'static str,
-    version: &'static str,
-    root: &'a Path,
-    split: &'a str,
-    options: serde_json::Value,
-    output_size: [usize; 2],
-    classes: Vec<&'static str>,
-    frames: Vec<&'a str>,
-    failed_frames: Vec<FailedFrame>,
-    arrays: Vec<ArrayRecord>,
-    objects_csv: &'static str,
-    objects_parquet: &'static str,
-    skipped: std::collections::BTreeMap<&'static str, usize>,
-}
-
-/// The encoder configuration of a `targets` run; `Err` for flags that
-/// contradict each other. `kitti-prep show` uses it with the defaults.
-pub fn target_config(args: &TargetsArgs) -> Result<TargetConfig, String> {
-    if args.stride == 0
-        || args.resolution.0 % args.stride != 0
-        || args.resolution.1 % args.stride != 0
-    {
-        return Err(format!(
-            "--resolution {}x{} is not a multiple of --stride {}",
-            args.resolution.0, args.resolution.1, args.stride
-        ));
-    }
-    if args.classes.is_empty() {
-        return Err("--classes is empty".into());
-    }
-    let car = args.classes.iter().position(|c| *c == ObjectClass::Car);
-    let merged = match (args.merge_classes, car) {
-        (false, _) => vec![],
-        (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
-        (true, None) => return Err("--merge-classes needs Car among --classes".into()),
-    };
-    Ok(TargetConfig {
-        input: args.resolution,
-        stride: args.stride,
-        classes: args.classes.clone(),
-        merged,
-        center: match args.center {
-            CenterArg::ThreeD => CenterMode::Projected3d,
-            CenterArg::TwoD => CenterMode::Box2d,
-        },
-        boxes: match args.boxes {
-            BoxesArg::Projected => BoxSource::Projected,
-            BoxesArg::Annotated => BoxSource::Annotated,
-        },
-        max_objects: args.max_objects,
-        depth_range: args.depth_range,
-        mean_sizes: match args.mean_size {
-            MeanSizeArg::Monodle => MeanSizes::Monodle,
-            MeanSizeArg::Gupnet => MeanSizes::Gupnet,
-        },
-        skip_unknown_difficulty: !args.keep_unknown_difficulty,
-        clip: args.clip.into(),
-        near: args.near,
-    })
-}
-
-pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
+pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
+    let cfg = TargetConfig::try_from(args)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
     let sizes = args.sizes.load()?;
-    let cfg = target_config(args)?;
     let out_dir = args.out.join(&split.name);
     std::fs::create_dir_all(&out_dir)
-        .map_err(|e| format!("{}: cannot create: {e}", out_dir.display()))?;
+        .with_context(|| format!("{}: cannot create", out_dir.display()))?;
 
     // Pass 1: read every frame (small), so the arrays can be sized to the
     // frames that can be encoded.
@@ -577,7 +657,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         if let Err(problems) = f.parts() {
             let errors: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
             for e in &errors {
-                eprintln!("{e}");
+                errln!("{e}");
             }
             failed.push(FailedFrame {
                 frame: f.id.clone(),
@@ -588,16 +668,19 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
         }
     }
 
-    let specs = array_specs(&cfg, args.maps);
+    let specs: Vec<&ArraySpec> = array_specs(args.maps).collect();
     let n = frames.len();
+    let shape_of = |s: &ArraySpec| {
+        let mut shape = vec![n];
+        shape.extend(s.frame_shape(&cfg));
+        shape
+    };
     let mut writers = Vec::with_capacity(specs.len());
     for s in &specs {
-        let mut shape = vec![n];
-        shape.extend(&s.frame_shape);
         let path = out_dir.join(format!("{}.npy", s.name));
         writers.push(
-            NpyWriter::create(&path, s.dtype, &shape)
-                .map_err(|e| format!("{}: {e}", path.display()))?,
+            NpyWriter::create(&path, s.dtype, &shape_of(s))
+                .with_context(|| path.display().to_string())?,
         );
     }
 
@@ -631,7 +714,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
                     .unwrap()
                     .camera(Divisor::Homogeneous)
                     .unwrap();
-                encode_into(frame, &cfg, &cam, args.maps, &mut slabs)
+                encode_into(frame, &cfg, &cam, &specs, &mut slabs)
             })
             .collect();
         encoded.extend(chunk);
@@ -643,75 +726,72 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
     progress.finish_and_clear();
     for w in writers {
         let path = w.path.clone();
-        w.finish().map_err(|e| format!("{}: {e}", path.display()))?;
+        w.finish().with_context(|| path.display().to_string())?;
     }
 
-    let csv_bytes = objects_csv(&frames, &encoded).map_err(|e| e.to_string())?;
     let csv_path = out_dir.join("objects.csv");
-    write_atomic(&csv_path, &csv_bytes).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    let csv_bytes =
+        objects_csv(&frames, &encoded).with_context(|| csv_path.display().to_string())?;
+    write_atomic(&csv_path, &csv_bytes).with_context(|| csv_path.display().to_string())?;
     write_objects_parquet(&csv_bytes, &out_dir.join("objects.parquet"))?;
 
     let mut skipped = std::collections::BTreeMap::new();
     for t in encoded.iter().flatten() {
         *skipped
-            .entry(t.skip.map(|s| s.as_str()).unwrap_or("kept"))
+            .entry(t.skip.map_or("kept", |s| s.as_str()).to_string())
             .or_insert(0) += 1;
     }
+    let (out_w, out_h) = cfg.output_size();
+    let class_names: Vec<String> = cfg.classes.iter().map(|c| c.name().to_string()).collect();
     let manifest = Manifest {
-        schema: "kitti-prep/targets/1",
-        tool: "kitti-prep",
-        version: env!("CARGO_PKG_VERSION"),
-        root: &args.root,
-        split: &split.name,
-        options: serde_json::json!({
-            "resolution": [args.resolution.0, args.resolution.1],
-            "stride": args.stride,
-            "classes": args.classes.iter().map(|c| c.name()).collect::<Vec<_>>(),
-            "center": args.center,
-            "boxes": args.boxes,
-            "max_objects": args.max_objects,
-            "depth_range": [args.depth_range.0, args.depth_range.1],
-            "mean_size": args.mean_size,
-            "merge_classes": args.merge_classes,
-            "keep_unknown_difficulty": args.keep_unknown_difficulty,
-            "maps": args.maps,
-            "clip": format!("{:?}", args.clip).to_lowercase(),
-            "near": args.near,
-            "projection": "homogeneous",
-            "image_size": args.sizes.image_size.map(|s| [s.0, s.1]),
-            "image_sizes": args.sizes.image_sizes,
-            "cell_rounding": "floor",
-            "difficulty_height": "y2 - y1 + 1",
-        }),
-        output_size: {
-            let (w, h) = cfg.output_size();
-            [w, h]
+        schema: manifest::SCHEMA.into(),
+        tool: "kitti-prep".into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        root: args.root.clone(),
+        split: split.name.clone(),
+        options: TargetOptions {
+            boxes: cfg.boxes,
+            cell_rounding: "floor".into(),
+            center: cfg.center,
+            classes: class_names.clone(),
+            clip: cfg.clip,
+            depth_range: [cfg.depth_range.0, cfg.depth_range.1],
+            difficulty_height: "y2 - y1 + 1".into(),
+            image_size: args.sizes.image_size.map(|s| [s.0, s.1]),
+            image_sizes: args.sizes.image_sizes.clone(),
+            keep_unknown_difficulty: !cfg.skip_unknown_difficulty,
+            maps: args.maps,
+            max_objects: cfg.max_objects,
+            mean_size: cfg.mean_sizes,
+            merge_classes: !cfg.merged.is_empty(),
+            near: cfg.near,
+            projection: "homogeneous".into(),
+            resolution: [cfg.input.0, cfg.input.1],
+            stride: cfg.stride,
         },
-        classes: args.classes.iter().map(|c| c.name()).collect(),
-        frames: frames.iter().map(|f| f.id.as_str()).collect(),
+        output_size: [out_w, out_h],
+        classes: class_names,
+        frames: frames.iter().map(|f| f.id.clone()).collect(),
         failed_frames: failed,
         arrays: specs
             .iter()
-            .map(|s| {
-                let mut shape = vec![n];
-                shape.extend(&s.frame_shape);
-                ArrayRecord {
-                    name: s.name,
-                    file: format!("{}.npy", s.name),
-                    dtype: s.dtype.name(),
-                    shape,
-                    meaning: s.meaning,
-                }
+            .map(|s| ArrayRecord {
+                name: s.name.into(),
+                file: format!("{}.npy", s.name),
+                dtype: s.dtype.name().into(),
+                shape: shape_of(s),
+                meaning: s.meaning.into(),
             })
             .collect(),
-        objects_csv: "objects.csv",
-        objects_parquet: "objects.parquet",
+        objects_csv: "objects.csv".into(),
+        objects_parquet: "objects.parquet".into(),
         skipped,
     };
-    let json = serde_json::to_vec_pretty(&manifest).map_err(|e| e.to_string())?;
-    write_atomic(&out_dir.join("manifest.json"), &json).map_err(|e| e.to_string())?;
+    let manifest_path = out_dir.join("manifest.json");
+    let json = serde_json::to_vec_pretty(&manifest)?;
+    write_atomic(&manifest_path, &json).with_context(|| manifest_path.display().to_string())?;
     let kept = manifest.skipped.get("kept").copied().unwrap_or(0);
-    eprintln!(
+    errln!(
         "targets: {} frames ({} failed), {} objects in slots, written to {}",
         n,
         manifest.failed_frames.len(),
@@ -727,7 +807,7 @@ pub fn run(args: &TargetsArgs) -> Result<Outcome, String> {
 
 /// The object table as Parquet: the CSV read back by polars, so both files
 /// hold the same rows and columns (ids stay strings, empty fields nulls).
-fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> Result<(), String> {
+fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> anyhow::Result<()> {
     use polars::prelude::*;
     let text_columns = [
         "frame",
@@ -744,7 +824,7 @@ fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> Result<(), String> {
         .with_schema_overwrite(Some(Arc::new(schema)))
         .into_reader_with_file_handle(std::io::Cursor::new(csv_bytes.to_vec()))
         .finish()
-        .map_err(|e| format!("objects table: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("objects table: {e}"))?;
     crate::stats::render::write_parquet(&df, path)
 }
 
@@ -838,7 +918,7 @@ fn objects_csv(
                     .unwrap_or_else(|| "-1".into()),
                 t.slot.map(|s| s.to_string()).unwrap_or_else(|| "-1".into()),
                 t.skip.map(|s| s.as_str().to_string()).unwrap_or_default(),
-                t.difficulty.as_str().into(),
+                difficulty_name(t.difficulty).into(),
                 l.truncated.to_string(),
                 l.occluded.to_string(),
                 l.alpha.to_string(),
@@ -894,4 +974,64 @@ fn objects_csv(
         }
     }
     w.into_inner().map_err(|e| e.into_error().into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: TargetsArgs,
+    }
+
+    fn parsed(flags: &[&str]) -> TargetsArgs {
+        let mut argv = vec!["targets", ".", "--split", "train", "--out", "."];
+        argv.extend(flags);
+        Cli::try_parse_from(argv).expect("flags parse").args
+    }
+
+    /// `show` draws with `TargetConfig::default()`: it must be what
+    /// `targets` does without flags.
+    #[test]
+    fn the_default_config_is_that_of_targets_without_flags() {
+        let from_flags = TargetConfig::try_from(&parsed(&[])).unwrap();
+        assert_eq!(from_flags, TargetConfig::default());
+    }
+
+    #[test]
+    fn contradicting_flags_are_refused() {
+        let err = |flags: &[&str]| {
+            TargetConfig::try_from(&parsed(flags))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(&["--resolution", "1282x384"]).contains("not a multiple of --stride 4"));
+        assert!(err(&["--classes", "Pedestrian", "--merge-classes"]).contains("needs Car"));
+        let merged =
+            TargetConfig::try_from(&parsed(&["--merge-classes", "--classes", "car,cyclist"]))
+                .unwrap();
+        assert_eq!(merged.classes, vec![ObjectClass::Car, ObjectClass::Cyclist]);
+        assert_eq!(
+            merged.merged,
+            vec![(ObjectClass::Van, 0), (ObjectClass::Truck, 0)]
+        );
+    }
+
+    /// Every array is declared once; names are unique and the dense maps
+    /// come last, so a run without --maps writes a prefix of the table.
+    #[test]
+    fn the_array_table_has_unique_names_and_maps_last() {
+        let names: Vec<&str> = ARRAYS.iter().map(|a| a.name).collect();
+        let mut unique = names.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len());
+        let first_dense = ARRAYS.iter().position(|a| a.dense).unwrap();
+        assert!(ARRAYS[first_dense..].iter().all(|a| a.dense));
+        assert_eq!(array_specs(false).count(), first_dense);
+        assert_eq!(array_specs(true).count(), ARRAYS.len());
+    }
 }

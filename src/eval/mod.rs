@@ -4,7 +4,7 @@
 //! Pure: frames of ground truth and detections in, precision-recall curves
 //! and average precisions out. Reading files is `commands::eval`'s job.
 //!
-//! - [`difficulty`]: easy / moderate / hard and the height filters.
+//! - difficulty levels and their height filters: [`crate::kitti::difficulty`].
 //! - [`overlap`]: 2D, bird's-eye-view and 3D overlaps.
 //! - [`matching`]: the devkit's per-frame matching.
 //! - [`curve`]: recall thresholds, interpolation, AP|R40 and AP|R11.
@@ -16,18 +16,17 @@
 //! 3 difficulties x 3 overlap kinds x 2 IoU thresholds) run in parallel.
 
 pub mod curve;
-pub mod difficulty;
 pub mod matching;
 pub mod overlap;
 
 use rayon::prelude::*;
 
 use crate::geometry::{Box3d, Rect};
+pub use crate::kitti::difficulty::Difficulty;
 use crate::kitti::{Label, ObjectClass};
 use curve::{
     first_reaching, interpolate, recall_thresholds, Counts, R11Source, RecallPoints, Sampling,
 };
-use difficulty::Difficulty;
 use matching::{count_at_threshold, true_positive_scores, FrameView};
 use overlap::{
     bev_overlap_from, box3d_overlap_from, footprint_intersection, image_overlap, Normalise, Solid,

@@ -2,9 +2,23 @@
 
 use nalgebra::Vector3;
 
-/// A KITTI 3D box: `(x, y, z)` is the centre of the *bottom* face, `h, w, l`
-/// the height, width and length in metres, `ry` the rotation around the
-/// camera's y axis.
+/// A KITTI 3D box in the rectified reference camera frame (x right, y
+/// down, z forward, metres): `(x, y, z)` is the centre of the *bottom*
+/// face, `h, w, l` the height (along -y), width and length, `ry` the
+/// rotation around the camera's y axis (0: the length points along +x).
+///
+/// Its corners ([`box_corners`]) at `ry = 0`, drawn with x to the right,
+/// -y (up) up and z (forward) into the page:
+///
+/// ```text
+///             7 -------- 4        bottom face (at y):    0 1 2 3
+///            /|         /|        top face (at y - h):   4 5 6 7
+///           6 -------- 5 |        front face (+l/2, x+): 0 1 5 4
+///           | |        | |        corner i + 4 is above corner i
+///           | 3 -------|-0        z = +w/2: 0 3 4 7
+///           |/         |/
+///           2 -------- 1
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Box3d {
     pub h: f64,
@@ -17,6 +31,12 @@ pub struct Box3d {
 }
 
 impl Box3d {
+    /// Whether every dimension is positive: only such a box has corners to
+    /// project. Labels with a sentinel (-1) or zero size fail this.
+    pub fn has_volume(&self) -> bool {
+        self.h > 0.0 && self.w > 0.0 && self.l > 0.0
+    }
+
     /// Centre of the box volume: KITTI labels give the bottom-face centre.
     pub fn centre(&self) -> Vector3<f64> {
         Vector3::new(self.x, self.y - self.h / 2.0, self.z)

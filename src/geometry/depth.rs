@@ -8,6 +8,9 @@
 //! frame of the projection centre (for KITTI's P2 that frame sits about
 //! 5 mm behind the rectified camera frame; see `Calib::p2_offset`).
 
+use super::box3d::{dz_max, Box3d};
+use super::projection::Camera;
+
 /// `tan(beta)`: the slope of the ray to the projected bottom centre.
 pub fn tan_beta(v_bottom: f64, cv: f64, fv: f64) -> f64 {
     (v_bottom - cv) / fv
@@ -62,6 +65,16 @@ impl GeometricCase {
             GeometricCase::TopAboveCamera
         } else {
             GeometricCase::TopBelowCamera
+        }
+    }
+
+    /// The code of `targets`' `geo_case` array: 0, 1, 2 in declaration
+    /// order.
+    pub fn code(&self) -> u8 {
+        match self {
+            GeometricCase::TopBelowCamera => 0,
+            GeometricCase::TopAboveCamera => 1,
+            GeometricCase::BottomAboveCamera => 2,
         }
     }
 
@@ -148,6 +161,51 @@ impl FormulaDepths {
             v2: self.v2.map(|z| z + dz_frame),
             exact: self.exact.map(|(z, c)| (z + dz_frame, c)),
         }
+    }
+}
+
+/// The paper's geometry of one labelled 3D box seen through a camera, with
+/// the height `box_h` (pixels) of the 2D box taken as its observation.
+/// `targets` and `stats` both compute it here, so the two agree on every
+/// frame convention.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxGeometry {
+    /// [`dz_max`](super::dz_max) of the box, metres.
+    pub dz_max: f64,
+    /// `tan(beta)` of the projected bottom centre.
+    pub tan_beta: f64,
+    /// The observed 2D height `h`, pixels.
+    pub box_h: f64,
+    /// Every formula's depth of the bottom centre, in the *label* frame.
+    pub depths: FormulaDepths,
+    /// The true case, from the label's `y` and `H` in the frame of the
+    /// projection centre (see [`GeometricCase::of_label`]).
+    pub case: GeometricCase,
+}
+
+impl GeometricCase {
+    /// The case of a labelled box in the frame of P2's projection centre,
+    /// where the formulas live: the label's `y` plus `p2_offset[1]` (the `t`
+    /// of `P2 = K [I | t]`, a fraction of a millimetre on KITTI).
+    pub fn of_label(b: &Box3d, p2_offset: [f64; 3]) -> Self {
+        GeometricCase::of_box(b.y + p2_offset[1], b.h)
+    }
+}
+
+/// [`BoxGeometry`] of box `b` through `cam`, whose P2 has the translation
+/// `p2_offset` (`Calib::p2_offset`), observed `box_h` pixels high. The
+/// formulas give depths from the projection centre; they are moved back
+/// into the label frame by `-p2_offset[2]`.
+pub fn box_geometry(b: &Box3d, cam: &Camera, p2_offset: [f64; 3], box_h: f64) -> BoxGeometry {
+    let fv = cam.fv();
+    let dz = dz_max(b.l, b.w, b.ry);
+    let t = tan_beta(cam.project(&b.bottom_centre())[1], cam.cv(), fv);
+    BoxGeometry {
+        dz_max: dz,
+        tan_beta: t,
+        box_h,
+        depths: FormulaDepths::compute(fv, box_h, b.h, dz, t).shifted(-p2_offset[2]),
+        case: GeometricCase::of_label(b, p2_offset),
     }
 }
 

@@ -91,8 +91,10 @@ impl Camera {
     }
 }
 
-/// How the 2D box of a projected 3D box is fitted into the image.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// How the 2D box of a projected 3D box is fitted into the image (named
+/// `hull`, `clamp`, `none` in files).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ClipMode {
     /// The projected outline (convex hull) clipped to the image rectangle,
     /// then its bounds: what a camera sees of the box.

@@ -4,6 +4,8 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use anyhow::Context as _;
+
 use super::png::read_png_size;
 
 /// The size used for a frame with no PNG, no table row and no
@@ -28,9 +30,9 @@ pub struct Dataset {
 impl Dataset {
     /// Accepts a folder with `label_2/`, `calib/`, `image_2/` or one with a
     /// `training/` folder (and optionally `ImageSets/`).
-    pub fn open(root: &Path) -> Result<Dataset, String> {
+    pub fn open(root: &Path) -> anyhow::Result<Dataset> {
         if !root.is_dir() {
-            return Err(format!("{}: not a directory", root.display()));
+            anyhow::bail!("{}: not a directory", root.display());
         }
         let has_data = |d: &Path| d.join("label_2").is_dir() || d.join("calib").is_dir();
         let (data_dir, imagesets_candidates) = if has_data(root) {
@@ -48,10 +50,10 @@ impl Dataset {
                 ],
             )
         } else {
-            return Err(format!(
+            anyhow::bail!(
                 "{}: not a KITTI object dataset (expected label_2/ and calib/, or training/ holding them)",
                 root.display()
-            ));
+            );
         };
         let image_dir = data_dir.join("image_2");
         Ok(Dataset {
@@ -87,7 +89,7 @@ impl Dataset {
 
     /// Resolves `--split`: `None` means every frame on disk; a name is looked
     /// up as `ImageSets/NAME.txt`; anything else is read as a split file.
-    pub fn split(&self, spec: Option<&str>) -> Result<Split, String> {
+    pub fn split(&self, spec: Option<&str>) -> anyhow::Result<Split> {
         let Some(spec) = spec else {
             return Ok(Split {
                 name: "all".into(),
@@ -112,13 +114,15 @@ impl Dataset {
                 .map(|d| list_stems(d, "txt").join(", "))
                 .filter(|s| !s.is_empty())
                 .unwrap_or_else(|| "none found".into());
-            return Err(format!(
+            anyhow::bail!(
                 "split '{spec}': no such file and no ImageSets/{spec}.txt (named splits: {known})"
-            ));
+            );
         };
-        let text = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-        let text = String::from_utf8(text)
-            .map_err(|_| format!("{}: split file is not UTF-8 text", file.display()))?;
+        let text = std::fs::read(&file)
+            .with_context(|| format!("{}: cannot read the split file", file.display()))?;
+        let Ok(text) = String::from_utf8(text) else {
+            anyhow::bail!("{}: split file is not UTF-8 text", file.display());
+        };
         let ids = text.split_whitespace().map(str::to_owned).collect();
         let name = file
             .file_stem()

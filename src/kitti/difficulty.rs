@@ -1,24 +1,74 @@
-//! The KITTI devkit's difficulty levels.
+//! The KITTI devkit's difficulty levels: one [`Difficulty`] for the
+//! labels' level (`targets`, `stats`) and for the evaluator's filters
+//! (`eval`). An object too small, occluded or truncated even for hard has
+//! no level: `None`.
 
 use super::Label;
+use crate::geometry::Rect;
 
+/// Easy, moderate, hard, in the devkit's order (its JSON and text outputs
+/// list them in this order too). The levels are nested: an easy object
+/// counts for moderate and hard too.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Difficulty {
     Easy,
     Moderate,
     Hard,
-    Unknown,
 }
 
 impl Difficulty {
-    pub fn as_str(&self) -> &'static str {
+    pub const ALL: [Difficulty; 3] = [Difficulty::Easy, Difficulty::Moderate, Difficulty::Hard];
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn name(self) -> &'static str {
         match self {
             Difficulty::Easy => "easy",
             Difficulty::Moderate => "moderate",
             Difficulty::Hard => "hard",
-            Difficulty::Unknown => "unknown",
         }
     }
+
+    /// Smallest 2D box height in pixels (40 / 25 / 25).
+    pub fn min_height(self) -> f64 {
+        LIMITS[self.index()].0
+    }
+
+    /// Largest occlusion state (0 / 1 / 2).
+    pub fn max_occlusion(self) -> i32 {
+        LIMITS[self.index()].1
+    }
+
+    /// Largest truncation (0.15 / 0.3 / 0.5).
+    pub fn max_truncation(self) -> f64 {
+        LIMITS[self.index()].2
+    }
+
+    /// Whether a ground-truth object of the evaluated class is too hard for
+    /// this level: it is then neither a true positive nor a miss, though a
+    /// detection may still be matched to it. The devkit drops boxes whose
+    /// height `y2 - y1` is *at most* the minimum, so a 40.00 px box is not
+    /// easy ([`HeightRule::Devkit`]).
+    pub fn excludes_ground_truth(self, truncation: f64, occlusion: i32, bbox: &Rect) -> bool {
+        occlusion > self.max_occlusion()
+            || truncation > self.max_truncation()
+            || bbox.height() <= self.min_height()
+    }
+
+    /// Whether a detection is too small to be judged at this level, whatever
+    /// its class. The devkit truncates `|y1 - y2|` to whole pixels before
+    /// comparing, so a 39.9 px detection counts as 39 px.
+    pub fn detection_too_small(self, bbox: &Rect) -> bool {
+        (bbox.y1 - bbox.y2).abs().trunc() < self.min_height()
+    }
+}
+
+/// The name of an optional level, `unknown` for none (the object tables'
+/// `difficulty` column).
+pub fn difficulty_name(d: Option<Difficulty>) -> &'static str {
+    d.map_or("unknown", Difficulty::name)
 }
 
 /// (min 2D height px, max occlusion, max truncation) of easy, moderate, hard.
@@ -34,20 +84,29 @@ pub enum HeightRule {
     PlusOne,
 }
 
-/// The easiest level whose three limits the object meets.
-pub fn difficulty(label: &Label, rule: HeightRule) -> Difficulty {
-    let height = label.bbox.y2 - label.bbox.y1;
+/// The easiest level whose three limits a box meets, `None` when it meets
+/// none.
+pub fn difficulty_of(
+    truncation: f64,
+    occlusion: i32,
+    bbox: &Rect,
+    rule: HeightRule,
+) -> Option<Difficulty> {
+    let height = bbox.y2 - bbox.y1;
     let tall_enough = |min_h: f64| match rule {
         HeightRule::Devkit => height > min_h,
         HeightRule::PlusOne => height + 1.0 >= min_h,
     };
-    let levels = [Difficulty::Easy, Difficulty::Moderate, Difficulty::Hard];
-    for (level, (min_h, max_occ, max_trunc)) in levels.into_iter().zip(LIMITS) {
-        if tall_enough(min_h) && label.occluded <= max_occ && label.truncated <= max_trunc {
-            return level;
-        }
-    }
-    Difficulty::Unknown
+    Difficulty::ALL.into_iter().find(|d| {
+        tall_enough(d.min_height())
+            && occlusion <= d.max_occlusion()
+            && truncation <= d.max_truncation()
+    })
+}
+
+/// The level of a label's annotated box.
+pub fn difficulty(label: &Label, rule: HeightRule) -> Option<Difficulty> {
+    difficulty_of(label.truncated, label.occluded, &label.bbox, rule)
 }
 
 /// Truncation levels bounded by the devkit's limits: `0`, `(0, 0.15]`,
@@ -76,9 +135,7 @@ pub const MONODLE_DEPTH_RANGE: (f64, f64) = (2.0, 65.0);
 /// [`MONODLE_DEPTH_RANGE`] (shared/docs/conventions.md, section 6).
 pub fn monodle_keeps(label: &Label) -> bool {
     let (near, far) = MONODLE_DEPTH_RANGE;
-    difficulty(label, HeightRule::PlusOne) != Difficulty::Unknown
-        && label.z >= near
-        && label.z <= far
+    difficulty(label, HeightRule::PlusOne).is_some() && label.z >= near && label.z <= far
 }
 
 #[cfg(test)]
@@ -101,18 +158,18 @@ mod tests {
         use Difficulty::*;
         let devkit = |t, o, h| difficulty(&label(t, o, h), HeightRule::Devkit);
         let monodle = |t, o, h| difficulty(&label(t, o, h), HeightRule::PlusOne);
-        assert_eq!(devkit(0.15, 0, 40.5), Easy);
-        assert_eq!(devkit(0.16, 0, 40.5), Moderate);
+        assert_eq!(devkit(0.15, 0, 40.5), Some(Easy));
+        assert_eq!(devkit(0.16, 0, 40.5), Some(Moderate));
         // The devkit needs more than 40 px; MonoDLE's y2 - y1 + 1 >= 40 less.
-        assert_eq!(devkit(0.0, 0, 40.0), Moderate);
-        assert_eq!(monodle(0.0, 0, 39.0), Easy);
-        assert_eq!(devkit(0.3, 1, 25.5), Moderate);
-        assert_eq!(devkit(0.5, 2, 25.5), Hard);
-        assert_eq!(devkit(0.51, 2, 25.5), Unknown);
-        assert_eq!(devkit(0.0, 3, 100.0), Unknown);
-        assert_eq!(devkit(0.0, 0, 24.5), Unknown);
+        assert_eq!(devkit(0.0, 0, 40.0), Some(Moderate));
+        assert_eq!(monodle(0.0, 0, 39.0), Some(Easy));
+        assert_eq!(devkit(0.3, 1, 25.5), Some(Moderate));
+        assert_eq!(devkit(0.5, 2, 25.5), Some(Hard));
+        assert_eq!(devkit(0.51, 2, 25.5), None);
+        assert_eq!(devkit(0.0, 3, 100.0), None);
+        assert_eq!(devkit(0.0, 0, 24.5), None);
         // MonoDLE's +1 makes that 24.5 px box 25.5 px: moderate.
-        assert_eq!(monodle(0.0, 0, 24.5), Moderate);
+        assert_eq!(monodle(0.0, 0, 24.5), Some(Moderate));
     }
 
     #[test]
@@ -138,5 +195,73 @@ mod tests {
         assert!(!monodle_keeps(&far));
         far.z = 65.0;
         assert!(monodle_keeps(&far));
+    }
+
+    /// The evaluator's reading: the devkit's height rule.
+    fn devkit_of(truncation: f64, occlusion: i32, bbox: &Rect) -> Option<Difficulty> {
+        difficulty_of(truncation, occlusion, bbox, HeightRule::Devkit)
+    }
+
+    /// The filter the evaluator applies agrees with the level.
+    #[test]
+    fn excludes_ground_truth_is_the_complement_of_the_devkit_level() {
+        for &(t, o) in &[
+            (0.0, 0),
+            (0.15, 0),
+            (0.2, 1),
+            (0.3, 1),
+            (0.5, 2),
+            (0.6, 0),
+            (0.0, 3),
+        ] {
+            for h in [20.0, 25.0, 25.5, 39.0, 40.0, 40.01, 60.0] {
+                let b = tall(h);
+                let level = devkit_of(t, o, &b);
+                for d in Difficulty::ALL {
+                    let counts = level.is_some_and(|l| l <= d);
+                    assert_eq!(
+                        !d.excludes_ground_truth(t, o, &b),
+                        counts,
+                        "{t} {o} {h} {d:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    fn tall(h: f64) -> Rect {
+        Rect::new(100.0, 200.0, 150.0, 200.0 + h)
+    }
+
+    #[test]
+    fn levels_follow_height_occlusion_and_truncation() {
+        assert_eq!(devkit_of(0.0, 0, &tall(60.0)), Some(Difficulty::Easy));
+        assert_eq!(devkit_of(0.2, 0, &tall(60.0)), Some(Difficulty::Moderate));
+        assert_eq!(devkit_of(0.0, 1, &tall(60.0)), Some(Difficulty::Moderate));
+        assert_eq!(devkit_of(0.0, 0, &tall(30.0)), Some(Difficulty::Moderate));
+        assert_eq!(devkit_of(0.4, 0, &tall(60.0)), Some(Difficulty::Hard));
+        assert_eq!(devkit_of(0.0, 2, &tall(60.0)), Some(Difficulty::Hard));
+        assert_eq!(devkit_of(0.6, 0, &tall(60.0)), None);
+        assert_eq!(devkit_of(0.0, 3, &tall(60.0)), None);
+        assert_eq!(devkit_of(0.0, 0, &tall(20.0)), None);
+    }
+
+    #[test]
+    fn the_height_bound_itself_is_excluded_and_truncation_bounds_are_included() {
+        assert_eq!(devkit_of(0.0, 0, &tall(40.0)), Some(Difficulty::Moderate));
+        assert_eq!(devkit_of(0.0, 0, &tall(40.01)), Some(Difficulty::Easy));
+        assert_eq!(devkit_of(0.0, 0, &tall(25.0)), None);
+        assert_eq!(devkit_of(0.15, 0, &tall(60.0)), Some(Difficulty::Easy));
+        assert_eq!(devkit_of(0.5, 2, &tall(60.0)), Some(Difficulty::Hard));
+    }
+
+    #[test]
+    fn detection_heights_are_truncated_to_whole_pixels() {
+        assert!(Difficulty::Easy.detection_too_small(&tall(39.99)));
+        assert!(!Difficulty::Easy.detection_too_small(&tall(40.0)));
+        assert!(!Difficulty::Moderate.detection_too_small(&tall(39.99)));
+        assert!(Difficulty::Hard.detection_too_small(&tall(24.9)));
+        // Upside-down boxes are measured by their absolute height.
+        assert!(!Difficulty::Hard.detection_too_small(&Rect::new(0.0, 100.0, 10.0, 50.0)));
     }
 }

@@ -49,9 +49,35 @@ impl ObjectClass {
         }
     }
 
-    /// Exact, case-sensitive KITTI spelling.
+    /// Exact, case-sensitive KITTI spelling, as label files write it.
     pub fn from_name(name: &str) -> Option<ObjectClass> {
         ObjectClass::ALL.iter().copied().find(|c| c.name() == name)
+    }
+
+    /// The eight classes of objects (every class but DontCare, which marks
+    /// regions, not objects).
+    pub const OBJECTS: [ObjectClass; 8] = [
+        ObjectClass::Car,
+        ObjectClass::Van,
+        ObjectClass::Truck,
+        ObjectClass::Pedestrian,
+        ObjectClass::PersonSitting,
+        ObjectClass::Cyclist,
+        ObjectClass::Tram,
+        ObjectClass::Misc,
+    ];
+}
+
+/// The one parser of every `--classes` flag: the KITTI spelling of an
+/// object class, case-insensitive (`car`, `Person_sitting`). DontCare is
+/// not a value.
+impl clap::ValueEnum for ObjectClass {
+    fn value_variants<'a>() -> &'a [Self] {
+        &ObjectClass::OBJECTS
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
     }
 }
 

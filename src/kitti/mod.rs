@@ -3,10 +3,12 @@
 //! return values plus located problems; only `dataset` touches the disk.
 
 pub mod calib;
+pub mod checks;
 pub mod dataset;
 pub mod difficulty;
 pub mod label;
 pub mod png;
+pub mod repair;
 
 pub use calib::Calib;
 pub use dataset::{Dataset, ImageSizeSource, ImageSizes, Split};

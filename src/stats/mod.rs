@@ -12,20 +12,12 @@ pub mod tables;
 
 use crate::geometry::binning::Rounding;
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
-
-/// Which 2D box the height `h` of table 3 is measured on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum BoxSource {
-    /// The annotated box of the label (`y2 - y1`).
-    #[default]
-    Annotated,
-    /// The 2D box of the projected 3D box.
-    Projected,
-}
+pub use crate::kitti::repair::BoxSource;
 
 /// How table 3 turns a box into an integer height.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SpreadHeight {
+    /// Which 2D box the height `h` is measured on.
     pub source: BoxSource,
     pub rounding: Rounding,
     /// Count pixel rows (`y2 - y1 + 1`) instead of the extent.
@@ -46,11 +38,18 @@ impl SpreadHeight {
             Rounding::Nearest => "round",
             Rounding::Ceil => "ceil",
         };
-        let b = match self.source {
-            BoxSource::Annotated => "annotated",
-            BoxSource::Projected => "projected",
-        };
-        format!("{f}({extent}) of the {b} box")
+        format!("{f}({extent}) of the {} box", self.source.as_str())
+    }
+}
+
+/// The paper's reading: `floor(y2 - y1)` of the annotated box.
+impl Default for SpreadHeight {
+    fn default() -> Self {
+        SpreadHeight {
+            source: BoxSource::Annotated,
+            rounding: Rounding::default(),
+            count_rows: false,
+        }
     }
 }
 

@@ -5,11 +5,12 @@ use polars::prelude::*;
 
 use super::{BoxSource, StatsOptions};
 use crate::geometry::binning::{bin_start, box_height_px, centimetres};
-use crate::geometry::depth::{tan_beta, FormulaDepths, GeometricCase};
+use crate::geometry::depth::{box_geometry, FormulaDepths, GeometricCase};
 use crate::geometry::projection::{project_box, ProjectionStatus};
 use crate::geometry::{dz_max, Rect};
 use crate::kitti::difficulty::{
-    difficulty, monodle_keeps, truncation_level, Difficulty, HeightRule, TRUNCATION_LEVELS,
+    difficulty, difficulty_name, monodle_keeps, truncation_level, Difficulty, HeightRule,
+    TRUNCATION_LEVELS,
 };
 use crate::kitti::{Calib, LabelFile, ObjectClass};
 
@@ -21,7 +22,8 @@ pub struct ObjectRecord {
     pub class: String,
     pub truncated: f64,
     pub occluded: i32,
-    pub difficulty: Difficulty,
+    /// `None`: too small, occluded or truncated even for hard.
+    pub difficulty: Option<Difficulty>,
     /// Kept by MonoDLE's training loader (see `kitti::difficulty`).
     pub monodle_kept: bool,
     pub annotated: Rect,
@@ -72,20 +74,14 @@ pub fn frame_records(
     let mut out = Vec::new();
     for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
         let b = label.box3d();
-        let valid = b.h > 0.0 && b.w > 0.0 && b.l > 0.0;
+        let valid = b.has_volume();
         let pb = valid.then(|| project_box(&b, &cam, image.0, image.1, opts.clip, opts.near));
         let projected = pb.as_ref().and_then(|p| p.rect);
         let bottom_visible = b.z + t[2] > opts.near;
-        let tb = projected
+        let geometry = projected
             .filter(|_| bottom_visible)
-            .map(|_| tan_beta(cam.project(&b.bottom_centre())[1], cam.cv(), cam.fv()));
+            .map(|r| box_geometry(&b, &cam, t, r.height()));
         let dz = dz_max(b.l, b.w, b.ry);
-        let depths = match (projected, tb) {
-            (Some(r), Some(tb)) => {
-                Some(FormulaDepths::compute(cam.fv(), r.height(), b.h, dz, tb).shifted(-t[2]))
-            }
-            _ => None,
-        };
         let bbox = label.bbox;
         out.push(ObjectRecord {
             frame: frame.to_string(),
@@ -108,9 +104,9 @@ pub fn frame_records(
             near_clipped: pb.as_ref().is_some_and(|p| p.near_clipped),
             projected,
             dz,
-            tan_beta: tb,
-            case: valid.then(|| GeometricCase::of_box(b.y + t[1], b.h)),
-            depths,
+            tan_beta: geometry.map(|g| g.tan_beta),
+            case: valid.then(|| GeometricCase::of_label(&b, t)),
+            depths: geometry.map(|g| g.depths),
         });
     }
     out
@@ -228,7 +224,7 @@ pub fn object_table(
         ),
         Column::new(
             "difficulty".into(),
-            s(&|r| r.difficulty.as_str().to_string()),
+            s(&|r| difficulty_name(r.difficulty).to_string()),
         ),
         Column::new(
             "monodle_kept".into(),

@@ -1,6 +1,7 @@
 //! Tables out: Markdown and JSON for the terminal, CSV and Parquet files
 //! (written by polars into memory, then atomically to disk).
 
+use anyhow::Context as _;
 use std::path::Path;
 
 use polars::prelude::*;
@@ -119,24 +120,24 @@ pub fn json_rows(df: &DataFrame) -> Value {
 }
 
 /// Writes `df` as `DIR/NAME.csv` and `DIR/NAME.parquet`.
-pub fn write_table(df: &DataFrame, dir: &Path, name: &str) -> Result<(), String> {
+pub fn write_table(df: &DataFrame, dir: &Path, name: &str) -> anyhow::Result<()> {
     write_csv(df, &dir.join(format!("{name}.csv")))?;
     write_parquet(df, &dir.join(format!("{name}.parquet")))
 }
 
-pub fn write_csv(df: &DataFrame, path: &Path) -> Result<(), String> {
+pub fn write_csv(df: &DataFrame, path: &Path) -> anyhow::Result<()> {
     let mut buf = Vec::new();
     CsvWriter::new(&mut buf)
         .include_header(true)
         .finish(&mut df.clone())
-        .map_err(|e| format!("{}: cannot encode CSV: {e}", path.display()))?;
-    write_atomic(path, &buf).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+        .map_err(|e| anyhow::anyhow!("{}: cannot encode CSV: {e}", path.display()))?;
+    write_atomic(path, &buf).with_context(|| format!("{}: cannot write", path.display()))
 }
 
-pub fn write_parquet(df: &DataFrame, path: &Path) -> Result<(), String> {
+pub fn write_parquet(df: &DataFrame, path: &Path) -> anyhow::Result<()> {
     let mut buf = Vec::new();
     ParquetWriter::new(&mut buf)
         .finish(&mut df.clone())
-        .map_err(|e| format!("{}: cannot encode Parquet: {e}", path.display()))?;
-    write_atomic(path, &buf).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+        .map_err(|e| anyhow::anyhow!("{}: cannot encode Parquet: {e}", path.display()))?;
+    write_atomic(path, &buf).with_context(|| format!("{}: cannot write", path.display()))
 }

@@ -2,12 +2,11 @@
 //! the per-object regression targets and the dense geometry maps.
 
 use crate::geometry::angles::heading_bin;
-use crate::geometry::depth::{
-    depth_exact, depth_full, depth_v1, depth_v2, tan_beta, GeometricCase,
-};
-use crate::geometry::projection::{project_box, Camera, ClipMode};
-use crate::geometry::{dz_max, Rect};
-use crate::kitti::difficulty::{difficulty, Difficulty, HeightRule};
+use crate::geometry::depth::{box_geometry, GeometricCase};
+use crate::geometry::projection::{project_box, Camera, ClipMode, DEFAULT_NEAR_PLANE};
+use crate::geometry::Rect;
+use crate::kitti::difficulty::{difficulty, Difficulty, HeightRule, MONODLE_DEPTH_RANGE};
+pub use crate::kitti::repair::BoxSource;
 use crate::kitti::{Calib, Label, ObjectClass};
 
 /// MonoDLE's resize: an isotropic scale by the width that maps the image
@@ -110,7 +109,7 @@ pub fn draw_gaussian(
 }
 
 /// Class mean sizes `(h, w, l)` in metres.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum MeanSizes {
     /// MonoDLE's table (its Car length 3.526 m is a typo of GUPNet's 3.883).
     Monodle,
@@ -138,24 +137,20 @@ impl MeanSizes {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Where an object's heatmap peak goes. The manifest names them `ThreeD`
+/// and `TwoD` (the names of `--center 3d|2d`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum CenterMode {
     /// The projected 3D centre (the paper, MonoDLE's `use_3d_center`).
+    #[serde(rename = "ThreeD")]
     Projected3d,
     /// The centre of the 2D box.
+    #[serde(rename = "TwoD")]
     Box2d,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BoxSource {
-    /// The 2D box of the projected 3D box, from the same code as fix-boxes.
-    Projected,
-    /// The annotated 2D box.
-    Annotated,
-}
-
 /// Everything that decides the targets.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TargetConfig {
     /// Network input size.
     pub input: (u32, u32),
@@ -173,6 +168,32 @@ pub struct TargetConfig {
     pub skip_unknown_difficulty: bool,
     pub clip: ClipMode,
     pub near: f64,
+}
+
+/// `kitti-prep targets` without flags: MonoDLE's input size, stride,
+/// classes, depth range and mean sizes, with the paper's projected 3D
+/// centres and projected 2D boxes.
+impl Default for TargetConfig {
+    fn default() -> Self {
+        TargetConfig {
+            input: (1280, 384),
+            stride: 4,
+            classes: vec![
+                ObjectClass::Pedestrian,
+                ObjectClass::Car,
+                ObjectClass::Cyclist,
+            ],
+            merged: vec![],
+            center: CenterMode::Projected3d,
+            boxes: BoxSource::Projected,
+            max_objects: 50,
+            depth_range: MONODLE_DEPTH_RANGE,
+            mean_sizes: MeanSizes::Monodle,
+            skip_unknown_difficulty: true,
+            clip: ClipMode::Hull,
+            near: DEFAULT_NEAR_PLANE,
+        }
+    }
 }
 
 impl TargetConfig {
@@ -229,7 +250,7 @@ pub struct Geometry {
     pub depth_v1: f64,
     pub depth_v2: f64,
     pub depth_exact: f64,
-    /// The true case, from the label's `y` and `H`.
+    /// The true case, from the label's `y` and `H` in P2's frame.
     pub case: GeometricCase,
 }
 
@@ -240,7 +261,8 @@ pub struct ObjectTarget {
     pub class_id: Option<usize>,
     pub slot: Option<usize>,
     pub skip: Option<SkipReason>,
-    pub difficulty: Difficulty,
+    /// `None`: too small, occluded or truncated even for hard.
+    pub difficulty: Option<Difficulty>,
     /// The 2D ground-truth box in image pixels (projected or annotated).
     pub box_2d: Rect,
     pub box_status: &'static str,
@@ -262,27 +284,25 @@ pub struct ObjectTarget {
     pub geometry: Geometry,
 }
 
-/// The paper's geometry for a label: `dz_max`, `tan(beta)` from the
-/// projected bottom centre, depths by every formula from the height `box_h`
-/// of the 2D ground-truth box. The formulas give depths in the frame of
-/// P2's projection centre; they are shifted back into the label frame.
+/// The paper's geometry for a label ([`box_geometry`]) with the height
+/// `box_h` of the 2D ground-truth box; NaN where a formula is undefined.
 pub fn object_geometry(label: &Label, cam: &Camera, calib: &Calib, box_h: f64) -> Geometry {
-    let fv = cam.fv();
-    let dz = dz_max(label.l, label.w, label.ry);
-    let v_bottom = cam.project(&label.box3d().bottom_centre())[1];
-    let t = tan_beta(v_bottom, cam.cv(), fv);
-    let tz = calib.p2_offset().map(|o| o[2]).unwrap_or(0.0);
-    let shift = |z: Option<f64>| z.map(|z| z - tz).unwrap_or(f64::NAN);
-    let exact = depth_exact(fv, box_h, label.h, dz, t);
-    Geometry {
-        dz_max: dz,
-        tan_beta: t,
+    let g = box_geometry(
+        &label.box3d(),
+        cam,
+        calib.p2_offset().unwrap_or([0.0; 3]),
         box_h,
-        depth_eq1: shift(depth_full(fv, box_h, label.h, dz, t)),
-        depth_v1: shift(depth_v1(fv, box_h, label.h, dz, t)),
-        depth_v2: shift(depth_v2(fv, box_h, label.h)),
-        depth_exact: shift(exact.map(|e| e.0)),
-        case: GeometricCase::of_box(label.y, label.h),
+    );
+    let or_nan = |z: Option<f64>| z.unwrap_or(f64::NAN);
+    Geometry {
+        dz_max: g.dz_max,
+        tan_beta: g.tan_beta,
+        box_h,
+        depth_eq1: or_nan(g.depths.full),
+        depth_v1: or_nan(g.depths.v1),
+        depth_v2: or_nan(g.depths.v2),
+        depth_exact: or_nan(g.depths.exact.map(|e| e.0)),
+        case: g.case,
     }
 }
 
@@ -312,7 +332,7 @@ pub fn encode_frame(
             .class
             .and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1));
         let diff = difficulty(label, HeightRule::PlusOne);
-        let projected = if label.h > 0.0 && label.w > 0.0 && label.l > 0.0 {
+        let projected = if label.box3d().has_volume() {
             let pb = project_box(&label.box3d(), cam, image.0, image.1, cfg.clip, cfg.near);
             pb.rect.map(|r| (r, pb.status.as_str()))
         } else {
@@ -357,7 +377,7 @@ pub fn encode_frame(
             Some(SkipReason::DontCare)
         } else if class_id.is_none() && merged.is_none() {
             Some(SkipReason::Class)
-        } else if cfg.skip_unknown_difficulty && diff == Difficulty::Unknown {
+        } else if cfg.skip_unknown_difficulty && diff.is_none() {
             Some(SkipReason::UnknownDifficulty)
         } else if label.z < cfg.depth_range.0 || label.z > cfg.depth_range.1 {
             Some(SkipReason::DepthRange)
@@ -420,6 +440,32 @@ pub fn heatmap_channel(
         }
         _ => None,
     }
+}
+
+/// The class heatmaps of one frame, channel-major `[C, H_out, W_out]`:
+/// the Gaussian of every object that is drawn ([`heatmap_channel`]),
+/// merged by max. `targets` writes it and `show` draws it.
+pub fn heatmaps(
+    targets: &[ObjectTarget],
+    objects: &[(usize, &Label)],
+    cfg: &TargetConfig,
+) -> Vec<f32> {
+    let (w, h) = cfg.output_size();
+    let n = w * h;
+    let mut heat = vec![0f32; cfg.classes.len() * n];
+    for (t, (_, label)) in targets.iter().zip(objects) {
+        if let Some(ch) = heatmap_channel(t, label.class, cfg) {
+            draw_gaussian(
+                &mut heat[ch * n..(ch + 1) * n],
+                w,
+                h,
+                t.cell.0 as usize,
+                t.cell.1 as usize,
+                t.radius,
+            );
+        }
+    }
+    heat
 }
 
 /// Dense per-cell geometry of one frame at output resolution.

@@ -5,4 +5,5 @@
 //! as `.npy` files through memory maps.
 
 pub mod encode;
+pub mod manifest;
 pub mod npy;

@@ -7,31 +7,13 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
 use rayon::prelude::*;
-use serde::Deserialize;
 
 use crate::image::{read_rgb, warp_normalise, Affine};
 use crate::loss::BatchTargets;
 use crate::model::CameraBatch;
 use crate::npy::{Dtype, NpyArray};
 
-/// The parts of manifest.json the trainer needs.
-#[derive(Debug, Deserialize)]
-pub struct Manifest {
-    pub schema: String,
-    pub options: serde_json::Value,
-    pub output_size: [usize; 2],
-    pub classes: Vec<String>,
-    pub frames: Vec<String>,
-    pub arrays: Vec<ArrayRecord>,
-}
-
-#[derive(Debug, Deserialize)]
-pub struct ArrayRecord {
-    pub name: String,
-    pub file: String,
-    pub dtype: String,
-    pub shape: Vec<usize>,
-}
+pub use kitti_prep::targets::manifest::{ArrayRecord, Manifest};
 
 /// The arrays a training step reads, with their expected dtypes.
 const NEEDED: [(&str, Dtype); 13] = [
@@ -106,34 +88,11 @@ impl TargetSet {
                 manifest.schema
             ));
         }
-        let opt = |key: &str| {
-            manifest
-                .options
-                .get(key)
-                .ok_or_else(|| format!("{}: options.{key} missing", mpath.display()))
-        };
-        let res = opt("resolution")?;
-        let input = (
-            res[0].as_u64().ok_or("options.resolution[0]")? as u32,
-            res[1].as_u64().ok_or("options.resolution[1]")? as u32,
-        );
-        let stride = opt("stride")?.as_u64().ok_or("options.stride")? as u32;
-        let max_objects = opt("max_objects")?.as_u64().ok_or("options.max_objects")? as usize;
-        let mean = match opt("mean_size")?
-            .as_str()
-            .unwrap_or("")
-            .to_ascii_lowercase()
-            .as_str()
-        {
-            "gupnet" => kitti_prep::targets::encode::MeanSizes::Gupnet,
-            "monodle" => kitti_prep::targets::encode::MeanSizes::Monodle,
-            other => {
-                return Err(format!(
-                    "{}: options.mean_size '{other}' unknown",
-                    mpath.display()
-                ))
-            }
-        };
+        let options = &manifest.options;
+        let input = (options.resolution[0], options.resolution[1]);
+        let stride = options.stride;
+        let max_objects = options.max_objects;
+        let mean = options.mean_size;
         let mean_sizes = manifest
             .classes
             .iter()

@@ -71,8 +71,8 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
         .borrow()
         .load(&tensors)
         .map_err(|e| format!("{}: {e}", args.ckpt.display()))?;
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(Some(&args.split))?;
+    let ds = Dataset::open(&args.root).map_err(|e| format!("{e:#}"))?;
+    let split = ds.split(Some(&args.split)).map_err(|e| format!("{e:#}"))?;
     if kitti_prep::io::same_dir(&args.out, &args.root) {
         return Err("--out must not be the dataset root".into());
     }

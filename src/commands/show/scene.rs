@@ -1,0 +1,522 @@
+//! One frame's drawing: the objects of both label sets over the image (or
+//! a blank canvas), with the legend panel below and, with `--bev`, the
+//! bird's-eye view beside it.
+
+use std::collections::BTreeMap;
+
+use image::RgbImage;
+
+use super::bev::render_bev;
+use super::legend::{draw_info, info_for};
+use super::palette::*;
+use super::Layer;
+use crate::draw::raster::{
+    draw_ring, fill_disc, fill_rect, hatch_rect, overlay_heat, stroke_line, stroke_rect, Colour,
+    Stroke,
+};
+use crate::draw::text::{draw_label, label_size, overlap_area, place_label};
+use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
+use crate::geometry::wireframe::{project_wireframe, EdgeKind};
+use crate::geometry::{Camera, Rect};
+use crate::kitti::repair::fix_box;
+use crate::kitti::{Calib, ImageSizeSource, Label, LabelFile};
+use crate::targets::encode::{
+    encode_frame, heatmaps, AffineResize, ObjectTarget, SkipReason, TargetConfig,
+};
+
+/// What is drawn, for every frame.
+#[derive(Debug, Clone)]
+pub struct ShowOptions {
+    pub layers: Vec<Layer>,
+    pub bev: bool,
+    pub targets: TargetConfig,
+    /// The name of the second label set in the legend.
+    pub second_name: Option<String>,
+}
+
+impl ShowOptions {
+    pub(super) fn has(&self, l: Layer) -> bool {
+        self.layers.contains(&l)
+    }
+}
+
+/// Everything read for one frame.
+#[derive(Debug, Clone)]
+pub struct FrameInput {
+    pub id: String,
+    /// The image, or the plain canvas of the frame's size.
+    pub image: RgbImage,
+    /// Where the canvas size came from when there is no image.
+    pub canvas: Option<ImageSizeSource>,
+    pub labels: LabelFile,
+    pub calib: Calib,
+    pub second: Option<LabelFile>,
+}
+
+/// What a frame's picture shows, for the summary line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameSummary {
+    pub objects: usize,
+    pub kept: usize,
+    pub skipped: BTreeMap<&'static str, usize>,
+    pub dontcare: usize,
+    pub second: Option<usize>,
+}
+
+impl std::fmt::Display for FrameSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let skipped: usize = self.skipped.values().sum();
+        write!(
+            f,
+            "{}: {} kept, {} skipped",
+            plural(self.objects, "object", "objects"),
+            self.kept,
+            skipped
+        )?;
+        if skipped > 0 {
+            let parts: Vec<String> = self
+                .skipped
+                .iter()
+                .map(|(r, n)| format!("{r} {n}"))
+                .collect();
+            write!(f, " ({})", parts.join(", "))?;
+        }
+        write!(f, "; {} DontCare", self.dontcare)?;
+        if let Some(n) = self.second {
+            write!(f, "; second set {}", plural(n, "object", "objects"))?;
+        }
+        Ok(())
+    }
+}
+
+/// One ground-truth object as drawn.
+pub(super) struct GtObject<'a> {
+    pub(super) line: usize,
+    pub(super) label: &'a Label,
+    pub(super) target: &'a ObjectTarget,
+    /// The projected 2D box (fix-boxes' rounding), `None` when kept as
+    /// annotated.
+    pub(super) projected: Option<Rect>,
+}
+
+impl GtObject<'_> {
+    pub(super) fn skipped(&self) -> Option<SkipReason> {
+        self.target.skip
+    }
+    pub(super) fn has_box(&self) -> bool {
+        let l = self.label;
+        l.h > 0.0 && l.w > 0.0 && l.l > 0.0
+    }
+}
+
+/// One object of the second label set as drawn.
+pub(super) struct SecondObject<'a> {
+    pub(super) label: &'a Label,
+    /// The ground-truth line with the same class and 3D box (a repaired
+    /// folder from fix-boxes changes only 2D boxes): then only the 2D box
+    /// is drawn, the rest would hide the ground truth's.
+    pub(super) same_as: Option<usize>,
+}
+
+/// Whether two labels describe the same object in 3D.
+pub(super) fn same_3d(a: &Label, b: &Label) -> bool {
+    let close = |x: f64, y: f64| (x - y).abs() < 1e-6;
+    a.class_name == b.class_name
+        && close(a.h, b.h)
+        && close(a.w, b.w)
+        && close(a.l, b.l)
+        && close(a.x, b.x)
+        && close(a.y, b.y)
+        && close(a.z, b.z)
+        && close(a.ry, b.ry)
+}
+
+pub(super) fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+pub(super) fn stroke(colour: Colour, width: f64, dashed: bool) -> Stroke {
+    Stroke::solid(colour, width).dashed_if(dashed, DASH)
+}
+
+pub(super) fn union(a: &Rect, b: &Rect) -> Rect {
+    Rect::new(
+        a.x1.min(b.x1),
+        a.y1.min(b.y1),
+        a.x2.max(b.x2),
+        a.y2.max(b.y2),
+    )
+}
+
+pub(super) fn draw_wireframe(
+    img: &mut RgbImage,
+    label: &Label,
+    cam: &Camera,
+    colour: Colour,
+    front: Colour,
+    width: f64,
+    dashed: bool,
+) {
+    let edges = project_wireframe(&label.box3d(), cam, DEFAULT_NEAR_PLANE);
+    // Rear edges first, so the front face is on top where they cross.
+    for e in edges.iter().filter(|e| e.kind == EdgeKind::Edge) {
+        stroke_line(img, e.a, e.b, &stroke(colour, width, dashed));
+    }
+    for e in edges.iter().filter(|e| e.kind != EdgeKind::Edge) {
+        let w = if e.kind == EdgeKind::Front {
+            width
+        } else {
+            (width * 0.75).max(1.0)
+        };
+        stroke_line(img, e.a, e.b, &stroke(front, w, dashed));
+    }
+}
+
+/// The centre marker: a white dot with a black outline for an object with
+/// a target, a ring for a skipped one.
+pub(super) fn draw_center(img: &mut RgbImage, c: (f64, f64), colour: Colour, hollow: bool) {
+    let (x, y) = c;
+    if !(x.is_finite() && y.is_finite()) {
+        return;
+    }
+    if hollow {
+        draw_ring(img, x, y, CENTER_RADIUS - 2.0, CENTER_RADIUS + 1.5, OUTLINE);
+        draw_ring(img, x, y, CENTER_RADIUS - 1.0, CENTER_RADIUS + 0.5, colour);
+    } else {
+        fill_disc(img, x, y, CENTER_RADIUS + 1.5, OUTLINE);
+        fill_disc(img, x, y, CENTER_RADIUS, colour);
+    }
+}
+
+/// The targets' heatmaps of a frame, max over the class channels, at output
+/// resolution.
+pub(super) fn max_heatmap(
+    targets: &[ObjectTarget],
+    objects: &[(usize, &Label)],
+    cfg: &TargetConfig,
+) -> Vec<f32> {
+    let (w, h) = cfg.output_size();
+    let n = w * h;
+    let heat = heatmaps(targets, objects, cfg);
+    (0..n)
+        .map(|i| {
+            (0..cfg.classes.len())
+                .map(|c| heat[c * n + i])
+                .fold(0.0, f32::max)
+        })
+        .collect()
+}
+
+pub(super) fn depth_text(z: f64) -> String {
+    format!("{z:.1} m")
+}
+
+/// Draws one frame: the annotated image, the legend panel below it and
+/// with `--bev` the bird's-eye view beside the legend.
+pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary) {
+    let cam = input
+        .calib
+        .camera(Divisor::Homogeneous)
+        .expect("parse_calib returns calibs with P2");
+    let size = input.image.dimensions();
+    let objects: Vec<(usize, &Label)> = input.labels.objects().collect();
+    let targets = encode_frame(&objects, &cam, &input.calib, size, &opts.targets);
+    let mut gt = Vec::new();
+    let mut dontcare = Vec::new();
+    let mut summary = FrameSummary::default();
+    for ((line, label), target) in objects.iter().zip(&targets) {
+        if label.is_dontcare() {
+            dontcare.push(label.bbox);
+            continue;
+        }
+        let projected = fix_box(label, &cam, size, ClipMode::Hull, DEFAULT_NEAR_PLANE).rect;
+        summary.objects += 1;
+        match target.skip {
+            None => summary.kept += 1,
+            Some(r) => *summary.skipped.entry(r.as_str()).or_default() += 1,
+        }
+        gt.push(GtObject {
+            line: *line,
+            label,
+            target,
+            projected,
+        });
+    }
+    summary.dontcare = dontcare.len();
+    let second: Vec<SecondObject> = input
+        .second
+        .as_ref()
+        .map(|f| {
+            f.objects()
+                .filter(|(_, l)| !l.is_dontcare())
+                .map(|(_, label)| SecondObject {
+                    label,
+                    same_as: gt.iter().find(|o| same_3d(o.label, label)).map(|o| o.line),
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    summary.second = input.second.as_ref().map(|_| second.len());
+
+    let mut img = input.image.clone();
+    if opts.has(Layer::Heatmap) {
+        let heat = max_heatmap(&targets, &objects, &opts.targets);
+        let (ow, oh) = opts.targets.output_size();
+        let affine = AffineResize::new(size, opts.targets.input);
+        let stride = opts.targets.stride as f64;
+        overlay_heat(&mut img, |x, y| {
+            // The cell a pixel falls in, as the encoder assigns centres.
+            let (u, v) = affine.apply(x as f64, y as f64);
+            let (c, r) = ((u / stride).floor(), (v / stride).floor());
+            if c >= 0.0 && r >= 0.0 && (c as usize) < ow && (r as usize) < oh {
+                heat[r as usize * ow + c as usize]
+            } else {
+                0.0
+            }
+        });
+    }
+    for b in &dontcare {
+        fill_rect(&mut img, b.x1, b.y1, b.x2, b.y2, OUTLINE, 0.35);
+        hatch_rect(&mut img, b.x1, b.y1, b.x2, b.y2, 7, DONTCARE_HATCH, 0.55);
+        stroke_rect(
+            &mut img,
+            b.x1,
+            b.y1,
+            b.x2,
+            b.y2,
+            &Stroke::solid(DONTCARE_HATCH, 1.0),
+        );
+    }
+    if opts.has(Layer::ThreeD) {
+        // The second set's wireframes below the ground truth's: they mostly
+        // overlap, and the ground truth is what the picture is about.
+        for o in second.iter().filter(|o| o.same_as.is_none()) {
+            let l = o.label;
+            if l.box3d().has_volume() {
+                draw_wireframe(&mut img, l, &cam, SECOND, SECOND, SECOND_WIDTH, false);
+            }
+        }
+        for o in gt.iter().filter(|o| o.has_box()) {
+            draw_wireframe(
+                &mut img,
+                o.label,
+                &cam,
+                WIREFRAME,
+                FRONT,
+                WIREFRAME_WIDTH,
+                o.skipped().is_some(),
+            );
+        }
+    }
+    if opts.has(Layer::Projected) {
+        for o in &gt {
+            if let Some(r) = o.projected {
+                stroke_rect(
+                    &mut img,
+                    r.x1,
+                    r.y1,
+                    r.x2,
+                    r.y2,
+                    &stroke(PROJECTED, PROJECTED_WIDTH, o.skipped().is_some()),
+                );
+            }
+        }
+    }
+    if opts.has(Layer::Annotated) {
+        for o in &gt {
+            let b = o.label.bbox;
+            stroke_rect(
+                &mut img,
+                b.x1,
+                b.y1,
+                b.x2,
+                b.y2,
+                &stroke(ANNOTATED, ANNOTATED_WIDTH, o.skipped().is_some()),
+            );
+        }
+    }
+    for o in &second {
+        let l = o.label;
+        if opts.has(Layer::Annotated) || opts.has(Layer::Projected) {
+            let b = l.bbox;
+            // A repaired box equal to the projected one is drawn as a thin
+            // core inside the wider projected line, so both stay visible.
+            let on_projected = opts.has(Layer::Projected)
+                && o.same_as
+                    .and_then(|line| gt.iter().find(|g| g.line == line))
+                    .and_then(|g| g.projected)
+                    .is_some_and(|p| p.max_edge_shift(&b) < 0.5);
+            let width = if on_projected { 1.0 } else { SECOND_WIDTH };
+            stroke_rect(
+                &mut img,
+                b.x1,
+                b.y1,
+                b.x2,
+                b.y2,
+                &Stroke::solid(SECOND, width),
+            );
+        }
+    }
+    if opts.has(Layer::Center) {
+        for o in &gt {
+            draw_center(&mut img, o.target.center_3d, CENTER, o.skipped().is_some());
+        }
+        for l in second
+            .iter()
+            .filter(|o| o.same_as.is_none())
+            .map(|o| o.label)
+        {
+            if l.z > DEFAULT_NEAR_PLANE {
+                let [u, v] = cam.project(&l.box3d().centre());
+                fill_disc(&mut img, u, v, CENTER_RADIUS, OUTLINE);
+                fill_disc(&mut img, u, v, CENTER_RADIUS - 1.5, SECOND);
+            }
+        }
+    }
+
+    // Labels last, placed so they neither cover each other nor the boxes'
+    // corners.
+    let bounds = (size.0 as f64, size.1 as f64);
+    let anchor = |o: &GtObject| union(&o.label.bbox, &o.projected.unwrap_or(o.label.bbox));
+    // Every box is kept clear, then every label placed.
+    let mut taken: Vec<Rect> = gt.iter().map(anchor).collect();
+    let mut labels: Vec<Rect> = Vec::new();
+    taken.extend(
+        second
+            .iter()
+            .filter(|o| o.same_as.is_none())
+            .map(|o| o.label.bbox),
+    );
+    for o in &gt {
+        let head = format!(
+            "#{} {} {}",
+            o.line,
+            o.label.class_name,
+            depth_text(o.label.z)
+        );
+        let reason = o.skipped().map(|r| format!(" skip: {}", r.as_str()));
+        let mut spans: Vec<(&str, Colour)> = vec![(head.as_str(), TEXT)];
+        if let Some(r) = &reason {
+            spans.push((r.as_str(), SKIP_TEXT));
+        }
+        let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
+        let r = place_label(wh, &anchor(o), bounds, &taken, false, 3.0);
+        draw_label(
+            &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
+        );
+        taken.push(r);
+        labels.push(r);
+    }
+    for l in second
+        .iter()
+        .filter(|o| o.same_as.is_none())
+        .map(|o| o.label)
+    {
+        // Short (the score of a detection), and left out where it would
+        // cover another label: class and depth are in the object list.
+        let text = match l.score {
+            Some(s) => format!("{s:.2}"),
+            None => format!("{} {}", l.class_name, depth_text(l.z)),
+        };
+        let spans = [(text.as_str(), SECOND)];
+        let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
+        let r = place_label(wh, &l.bbox, bounds, &taken, true, 3.0);
+        if labels.iter().any(|p| overlap_area(&r, p) > 0.0) {
+            continue;
+        }
+        draw_label(
+            &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
+        );
+        taken.push(r);
+        labels.push(r);
+    }
+
+    let info = info_for(input, opts, &gt, &second, &summary);
+    let out = if opts.bev {
+        let bev = render_bev(&gt, &second, &cam, size.0);
+        let info_w = (size.0.max(BEV_SIZE + 420) - BEV_SIZE).max(420);
+        let panel = draw_info(info_w, Some(BEV_SIZE), &info);
+        let mut out = RgbImage::from_pixel(BEV_SIZE + info_w, size.1 + BEV_SIZE, PANEL);
+        image::imageops::replace(&mut out, &img, 0, 0);
+        image::imageops::replace(&mut out, &bev, 0, size.1 as i64);
+        image::imageops::replace(&mut out, &panel, BEV_SIZE as i64, size.1 as i64);
+        out
+    } else {
+        let panel = draw_info(size.0.max(420), None, &info);
+        let mut out = RgbImage::from_pixel(panel.width(), size.1 + panel.height(), PANEL);
+        image::imageops::replace(&mut out, &img, 0, 0);
+        image::imageops::replace(&mut out, &panel, 0, size.1 as i64);
+        out
+    };
+    (out, summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kitti::calib::parse_calib;
+    use crate::kitti::label::{parse_labels, ScoreField};
+
+    /// A car on a pure pinhole camera, drawn on a blank canvas: the
+    /// annotated corners, the projected box's corners and the centre carry
+    /// their colours where the hand computation puts them.
+    #[test]
+    fn a_car_on_a_pinhole_canvas() {
+        let calib = parse_calib(b"P2: 700 0 600 0 0 700 180 0 0 0 1 0\n")
+            .0
+            .unwrap();
+        let labels = parse_labels(
+            b"Car 0.00 0 0.00 500.3 150.6 700.2 250.4 1.50 1.60 4.00 0.00 1.75 20.00 0.00\n"
+                .to_vec(),
+            ScoreField::Optional,
+        );
+        let input = FrameInput {
+            id: "x".into(),
+            image: RgbImage::from_pixel(1242, 375, CANVAS),
+            canvas: Some(ImageSizeSource::Default),
+            labels,
+            calib,
+            second: None,
+        };
+        let px =
+            |img: &RgbImage, x: f64, y: f64| *img.get_pixel(x.round() as u32, y.round() as u32);
+        let only = |l: Layer| ShowOptions {
+            layers: vec![l],
+            bev: false,
+            targets: TargetConfig::default(),
+            second_name: None,
+        };
+        let (img, summary) = render(&input, &only(Layer::Annotated));
+        assert_eq!((summary.objects, summary.kept), (1, 1));
+        for (x, y) in [
+            (500.3, 150.6),
+            (700.2, 150.6),
+            (700.2, 250.4),
+            (500.3, 250.4),
+        ] {
+            assert_eq!(px(&img, x, y), ANNOTATED, "({x}, {y})");
+        }
+        assert_eq!(px(&img, 600.0, 200.0), CANVAS);
+        // The projected box: ry = 0, x extent +-2 m, near face z = 19.2,
+        // far top edge at z = 20.8 (as in the encoder's hand test).
+        let (u1, u2) = (600.0 - 1400.0 / 19.2, 600.0 + 1400.0 / 19.2);
+        let (v1, v2) = (180.0 + 175.0 / 20.8, 180.0 + 1225.0 / 19.2);
+        let (img, _) = render(&input, &only(Layer::Projected));
+        for (x, y) in [(u1, v1), (u2, v1), (u2, v2), (u1, v2)] {
+            assert_eq!(px(&img, x, y), PROJECTED, "({x}, {y})");
+        }
+        // The centre (0, 1.0, 20) projects to (600, 215).
+        let (img, _) = render(&input, &only(Layer::Center));
+        assert_eq!(px(&img, 600.0, 215.0), CENTER);
+        assert_eq!(px(&img, 600.0 + CENTER_RADIUS + 1.0, 215.0), OUTLINE);
+        // The wireframe's front face (x = +2 m) is red, the rear green.
+        let (img, _) = render(&input, &only(Layer::ThreeD));
+        assert_eq!(px(&img, u2, 180.0 + 1225.0 / 19.2), FRONT);
+        assert_eq!(
+            px(&img, 600.0 - 1400.0 / 20.8, 180.0 + 1225.0 / 20.8),
+            WIREFRAME
+        );
+        // The legend panel sits below the image.
+        assert!(img.height() > 375 && img.width() == 1242);
+    }
+}

@@ -1,0 +1,94 @@
+//! `manifest.json` of a `kitti-prep targets` run, as one typed schema that
+//! `targets` writes and `kitti-train` reads (schema `kitti-prep/targets/1`).
+//! Field order is the file's key order.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::encode::{BoxSource, CenterMode, MeanSizes};
+use crate::geometry::projection::ClipMode;
+
+/// The schema name written into every manifest.
+pub const SCHEMA: &str = "kitti-prep/targets/1";
+
+/// The whole manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub schema: String,
+    pub tool: String,
+    pub version: String,
+    /// The dataset root as given on the command line.
+    pub root: PathBuf,
+    pub split: String,
+    pub options: TargetOptions,
+    /// Heatmap width and height in cells.
+    pub output_size: [usize; 2],
+    /// Heatmap channel names in order.
+    pub classes: Vec<String>,
+    /// Frame ids in array order (frame index `i` is `frames[i]`).
+    pub frames: Vec<String>,
+    pub failed_frames: Vec<FailedFrame>,
+    pub arrays: Vec<ArrayRecord>,
+    pub objects_csv: String,
+    pub objects_parquet: String,
+    /// Objects per skip reason (`kept`: objects with a slot).
+    pub skipped: BTreeMap<String, usize>,
+}
+
+/// The options of the run (keys in alphabetical order, as written since
+/// the first schema version).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TargetOptions {
+    pub boxes: BoxSource,
+    /// How a centre is assigned its heatmap cell.
+    pub cell_rounding: String,
+    pub center: CenterMode,
+    pub classes: Vec<String>,
+    pub clip: ClipMode,
+    pub depth_range: [f64; 2],
+    /// The height rule of the difficulty levels.
+    pub difficulty_height: String,
+    /// `--image-size`, when given.
+    pub image_size: Option<[u32; 2]>,
+    /// `--image-sizes`, when given.
+    pub image_sizes: Option<PathBuf>,
+    pub keep_unknown_difficulty: bool,
+    pub maps: bool,
+    pub max_objects: usize,
+    pub mean_size: MeanSizes,
+    pub merge_classes: bool,
+    pub near: f64,
+    /// What projected coordinates are divided by.
+    pub projection: String,
+    /// Network input width and height.
+    pub resolution: [u32; 2],
+    pub stride: u32,
+}
+
+/// A frame left out, with its errors as printed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailedFrame {
+    pub frame: String,
+    pub problems: Vec<String>,
+}
+
+/// One `.npy` file of the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArrayRecord {
+    pub name: String,
+    pub file: String,
+    /// numpy's name of the element type (`float32`, ...).
+    pub dtype: String,
+    /// Full shape, frame axis first.
+    pub shape: Vec<usize>,
+    pub meaning: String,
+}
+
+impl Manifest {
+    /// The record of array `name`.
+    pub fn array(&self, name: &str) -> Option<&ArrayRecord> {
+        self.arrays.iter().find(|a| a.name == name)
+    }
+}
