@@ -1,7 +1,11 @@
 //! The command line, declared once with clap's derive: every flag's doc
 //! comment is its help text, and `docs/cli.md` is generated from the same.
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
+
+use crate::commands::{is_broken_pipe, Outcome, EXIT_ERROR};
 
 /// Turn the raw KITTI 3D object dataset into clean, verified training data
 /// for monocular 3D detectors.
@@ -20,6 +24,34 @@ pub enum Command {
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
     Show(crate::commands::show::ShowArgs),
+}
+
+/// Runs a subcommand. An `Err` is an error that stopped the command
+/// (usage, I/O); `main` prints it with its context.
+pub fn run(command: Command) -> anyhow::Result<Outcome> {
+    use crate::commands::{eval, fix_boxes, show, stats, targets, validate};
+    match command {
+        Command::Validate(args) => validate::run(&args),
+        Command::FixBoxes(args) => fix_boxes::run(&args),
+        Command::Stats(args) => stats::run(&args),
+        Command::Targets(args) => targets::run(&args),
+        Command::Eval(args) => eval::run(&args),
+        Command::Show(args) => show::run(&args),
+    }
+}
+
+/// Runs a command and maps its result onto the process exit code: the
+/// outcome's code, 0 for a closed pipe, 2 with one line naming the error
+/// (and its causes) for anything else.
+pub fn run_to_exit_code(command: Command) -> ExitCode {
+    match run(command) {
+        Ok(outcome) => outcome.into(),
+        Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
+        Err(err) => {
+            crate::errln!("kitti-prep: error: {err:#}");
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
 }
 
 /// The CLI reference in Markdown, rendered from the same clap definitions

@@ -4,5 +4,5 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = kitti_prep::cli::Cli::parse();
-    kitti_prep::commands::run_to_exit_code(cli.command)
+    kitti_prep::cli::run_to_exit_code(cli.command)
 }

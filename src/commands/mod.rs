@@ -15,8 +15,6 @@ pub mod validate;
 
 use std::process::ExitCode;
 
-use crate::cli::Command;
-
 /// How a run ended. The exit codes, in one place:
 ///
 /// | code | meaning |
@@ -52,19 +50,6 @@ impl From<Outcome> for ExitCode {
     }
 }
 
-/// Runs a subcommand. An `Err` is an error that stopped the command
-/// (usage, I/O); `main` prints it with its context.
-pub fn run(command: Command) -> anyhow::Result<Outcome> {
-    match command {
-        Command::Validate(args) => validate::run(&args),
-        Command::FixBoxes(args) => fix_boxes::run(&args),
-        Command::Stats(args) => stats::run(&args),
-        Command::Targets(args) => targets::run(&args),
-        Command::Eval(args) => eval::run(&args),
-        Command::Show(args) => show::run(&args),
-    }
-}
-
 /// Whether an error is a closed pipe on the way out (standard output's
 /// reader went away): the run ends quietly with 0, as ripgrep does.
 pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
@@ -73,18 +58,4 @@ pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
             .downcast_ref::<std::io::Error>()
             .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
     })
-}
-
-/// Runs a command and maps its result onto the process exit code: the
-/// outcome's code, 0 for a closed pipe, 2 with one line naming the error
-/// (and its causes) for anything else.
-pub fn run_to_exit_code(command: Command) -> ExitCode {
-    match run(command) {
-        Ok(outcome) => outcome.into(),
-        Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
-        Err(err) => {
-            crate::errln!("kitti-prep: error: {err:#}");
-            ExitCode::from(EXIT_ERROR)
-        }
-    }
 }
