@@ -104,8 +104,7 @@ impl GtObject<'_> {
         self.target.skip
     }
     pub(super) fn has_box(&self) -> bool {
-        let l = self.label;
-        l.h > 0.0 && l.w > 0.0 && l.l > 0.0
+        self.label.box3d().has_volume()
     }
 }
 
