@@ -123,7 +123,7 @@ pub fn markdown_reference() -> String {
     let mut out = String::from(
         "# Command-line reference\n\n\
          Generated from the clap definitions in `src/` (the same text as `--help`);\n\
-         do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test docs`.\n\n",
+         do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test it docs`.\n\n",
     );
     out.push_str("## kitti-prep\n\n```text\n");
     out.push_str(&cmd.render_long_help().to_string());

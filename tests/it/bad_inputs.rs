@@ -4,12 +4,10 @@
 //! table in `fixtures/bad/README.md`, read here, so the documentation and
 //! the test cannot disagree.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use common::{assert_only_boxes_changed, fixture_dataset, repo, run};
+use crate::common::{self, assert_only_boxes_changed, fixture_dataset, repo, run};
 use serde_json::Value;
 
 /// The frame every component case replaces, and the clean one beside it.

@@ -2,11 +2,9 @@
 //! frames): `validate` passes and `fix-boxes` rewrites every frame touching
 //! only box tokens. Skipped, with a note, where the data is absent.
 
-mod common;
-
 use std::path::PathBuf;
 
-use common::{assert_only_boxes_changed, dir_names, repo, run};
+use crate::common::{assert_only_boxes_changed, dir_names, repo, run};
 
 fn shared() -> Option<PathBuf> {
     let root = repo().join("../shared/kitti");

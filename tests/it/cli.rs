@@ -1,13 +1,11 @@
 //! The command line as a user meets it: exit codes, usage errors, the JSON
 //! report's schema, image-size fallbacks and the help text.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::common::{self, fixture_dataset, fixture_ids, fixtures, run};
 use clap::CommandFactory;
-use common::{fixture_dataset, fixture_ids, fixtures, run};
 use serde_json::Value;
 
 fn fixtures_s() -> String {

@@ -1,6 +1,5 @@
 //! Shared helpers of the integration tests: run the real binary, build
 //! datasets in temporary folders, compare label files token by token.
-#![allow(dead_code)] // each test crate uses its own subset
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};

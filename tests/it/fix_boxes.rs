@@ -1,13 +1,11 @@
 //! `fix-boxes` on the fixture dataset: what it writes, what it leaves
 //! alone, its report, its refusals and its failure modes.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 
-use common::{
-    assert_only_boxes_changed, dir_names, fixture_dataset, fixture_ids, fixtures, run, snapshot,
-    token_spans, BOX,
+use crate::common::{
+    self, assert_only_boxes_changed, dir_names, fixture_dataset, fixture_ids, fixtures, run,
+    snapshot, token_spans, BOX,
 };
 
 const REPORT_HEADER: [&str; 17] = [

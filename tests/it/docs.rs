@@ -11,6 +11,6 @@ fn cli_reference_is_up_to_date() {
     let actual = std::fs::read_to_string(&path).unwrap_or_default();
     assert!(
         actual == expected,
-        "docs/cli.md is out of date: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test docs`"
+        "docs/cli.md is out of date: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test it docs`"
     );
 }

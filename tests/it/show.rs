@@ -3,11 +3,9 @@
 //! files with the formulas of docs/conventions.md (not with the library's
 //! geometry), and its failure modes.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 
-use common::{fixture_dataset, fixture_ids, fixtures, run};
+use crate::common::{self, fixture_dataset, fixture_ids, fixtures, run};
 use image::{Rgb, RgbImage};
 use kitti_prep::commands::show::{
     ANNOTATED, CANVAS, CENTER, CENTER_RADIUS, FRONT, PROJECTED, SECOND, WIREFRAME,

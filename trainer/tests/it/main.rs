@@ -1,0 +1,5 @@
+//! The integration tests of kitti-train, as one test binary (as in the
+//! root package): run one module with `cargo test -p kitti-train --test it
+//! <module>`.
+
+mod overfit;
