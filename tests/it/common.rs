@@ -1,5 +1,6 @@
 //! Shared helpers of the integration tests: run the real binary, build
-//! datasets in temporary folders, compare label files token by token.
+//! datasets in temporary folders, compare label files token by token, find
+//! the shared KITTI data.
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -15,6 +16,31 @@ pub fn repo() -> PathBuf {
 /// The committed fixture dataset (frames 000000..000005 with images).
 pub fn fixtures() -> PathBuf {
     repo().join("fixtures/kitti")
+}
+
+/// The shared KITTI root, `../shared/kitti` beside the repository, when it
+/// holds `training/label_2`. Otherwise the test that asked skips: a note
+/// `skipping <what>` on stderr and `None`. With `KITTI_PREP_REQUIRE_SHARED`
+/// set (CI sets it to 1) a missing root fails the test instead, so that
+/// the full-data tests cannot skip silently there.
+pub fn shared_kitti(what: &str) -> Option<PathBuf> {
+    let root = repo().join("../shared/kitti");
+    if root.join("training/label_2").is_dir() {
+        return Some(root);
+    }
+    let required =
+        std::env::var_os("KITTI_PREP_REQUIRE_SHARED").is_some_and(|v| !v.is_empty() && v != "0");
+    assert!(
+        !required,
+        "KITTI_PREP_REQUIRE_SHARED is set but {} has no training/label_2: \
+         the shared KITTI data is required for {what}",
+        root.display()
+    );
+    eprintln!(
+        "note: {} not found, skipping {what} (set KITTI_PREP_REQUIRE_SHARED=1 to fail instead)",
+        root.join("training/label_2").display()
+    );
+    None
 }
 
 /// The frame ids of the fixture dataset.

@@ -6,9 +6,10 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
+use crate::common::shared_kitti;
+
 const BIN: &str = env!("CARGO_BIN_EXE_kitti-prep");
 const FIXTURE_LABELS: &str = "fixtures/kitti/training/label_2";
-const SHARED_LABELS: &str = "../shared/kitti/training/label_2";
 
 fn run(args: &[&str]) -> Output {
     Command::new(BIN)
@@ -75,7 +76,7 @@ fn labels_as_predictions(labels: &Path, ids: &[String], out: &Path, shift: f64) 
     }
 }
 
-fn split_ids(file: &str) -> Vec<String> {
+fn split_ids(file: &Path) -> Vec<String> {
     std::fs::read_to_string(file)
         .unwrap()
         .split_whitespace()
@@ -85,18 +86,18 @@ fn split_ids(file: &str) -> Vec<String> {
 
 #[test]
 fn shared_val_labels_as_predictions_give_100_also_with_a_1cm_shift() {
-    if !Path::new(SHARED_LABELS).is_dir() {
-        eprintln!("skipped: {SHARED_LABELS} not found");
+    let Some(root) = shared_kitti("eval on the shared val split") else {
         return;
-    }
-    let ids = split_ids("../shared/kitti/ImageSets/val.txt");
+    };
+    let labels = root.join("training/label_2");
+    let ids = split_ids(&root.join("ImageSets/val.txt"));
     let dir = tempfile::tempdir().unwrap();
     for (name, shift) in [("exact", 0.0), ("shift", 0.01)] {
         let pred = dir.path().join(name);
-        labels_as_predictions(Path::new(SHARED_LABELS), &ids, &pred, shift);
+        labels_as_predictions(&labels, &ids, &pred, shift);
         let o = run(&[
             "--gt",
-            SHARED_LABELS,
+            labels.to_str().unwrap(),
             "--pred",
             pred.to_str().unwrap(),
             "--split",

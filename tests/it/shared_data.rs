@@ -1,23 +1,9 @@
 //! The full shared KITTI training set (`../shared/kitti`, all 7481
 //! frames): `validate` passes and `fix-boxes` rewrites every frame touching
-//! only box tokens. Skipped, with a note, where the data is absent.
+//! only box tokens. Skipped, with a note, where the data is absent (failed
+//! instead with `KITTI_PREP_REQUIRE_SHARED=1`, as in CI).
 
-use std::path::PathBuf;
-
-use crate::common::{assert_only_boxes_changed, dir_names, repo, run};
-
-fn shared() -> Option<PathBuf> {
-    let root = repo().join("../shared/kitti");
-    if root.join("training/label_2").is_dir() {
-        Some(root)
-    } else {
-        eprintln!(
-            "note: {} not found, skipping the full-data test",
-            root.display()
-        );
-        None
-    }
-}
+use crate::common::{assert_only_boxes_changed, dir_names, run, shared_kitti};
 
 fn label_ids(root: &std::path::Path) -> Vec<String> {
     dir_names(&root.join("training/label_2"))
@@ -28,7 +14,9 @@ fn label_ids(root: &std::path::Path) -> Vec<String> {
 
 #[test]
 fn validate_passes_on_all_shared_frames() {
-    let Some(root) = shared() else { return };
+    let Some(root) = shared_kitti("validate on the full data") else {
+        return;
+    };
     let sizes = root.join("image_sizes_derived.tsv");
     let (root_s, sizes_s) = (root.display().to_string(), sizes.display().to_string());
     let t = run(["validate", &root_s, "--image-sizes", &sizes_s]);
@@ -75,7 +63,9 @@ fn validate_passes_on_all_shared_frames() {
 
 #[test]
 fn fix_boxes_rewrites_all_shared_frames_touching_only_boxes() {
-    let Some(root) = shared() else { return };
+    let Some(root) = shared_kitti("fix-boxes on the full data") else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("label_2");
     let sizes = root.join("image_sizes_derived.tsv");

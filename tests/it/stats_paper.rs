@@ -2,14 +2,14 @@
 //! table "Depth values on the training set (in meter)"
 //! (shared/seeds/000_d9b02bbb308016fd.txt, label `tb: analysis_loc_error`):
 //! cars of KITTI train+val with the same 2D box height h and the same 3D
-//! height H. Runs on ../shared/kitti (skipped when it is absent).
+//! height H. Runs on ../shared/kitti (skipped when it is absent, unless
+//! `KITTI_PREP_REQUIRE_SHARED=1`).
 
-use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
 
-const SHARED: &str = "../shared/kitti";
+use crate::common::shared_kitti;
 
 /// (max, min, diff.) of one cell of the paper's table, in metres.
 type Cell = (f64, f64, f64);
@@ -40,21 +40,14 @@ const PAPER: [(i64, [Cell; 5]); 2] = [
 ];
 
 fn run_cars(extra: &[&str]) -> Option<Value> {
-    if !Path::new(SHARED).join("training/label_2").is_dir() {
-        eprintln!("skipped: {SHARED} not found");
-        return None;
-    }
+    let root = shared_kitti("the paper's depth-spread table")?;
     let out = tempfile::tempdir().unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_kitti-prep"));
+    cmd.arg("stats")
+        .arg(&root)
+        .args(["--split", "trainval", "--classes", "Car", "--image-sizes"])
+        .arg(root.join("image_sizes_derived.tsv"));
     cmd.args([
-        "stats",
-        SHARED,
-        "--split",
-        "trainval",
-        "--classes",
-        "Car",
-        "--image-sizes",
-        "../shared/kitti/image_sizes_derived.tsv",
         "--print-spread",
         "30,35",
         "--format",

@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::common::shared_kitti;
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_kitti-prep"))
 }
@@ -224,11 +226,9 @@ fn numpy_reads_the_targets() {
 /// unknown difficulty, 6 for z > 65; four pairs share a heatmap cell).
 #[test]
 fn shared_train_split_matches_monodle_kept_objects() {
-    let root = repo().join("../shared/kitti");
-    if !root.join("ImageSets/train.txt").is_file() {
-        eprintln!("skipping: {} not found", root.display());
+    let Some(root) = shared_kitti("the targets of the shared train split") else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     let out = bin()
         .arg("targets")
