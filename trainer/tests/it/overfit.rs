@@ -1,14 +1,22 @@
-//! End to end on the six fixture frames at 320x96: `kitti-prep targets`,
-//! `kitti-train fit` (every loss term goes down, the total by at least
-//! half), `kitti-train predict`, then 2D AP|R40 of the cars on the same
-//! frames (an overfitting check that targets, trainer and decoder agree),
-//! from `kitti-prep eval` and from the small independent computation below.
+//! End to end on the six fixture frames at 320x96: `kitti-prep targets`
+//! (the library's command, in process), `kitti-train fit` (every loss term
+//! goes down, the total by at least half), `kitti-train predict`, then 2D
+//! AP|R40 of the cars on the same frames (an overfitting check that
+//! targets, trainer and decoder agree), from kitti-prep's evaluator
+//! (`kitti_prep::eval`, as `kitti-prep eval` calls it) and from the small
+//! independent computation below.
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use kitti_prep::kitti::label::{parse_labels, ScoreField};
-use kitti_prep::kitti::ObjectClass;
+use clap::Parser;
+use kitti_prep::commands::Outcome;
+use kitti_prep::eval::curve::{RecallPoints, Sampling};
+use kitti_prep::eval::difficulty::Difficulty;
+use kitti_prep::eval::{evaluate, ClassSpec, Detection, Frame, GroundTruth, Metric, Options};
+use kitti_prep::kitti::label::{parse_labels, LabelFile, ScoreField};
+use kitti_prep::kitti::{Dataset, ObjectClass};
 
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -17,35 +25,85 @@ fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// The kitti-prep binary of this build profile, built if missing.
-fn kitti_prep_bin() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let profile_dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
-    let bin = profile_dir.join(format!("kitti-prep{}", std::env::consts::EXE_SUFFIX));
-    if !bin.is_file() {
-        let profile = profile_dir
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .into_owned();
-        let status = Command::new(env!("CARGO"))
-            .current_dir(repo_root())
-            .args([
-                "build",
-                "-p",
-                "kitti-prep",
-                "--bin",
-                "kitti-prep",
-                "--profile",
-            ])
-            .arg(if profile == "debug" { "dev" } else { &profile })
-            .arg("--target-dir")
-            .arg(profile_dir.parent().unwrap())
-            .status()
-            .expect("cargo runs");
-        assert!(status.success(), "building kitti-prep failed");
-    }
-    bin
+/// `kitti-prep targets <args>`, parsed by kitti-prep's own CLI and run in
+/// this process; it must succeed.
+fn kitti_prep_targets(args: &[&std::ffi::OsStr]) {
+    let argv = std::iter::once(OsString::from("kitti-prep"))
+        .chain(std::iter::once(OsString::from("targets")))
+        .chain(args.iter().map(|a| a.to_os_string()));
+    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
+    let kitti_prep::cli::Command::Targets(targets) = cli.command else {
+        unreachable!("parsed as `targets`")
+    };
+    assert_eq!(
+        kitti_prep::commands::targets::run(&targets),
+        Ok(Outcome::Success),
+        "kitti-prep targets {args:?}"
+    );
+}
+
+/// A label or result file, which must read without an error (what
+/// `kitti-prep eval` would report and exit 1 for).
+fn read_labels(path: &Path, score: ScoreField) -> LabelFile {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let file = parse_labels(bytes, score);
+    assert!(
+        !file.has_errors(),
+        "{}: {:?}",
+        path.display(),
+        file.problems
+    );
+    file
+}
+
+/// Car 2D AP|R40 at IoU 0.7 (easy, moderate, hard) of the result files in
+/// `results` against `labels` over the frames `ids`, from kitti-prep's
+/// evaluator with the given recall sampling: the frames built as
+/// `kitti-prep eval` builds them, then `kitti_prep::eval::evaluate` with
+/// the command's options (`--classes Car --recall-points ...`, default
+/// `--r11`), read where `--format json` puts `["Car"]["2d"]["0.7"]["ap40"]`.
+fn car_2d_ap40(
+    labels: &Path,
+    results: &Path,
+    ids: &[String],
+    recall_points: RecallPoints,
+) -> Vec<f64> {
+    let frames: Vec<Frame> = ids
+        .iter()
+        .map(|id| {
+            let gt = read_labels(&labels.join(format!("{id}.txt")), ScoreField::Optional);
+            let res = read_labels(&results.join(format!("{id}.txt")), ScoreField::Required);
+            Frame {
+                ground_truth: gt
+                    .objects()
+                    .filter_map(|(_, l)| GroundTruth::from_label(l))
+                    .collect(),
+                detections: res
+                    .objects()
+                    .map(|(_, l)| Detection::from_label(l))
+                    .collect(),
+            }
+        })
+        .collect();
+    let spec = ClassSpec::of(ObjectClass::Car).unwrap();
+    assert_eq!(spec.ious[0], 0.7);
+    let options = Options {
+        recall_points,
+        ..Options::default()
+    };
+    let evaluation = evaluate(&frames, &[spec], options);
+    assert_eq!(evaluation.frames, ids.len());
+    let [car] = evaluation.classes.as_slice() else {
+        panic!("one class evaluated, got {}", evaluation.classes.len())
+    };
+    assert_eq!(car.spec.class, ObjectClass::Car);
+    Difficulty::ALL
+        .iter()
+        .map(|&d| {
+            car.ap(Metric::TwoD, 0, d, Sampling::R40)
+                .unwrap_or_else(|| panic!("no Car 2D AP|R40 for {d:?}"))
+        })
+        .collect()
 }
 
 fn run(cmd: &mut Command) -> String {
@@ -177,11 +235,15 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     let fixtures = root.join("fixtures/kitti");
     let tmp = tempfile::tempdir().unwrap();
     let targets = tmp.path().join("targets");
-    run(Command::new(kitti_prep_bin())
-        .args(["targets"])
-        .arg(&fixtures)
-        .args(["--split", "trainval", "--resolution", "320x96", "--out"])
-        .arg(&targets));
+    kitti_prep_targets(&[
+        fixtures.as_os_str(),
+        "--split".as_ref(),
+        "trainval".as_ref(),
+        "--resolution".as_ref(),
+        "320x96".as_ref(),
+        "--out".as_ref(),
+        targets.as_os_str(),
+    ]);
 
     let train = env!("CARGO_BIN_EXE_kitti-train");
     let out = tmp.path().join("run");
@@ -271,7 +333,10 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     // sampling, three moderate cars cap AP|R40 at 5.0 even for perfect
     // detections, so there the predictions must reach what the labels
     // themselves reach as predictions.
-    let prep = kitti_prep_bin();
+    let split = Dataset::open(&fixtures)
+        .and_then(|ds| ds.split(Some("trainval")))
+        .unwrap();
+    assert_eq!(split.ids, ids, "the fixtures' trainval split");
     let perfect = tmp.path().join("labels_as_predictions");
     std::fs::create_dir_all(&perfect).unwrap();
     for id in &ids {
@@ -283,47 +348,25 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
             .collect();
         std::fs::write(perfect.join(format!("{id}.txt")), lines).unwrap();
     }
-    let car_2d = |dir: &Path, recall_points: &str| -> Vec<f64> {
-        let json = run(Command::new(&prep)
-            .arg("eval")
-            .arg("--gt")
-            .arg(&labels)
-            .arg("--pred")
-            .arg(dir)
-            .args([
-                "--split",
-                "trainval",
-                "--classes",
-                "Car",
-                "--format",
-                "json",
-                "--recall-points",
-                recall_points,
-            ]));
-        let (start, end) = (json.find('{').unwrap(), json.rfind('}').unwrap());
-        let v: serde_json::Value = serde_json::from_str(&json[start..=end]).unwrap();
-        v["Car"]["2d"]["0.7"]["ap40"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect()
-    };
-    let exact = car_2d(&pred, "exact");
+    let car_2d = |dir: &Path, recall_points| car_2d_ap40(&labels, dir, &split.ids, recall_points);
+    let exact = car_2d(&pred, RecallPoints::Exact);
     eprintln!(
-        "kitti-prep eval --recall-points exact, Car 2D AP|R40 (easy, moderate, hard): {exact:?}"
+        "kitti-prep's evaluator, exact recall points, Car 2D AP|R40 (easy, moderate, hard): {exact:?}"
     );
     assert!(
         exact[1] > 50.0,
-        "kitti-prep eval: Car 2D AP|R40 moderate {exact:?}"
+        "kitti-prep's evaluator: Car 2D AP|R40 moderate {exact:?}"
     );
-    let (ours, ceiling) = (car_2d(&pred, "devkit"), car_2d(&perfect, "devkit"));
-    eprintln!("kitti-prep eval (devkit sampling) Car 2D AP|R40: {ours:?}, labels as predictions {ceiling:?}");
+    let (ours, ceiling) = (
+        car_2d(&pred, RecallPoints::Devkit),
+        car_2d(&perfect, RecallPoints::Devkit),
+    );
+    eprintln!("kitti-prep's evaluator (devkit sampling) Car 2D AP|R40: {ours:?}, labels as predictions {ceiling:?}");
     assert!(ceiling[1] > 0.0);
     for k in 0..3 {
         assert!(
             ours[k] >= ceiling[k] - 1e-6,
-            "kitti-prep eval: {ours:?} below the labels' own {ceiling:?}"
+            "kitti-prep's evaluator: {ours:?} below the labels' own {ceiling:?}"
         );
     }
 }
