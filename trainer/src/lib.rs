@@ -7,7 +7,8 @@
 //!   differentiable geometric depth.
 //! - [`loss`], [`optim`]: the training objective and Adam.
 //! - [`decode`]: heatmap peaks to KITTI detections.
-//! - [`fit`], [`predict`]: the two subcommands.
+//! - [`fit`], [`predict`]: the two subcommands; [`Cli`] parses them and
+//!   [`markdown_reference`] renders their help as `docs/trainer-cli.md`.
 
 pub mod ckpt;
 pub mod data;
@@ -41,4 +42,31 @@ pub struct Cli {
 pub enum Command {
     Fit(fit::FitArgs),
     Predict(predict::PredictArgs),
+}
+
+/// The CLI reference in Markdown, rendered from the same clap definitions
+/// as `--help`, so `docs/trainer-cli.md` cannot drift from the binary (a
+/// test compares them; `KITTI_PREP_UPDATE_DOCS=1` rewrites it).
+pub fn markdown_reference() -> String {
+    use clap::CommandFactory;
+    let mut cmd = Cli::command().term_width(100);
+    cmd.build();
+    let mut out = String::from(
+        "# kitti-train command-line reference\n\n\
+         Generated from the clap definitions in `trainer/src/` (the same text as `--help`);\n\
+         do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test -p kitti-train --test it docs`.\n\n",
+    );
+    out.push_str("## kitti-train\n\n```text\n");
+    out.push_str(&cmd.render_long_help().to_string());
+    out.push_str("```\n");
+    for sub in cmd.get_subcommands_mut() {
+        let name = sub.get_name().to_string();
+        if name == "help" {
+            continue;
+        }
+        out.push_str(&format!("\n## kitti-train {name}\n\n```text\n"));
+        out.push_str(&sub.render_long_help().to_string());
+        out.push_str("```\n");
+    }
+    out
 }

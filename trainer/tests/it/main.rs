@@ -2,4 +2,5 @@
 //! root package): run one module with `cargo test -p kitti-train --test it
 //! <module>`.
 
+mod docs;
 mod overfit;
