@@ -46,7 +46,7 @@ impl ImageSizeArgs {
 /// How 3D boxes are projected.
 #[derive(Debug, Clone, Args)]
 pub struct ProjectionArgs {
-    /// What projected coordinates are divided by: `homogeneous` (Z + P2[2,3],
+    /// What projected coordinates are divided by: `homogeneous` (`Z + P2[2,3]`,
     /// the true pinhole projection of P2) or `depth` (Z, as MonoDLE does).
     #[arg(long, value_enum, default_value_t = DivisorArg::Homogeneous)]
     pub projection: DivisorArg,

@@ -65,8 +65,8 @@ pub struct EvalArgs {
     pub classes: Vec<ObjectClass>,
 
     /// Report format on stdout: the devkit-style summary, or one JSON object
-    /// {"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m,
-    /// h]}}}} with metric 2d, bev, 3d or aos.
+    /// `{"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m,
+    /// h]}}}}` with metric 2d, bev, 3d or aos.
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
     pub format: ReportFormat,
 
@@ -95,8 +95,8 @@ pub struct EvalArgs {
     pub recall_points: RecallPointsArg,
 
     /// Also write the precision-recall curves into DIR (created if needed):
-    /// pr_<class>_<metric>.csv with every sampled point and a
-    /// pr_<class>_<metric>.png plot, for metric 2d, bev, 3d and aos.
+    /// `pr_<class>_<metric>.csv` with every sampled point and a
+    /// `pr_<class>_<metric>.png` plot, for metric 2d, bev, 3d and aos.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
 }

@@ -1,9 +1,10 @@
 //! Matching detections to ground truth within one frame, for one class,
 //! difficulty, overlap kind and IoU threshold, with the devkit's rules.
 //!
-//! The objects taking part have been filtered already (see
-//! [`super::FrameObjects`]): ground truth of the class or of its neighbour
-//! class, and detections of the class or too small for the difficulty.
+//! The objects taking part have been filtered already (by the `Slice` of
+//! each class in the parent module): ground truth of the class or of its
+//! neighbour class, and detections of the class or too small for the
+//! difficulty.
 //! Everything else plays no part in the devkit's matching.
 //!
 //! Two passes, as in the devkit:

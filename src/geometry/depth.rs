@@ -3,7 +3,7 @@
 //!
 //! Notation: `fv` the vertical focal length, `h` the height in pixels of
 //! the *projected* 3D box, `big_h` the 3D height `H`, `dz` the box's
-//! [`dz_max`](super::dz_max), `t = tan(beta) = (v_o - cv) / fv` with `v_o`
+//! [`dz_max`], `t = tan(beta) = (v_o - cv) / fv` with `v_o`
 //! the projected bottom centre. Depths are of the bottom centre, in the
 //! frame of the projection centre (for KITTI's P2 that frame sits about
 //! 5 mm behind the rectified camera frame; see `Calib::p2_offset`).
@@ -170,7 +170,7 @@ impl FormulaDepths {
 /// frame convention.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxGeometry {
-    /// [`dz_max`](super::dz_max) of the box, metres.
+    /// [`dz_max`] of the box, metres.
     pub dz_max: f64,
     /// `tan(beta)` of the projected bottom centre.
     pub tan_beta: f64,

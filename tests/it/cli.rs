@@ -533,3 +533,90 @@ fn help_lists_and_documents_every_flag() {
         assert!(help.stdout.contains("<ROOT>"), "{}", help.stdout);
     }
 }
+
+/// Runs kitti-prep with standard output sent to `stdout`, standard error
+/// captured; returns the exit code and standard error.
+fn run_with_stdout(args: &[&str], stdout: std::process::Stdio) -> (Option<i32>, String) {
+    let out = std::process::Command::new(crate::common::BIN)
+        .args(args)
+        .stdout(stdout)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("kitti-prep starts");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A reader that went away (`kitti-prep validate ... | head`) ends the run
+/// quietly with 0, for every command that prints a report; a full disk is
+/// an error that names what failed, exit 2. Neither panics.
+#[test]
+fn a_closed_pipe_exits_quietly_and_a_full_disk_exits_2() {
+    let fixtures = crate::common::fixtures();
+    let root = fixtures.to_str().unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let dir = |name: &str| out.path().join(name).to_str().unwrap().to_string();
+    let gt = fixtures.join("training/label_2");
+    let gt = gt.to_str().unwrap();
+    let commands: Vec<Vec<String>> = vec![
+        vec![
+            "validate".into(),
+            root.into(),
+            "--format".into(),
+            "json".into(),
+        ],
+        vec!["validate".into(), root.into()],
+        vec!["fix-boxes".into(), root.into(), "--out".into(), dir("fix")],
+        vec![
+            "stats".into(),
+            root.into(),
+            "--out".into(),
+            dir("stats"),
+            "--no-plots".into(),
+        ],
+        vec![
+            "eval".into(),
+            "--gt".into(),
+            gt.into(),
+            "--pred".into(),
+            gt.into(),
+        ],
+        vec![
+            "show".into(),
+            root.into(),
+            "000000".into(),
+            "--out".into(),
+            dir("show"),
+        ],
+    ];
+    for args in &commands {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        // A pipe whose read end is closed before the first write.
+        let mut child = std::process::Command::new(crate::common::BIN)
+            .args(&args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("kitti-prep starts");
+        drop(child.stdout.take());
+        let done = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(
+            done.status.code(),
+            Some(0),
+            "{args:?} into a closed pipe: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+
+        let full = std::fs::File::create("/dev/full").unwrap();
+        let (code, stderr) = run_with_stdout(&args, full.into());
+        assert_eq!(code, Some(2), "{args:?} into /dev/full: {stderr}");
+        assert!(
+            stderr.contains("cannot write to standard output: No space left on device"),
+            "{args:?}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}

@@ -365,7 +365,25 @@ fn usage_errors_exit_2() {
     let out = tempfile::tempdir().unwrap();
     let o = stats(Path::new(FIXTURE), out.path(), &["--classes", "Car,Bus"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown class 'Bus'"));
+    // The one class parser of every --classes: clap names the value and
+    // lists the KITTI classes.
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("invalid value 'Bus'") && err.contains("Person_sitting"),
+        "{err}"
+    );
+    // Case does not matter.
+    let o = stats(
+        Path::new(FIXTURE),
+        out.path(),
+        &["--classes", "car,CYCLIST", "--no-plots"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let o = stats(Path::new(FIXTURE), out.path(), &["--depth-bin", "0"]);
     assert_eq!(o.status.code(), Some(2));
     let o = stats(

@@ -13,7 +13,7 @@ use std::process::Command;
 use clap::Parser;
 use kitti_prep::commands::Outcome;
 use kitti_prep::eval::curve::{RecallPoints, Sampling};
-use kitti_prep::eval::difficulty::Difficulty;
+use kitti_prep::eval::Difficulty;
 use kitti_prep::eval::{evaluate, ClassSpec, Detection, Frame, GroundTruth, Metric, Options};
 use kitti_prep::kitti::label::{parse_labels, LabelFile, ScoreField};
 use kitti_prep::kitti::{Dataset, ObjectClass};
@@ -32,14 +32,9 @@ fn kitti_prep_targets(args: &[&std::ffi::OsStr]) {
         .chain(std::iter::once(OsString::from("targets")))
         .chain(args.iter().map(|a| a.to_os_string()));
     let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
-    let kitti_prep::cli::Command::Targets(targets) = cli.command else {
-        unreachable!("parsed as `targets`")
-    };
-    assert_eq!(
-        kitti_prep::commands::targets::run(&targets),
-        Ok(Outcome::Success),
-        "kitti-prep targets {args:?}"
-    );
+    let outcome = kitti_prep::cli::run(cli.command)
+        .unwrap_or_else(|e| panic!("kitti-prep targets {args:?}: {e:#}"));
+    assert_eq!(outcome, Outcome::Success, "kitti-prep targets {args:?}");
 }
 
 /// A label or result file, which must read without an error (what
