@@ -5,12 +5,14 @@ KITTI devkit's stats files, for docs/eval.md.
 The devkit writes, per class and metric, stats_<class>_<name>.txt with one
 line per difficulty (easy, moderate, hard) of interpolated precision (or
 orientation similarity) at its recall steps. AP|R40 is the mean of steps
-1..40 of the 41-step build; AP|R11 the mean of all 11 steps of the 11-step
-build. Four builds are expected, as OUT_PREFIX_{41,11}_{strict,loose}.
-With --r11-from-r40 (for `kitti-prep eval --r11 r40-steps`), AP|R11 is
-instead the mean of steps 0, 4, ..., 40 of the 41-step build.
+1..40 of the 41-step build (the official devkit), and AP|R11 the mean of
+steps 0, 4, ..., 40 of the same stats files (what `kitti-prep eval`
+computes by default), from OUT_PREFIX_41_{strict,loose}.
+With --r11-variant (for `kitti-prep eval --r11 variant-11-steps`), AP|R11
+is instead the mean of all 11 steps of an 11-step build of the devkit (a
+variant, N_SAMPLE_PTS = 11), from OUT_PREFIX_11_{strict,loose}.
 
-usage: devkit_compare.py [--r11-from-r40] OUT_PREFIX OURS.json [TITLE]
+usage: devkit_compare.py [--r11-variant] OUT_PREFIX OURS.json [TITLE]
 Prints a Markdown table and the largest absolute difference.
 """
 import json
@@ -23,8 +25,8 @@ IOUS = {"Car": ("0.7", "0.5"), "Pedestrian": ("0.5", "0.25"),
         "Cyclist": ("0.5", "0.25")}
 
 
-def devkit_ap(prefix, points, loose, cls, name, r11_from_r40=False):
-    build_points = 41 if r11_from_r40 else points
+def devkit_ap(prefix, points, loose, cls, name, r11_variant=False):
+    build_points = 11 if (points == 11 and r11_variant) else 41
     build = "%s_%d_%s" % (prefix, build_points, "loose" if loose else "strict")
     path = os.path.join(build, "stats_%s_%s.txt" % (cls.lower(), name))
     if not os.path.exists(path):
@@ -36,18 +38,18 @@ def devkit_ap(prefix, points, loose, cls, name, r11_from_r40=False):
             continue
         if points == 41:
             used = v[1:41]
-        elif r11_from_r40:
-            used = v[0::4]
-        else:
+        elif r11_variant:
             used = v[0:11]
+        else:
+            used = v[0:41:4]
         out.append(sum(used) / len(used) * 100.0)
     return out if len(out) == 3 else None
 
 
 def main():
     args = sys.argv[1:]
-    r11_from_r40 = "--r11-from-r40" in args
-    args = [a for a in args if a != "--r11-from-r40"]
+    r11_variant = "--r11-variant" in args
+    args = [a for a in args if a != "--r11-variant"]
     prefix, ours_path = args[0], args[1]
     title = args[2] if len(args) > 2 else prefix
     ours = json.load(open(ours_path))
@@ -59,7 +61,7 @@ def main():
         for key, name in METRICS:
             for k, iou in enumerate(IOUS[cls]):
                 for points, field in ((41, "ap40"), (11, "ap11")):
-                    dk = devkit_ap(prefix, points, k == 1, cls, name, r11_from_r40)
+                    dk = devkit_ap(prefix, points, k == 1, cls, name, r11_variant)
                     mine = ours[cls][key][iou][field]
                     if dk is None or mine is None:
                         continue

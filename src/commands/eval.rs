@@ -70,14 +70,15 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
     pub format: ReportFormat,
 
-    /// Where AP|R11 comes from: `devkit`, the devkit built with 11 recall
-    /// steps (its own 11 score thresholds; the official AP|R11 until 2019),
-    /// or `r40-steps`, every 4th point of the 41-step curve, as the Python
-    /// evaluators of OpenPCDet, mmdetection3d and MonoDLE report it. They
-    /// differ by up to 9.1 (one step in 11) when the highest recall lies
-    /// between about 0.9 and 0.975: only the devkit's sampling then
-    /// credits the step at recall 1.
-    #[arg(long, value_enum, default_value_t = R11Arg::Devkit)]
+    /// Where AP|R11 comes from: `r40-steps`, the precisions at steps 0, 4,
+    /// ..., 40 of the devkit's 41-step curve (its own 41 score thresholds),
+    /// which is the AP|R11 of the official evaluator and of every paper
+    /// (kitti-object-eval-python, OpenPCDet, mmdetection3d, MonoDLE); or
+    /// `variant-11-steps`, a variant for comparison only: the devkit rebuilt
+    /// with 11 recall steps and its own 11 thresholds, which no public
+    /// devkit shipped. They differ by up to 9.1 points (one step in 11)
+    /// when the highest recall lies between about 0.9 and 0.975.
+    #[arg(long, value_enum, default_value_t = R11Arg::R40Steps)]
     pub r11: R11Arg,
 
     /// Which score thresholds sample the recall axis: `devkit`, the
@@ -103,8 +104,9 @@ pub struct EvalArgs {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum R11Arg {
-    Devkit,
     R40Steps,
+    #[value(name = "variant-11-steps")]
+    ElevenStepVariant,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -125,7 +127,7 @@ impl From<RecallPointsArg> for RecallPoints {
 impl From<R11Arg> for R11Source {
     fn from(a: R11Arg) -> Self {
         match a {
-            R11Arg::Devkit => R11Source::Devkit,
+            R11Arg::ElevenStepVariant => R11Source::ElevenStepVariant,
             R11Arg::R40Steps => R11Source::R40Steps,
         }
     }
@@ -379,10 +381,10 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
             s,
             "recall points: every true positive's score, AP read off the whole curve (--recall-points exact)"
         );
-    } else if e.options.r11 == R11Source::R40Steps {
+    } else if e.options.r11 == R11Source::ElevenStepVariant {
         let _ = writeln!(
             s,
-            "AP|R11: every 4th step of the 41-step curve (--r11 r40-steps)"
+            "AP|R11: the 11-step variant (--r11 variant-11-steps), not what the devkit and papers report"
         );
     }
     for c in &e.classes {

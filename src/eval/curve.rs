@@ -41,19 +41,27 @@ impl Sampling {
     }
 }
 
-/// Where AP|R11 comes from. The two disagree by up to 1/11 (9.1 points):
-/// the devkit's own 11-step sampling always gives the last true positive a
-/// step, which on the 11-step grid is the step at recall 1, while on the
-/// 41-step grid it usually falls before step 40.
+/// Where AP|R11 comes from.
+///
+/// The official evaluator samples 41 recall steps (`N_SAMPLE_PTS = 41` in
+/// the devkit's `evaluate_object.cpp` and in its 2016-2017 derivatives);
+/// AP|R11 is the mean of the precisions at steps 0, 4, ..., 40 of that
+/// curve, as `get_mAP` of kitti-object-eval-python (vendored by OpenPCDet,
+/// mmdetection3d, MonoDLE, GUPNet) computes it: [`R11Source::R40Steps`],
+/// the default. The other source is a variant for comparison only, which
+/// no public devkit shipped. The two disagree by up to 1/11 (9.1 points):
+/// 11-step sampling always gives the last true positive a step, which on
+/// the 11-step grid is the step at recall 1, while on the 41-step grid it
+/// usually falls before step 40.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum R11Source {
-    /// The devkit built with 11 recall steps: its own 11 score thresholds
-    /// (the official AP|R11, used by the KITTI server until 2019).
+    /// Steps 0, 4, ..., 40 of the 41-step curve (recall 0, 0.1, ..., 1):
+    /// the AP|R11 of the devkit and of every paper.
     #[default]
-    Devkit,
-    /// Every 4th point of the 41-step curve (0, 0.1, ..., 1), as the Python
-    /// evaluators of OpenPCDet, mmdetection3d and MonoDLE compute it.
     R40Steps,
+    /// A variant: the devkit rebuilt with 11 recall steps
+    /// (`N_SAMPLE_PTS = 11`), its own 11 score thresholds.
+    ElevenStepVariant,
 }
 
 /// Which score thresholds sample the recall axis.

@@ -571,7 +571,7 @@ impl Slice {
         let r11 = options.r11;
         let t40 = recall_thresholds(&mut scores, self.n_valid, Sampling::R40.points());
         let t11 = match r11 {
-            R11Source::Devkit => {
+            R11Source::ElevenStepVariant => {
                 recall_thresholds(&mut scores, self.n_valid, Sampling::R11.points())
             }
             R11Source::R40Steps => Vec::new(),
@@ -589,7 +589,7 @@ impl Slice {
         };
         let r40 = curve(Sampling::R40, t40);
         let r11 = match r11 {
-            R11Source::Devkit => curve(Sampling::R11, t11),
+            R11Source::ElevenStepVariant => curve(Sampling::R11, t11),
             R11Source::R40Steps => r40.every_fourth_step(),
         };
         [r40, r11]

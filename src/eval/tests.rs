@@ -467,15 +467,16 @@ fn r11_from_every_fourth_r40_step_loses_the_unreached_last_step() {
             }
         })
         .collect();
-    let devkit = evaluate(&frames, &specs()[..1], Options::default());
-    let steps = evaluate(
+    let devkit = evaluate(
         &frames,
         &specs()[..1],
         Options {
-            r11: R11Source::R40Steps,
+            r11: R11Source::ElevenStepVariant,
             ..Options::default()
         },
     );
+    // The default is the devkit's own: steps of the 41-step curve.
+    let steps = evaluate(&frames, &specs()[..1], Options::default());
     let ap = |e: &Evaluation, s| {
         e.classes[0]
             .ap(Metric::ThreeD, 0, Difficulty::Easy, s)
@@ -503,7 +504,9 @@ fn exact() -> Options {
 fn exact_recall_points_are_not_capped_by_three_objects() {
     // Three easy cars, each found with its own box and no false positive.
     // The devkit's sampling stops after three thresholds: AP|R40 averages
-    // steps 1 and 2 only (2 of 40 = 5), AP|R11 steps 0..2 (3 of 11).
+    // steps 1 and 2 only (2 of 40 = 5); AP|R11, the steps 0, 4, ..., 40 of
+    // that curve, only step 0 (1 of 11). The 11-step variant has its own
+    // three thresholds: steps 0..2 (3 of 11).
     // Read off the whole curve, precision is 1 up to recall 1: 100.
     let frames: Vec<Frame> = (0..3)
         .map(|i| {
@@ -520,7 +523,12 @@ fn exact_recall_points_are_not_capped_by_three_objects() {
             .unwrap()
     };
     assert!((ap(Options::default(), Sampling::R40) - 5.0).abs() < 1e-9);
-    assert!((ap(Options::default(), Sampling::R11) - 300.0 / 11.0).abs() < 1e-9);
+    assert!((ap(Options::default(), Sampling::R11) - 100.0 / 11.0).abs() < 1e-9);
+    let variant = Options {
+        r11: R11Source::ElevenStepVariant,
+        ..Options::default()
+    };
+    assert!((ap(variant, Sampling::R11) - 300.0 / 11.0).abs() < 1e-9);
     assert!((ap(exact(), Sampling::R40) - 100.0).abs() < 1e-9);
     assert!((ap(exact(), Sampling::R11) - 100.0).abs() < 1e-9);
 }

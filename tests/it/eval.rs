@@ -119,7 +119,8 @@ fn shared_val_labels_as_predictions_give_100_also_with_a_1cm_shift() {
 /// objects (Car: 1 easy, 3 moderate, 3 hard), so the devkit's recall
 /// sampling caps AP: with n objects all found at one score, the thresholds
 /// list has n entries of precision 1. AP|R40 = (n - 1) / 40 (step 0 is left
-/// out), AP|R11 = n / 11.
+/// out); AP|R11, steps 0, 4, ..., 40 of that curve, = 1 / 11 (only step 0
+/// is reached); the 11-step variant, with its own n thresholds, n / 11.
 #[test]
 fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
     let dir = tempfile::tempdir().unwrap();
@@ -133,7 +134,7 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
         assert!(o.status.success(), "{}", stderr(&o));
         json_of(&o)
     };
-    let v = eval_json(&[]);
+    let v = eval_json(&["--r11", "variant-11-steps"]);
     for metric in ["2d", "bev", "3d", "aos"] {
         for iou in ["0.7", "0.5"] {
             let car = &v["Car"][metric][iou];
@@ -165,9 +166,10 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
             }
         }
     }
-    // With --r11 r40-steps, AP|R11 is the mean of steps 0, 4, ..., 40 of the
-    // 41-step curve: only step 0 is reached, for every difficulty.
-    let steps = eval_json(&["--r11", "r40-steps"]);
+    // By default (--r11 r40-steps), AP|R11 is the mean of steps 0, 4, ...,
+    // 40 of the 41-step curve: only step 0 is reached, for every difficulty.
+    let steps = eval_json(&[]);
+    assert_eq!(steps, eval_json(&["--r11", "r40-steps"]));
     for d in 0..3 {
         let r11 = steps["Car"]["3d"]["0.7"]["ap11"][d].as_f64().unwrap();
         assert!((r11 - 100.0 / 11.0).abs() < 1e-9, "{d}: {r11}");
@@ -178,7 +180,7 @@ fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
     }
     // Read off the whole curve (--recall-points exact), the same perfect
     // detections are not capped: 100 for every Car figure, whatever --r11.
-    for r11 in ["devkit", "r40-steps"] {
+    for r11 in ["variant-11-steps", "r40-steps"] {
         let exact = eval_json(&["--recall-points", "exact", "--r11", r11]);
         let car = all_values(&serde_json::json!({"Car": exact["Car"].clone()}));
         assert_eq!(car.len(), 4 * 2 * 2 * 3);
