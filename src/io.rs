@@ -135,6 +135,235 @@ pub fn read_small(path: &Path) -> std::io::Result<Vec<u8>> {
     Ok(buf)
 }
 
+/// `path` made absolute and resolved through symlinks as far as it exists,
+/// the rest (not created yet) appended with `.` and `..` folded, so that a
+/// path and any spelling of it through links compare equal.
+pub fn resolve(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let absolute = if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        std::env::current_dir()
+            .unwrap_or_else(|_| PathBuf::from("/"))
+            .join(path)
+    };
+    let mut existing = absolute.as_path();
+    let mut rest: Vec<Component> = Vec::new();
+    let base = loop {
+        if let Ok(c) = existing.canonicalize() {
+            break c;
+        }
+        match (existing.parent(), existing.components().next_back()) {
+            (Some(parent), Some(last)) => {
+                rest.push(last);
+                existing = parent;
+            }
+            _ => break PathBuf::from("/"),
+        }
+    };
+    let mut out = base;
+    for c in rest.into_iter().rev() {
+        match c {
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// The one guard of every output path: refuses `output` (given as `flag`)
+/// when it is an input, lies inside an input folder, or contains an input
+/// (folders and files alike, compared after [`resolve`]), so no flag can
+/// make a command write over or into what it reads.
+pub fn refuse_overlap(flag: &str, output: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
+    let out = resolve(output);
+    for input in inputs {
+        let inp = resolve(input);
+        let how = if out == inp {
+            "is the input"
+        } else if out.starts_with(&inp) {
+            "is inside the input"
+        } else if inp.starts_with(&out) {
+            "contains the input"
+        } else {
+            continue;
+        };
+        anyhow::bail!(
+            "{flag} {} {how} {}: kitti-prep never writes into its inputs",
+            output.display(),
+            input.display()
+        );
+    }
+    Ok(())
+}
+
+/// A folder built beside its final place and published whole: `targets`
+/// writes a run into `PARENT/.NAME.tmp.PID`, then [`StagingDir::publish`]
+/// swaps it with `PARENT/NAME` in one `renameat2(RENAME_EXCHANGE)` (a plain
+/// rename when there was none), so a reader sees the previous run or the
+/// new one, never a mix. Dropped unpublished (an error, a panic), it is
+/// removed; one left by a killed run is removed by the next run.
+#[derive(Debug)]
+pub struct StagingDir {
+    path: PathBuf,
+    target: PathBuf,
+    published: bool,
+}
+
+impl StagingDir {
+    /// Creates the staging folder for `parent/name`, first removing the
+    /// staging folders of earlier runs that are no longer running.
+    pub fn new(parent: &Path, name: &str) -> anyhow::Result<StagingDir> {
+        use anyhow::Context as _;
+        let prefix = format!(".{name}.tmp.");
+        for entry in std::fs::read_dir(parent)
+            .with_context(|| format!("{}: cannot list", parent.display()))?
+            .flatten()
+        {
+            let file_name = entry.file_name();
+            let Some(pid) = file_name
+                .to_str()
+                .and_then(|n| n.strip_prefix(&prefix))
+                .and_then(|p| p.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            if !process_alive(pid) {
+                std::fs::remove_dir_all(entry.path()).with_context(|| {
+                    format!(
+                        "{}: cannot remove a stale staging folder",
+                        entry.path().display()
+                    )
+                })?;
+            }
+        }
+        let path = parent.join(format!("{prefix}{}", std::process::id()));
+        if path.exists() {
+            std::fs::remove_dir_all(&path)
+                .with_context(|| format!("{}: cannot remove", path.display()))?;
+        }
+        std::fs::create_dir(&path).with_context(|| format!("{}: cannot create", path.display()))?;
+        Ok(StagingDir {
+            path,
+            target: parent.join(name),
+            published: false,
+        })
+    }
+
+    /// Where to write.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Where the folder goes.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Puts the staging folder in the target's place and removes what was
+    /// there.
+    pub fn publish(mut self) -> anyhow::Result<()> {
+        use anyhow::Context as _;
+        let context = || format!("{}: cannot publish the run", self.target.display());
+        if self.target.symlink_metadata().is_ok() {
+            if exchange(&self.path, &self.target).is_err() {
+                // No RENAME_EXCHANGE on this file system: move the old run
+                // aside first (a reader may briefly find no folder).
+                let aside = self.path.with_extension("old");
+                std::fs::rename(&self.target, &aside).with_context(context)?;
+                std::fs::rename(&self.path, &self.target).with_context(context)?;
+                self.published = true;
+                return std::fs::remove_dir_all(&aside).with_context(context);
+            }
+            // The previous run now sits at the staging path.
+            std::fs::remove_dir_all(&self.path).with_context(context)?;
+        } else {
+            std::fs::rename(&self.path, &self.target).with_context(context)?;
+        }
+        self.published = true;
+        Ok(())
+    }
+}
+
+impl Drop for StagingDir {
+    fn drop(&mut self) {
+        if !self.published {
+            let _ = std::fs::remove_dir_all(&self.path);
+        }
+    }
+}
+
+/// Swaps two existing paths atomically (Linux `renameat2`).
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let to_c = |p: &Path| {
+        CString::new(p.as_os_str().as_bytes())
+            .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))
+    };
+    let (ca, cb) = (to_c(a)?, to_c(b)?);
+    // SAFETY: a plain syscall on two NUL-terminated paths.
+    let rc = unsafe {
+        libc::renameat2(
+            libc::AT_FDCWD,
+            ca.as_ptr(),
+            libc::AT_FDCWD,
+            cb.as_ptr(),
+            libc::RENAME_EXCHANGE,
+        )
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::from(std::io::ErrorKind::Unsupported))
+}
+
+/// Whether a process with this id is running (a stale temporary file or
+/// folder names the process that wrote it).
+pub fn process_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    // SAFETY: signal 0 only checks that the process exists.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, 0) };
+    rc == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Removes the temporary files that killed runs left in `dir`
+/// (`.NAME.tmp.PID.N`, see [`temp_path`]) whose process is gone.
+pub fn remove_stale_temp_files(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !name.starts_with('.') {
+            continue;
+        }
+        let mut parts = name.rsplitn(3, '.');
+        let (Some(_n), Some(pid), Some(rest)) = (parts.next(), parts.next(), parts.next()) else {
+            continue;
+        };
+        let Ok(pid) = pid.parse::<u32>() else {
+            continue;
+        };
+        if rest.ends_with(".tmp") && !process_alive(pid) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
 /// Whether two paths name the same existing folder.
 pub fn same_dir(a: &Path, b: &Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
@@ -146,6 +375,76 @@ pub fn same_dir(a: &Path, b: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn outputs_on_inside_or_around_inputs_are_refused_through_symlinks() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("kitti");
+        let labels = root.join("training/label_2");
+        std::fs::create_dir_all(&labels).unwrap();
+        let split = root.join("ImageSets/val.txt");
+        std::fs::create_dir_all(split.parent().unwrap()).unwrap();
+        std::fs::write(&split, "000000\n").unwrap();
+        let link = dir.path().join("link");
+        std::os::unix::fs::symlink(&labels, &link).unwrap();
+        let inputs = [labels.as_path(), split.as_path()];
+        let refused = |out: &Path| {
+            refuse_overlap("--out", out, &inputs)
+                .map_err(|e| e.to_string())
+                .unwrap_err()
+        };
+        assert!(refused(&labels).contains("is the input"));
+        assert!(refused(&link).contains("is the input"));
+        assert!(refused(&link.join("new/deeper")).contains("is inside the input"));
+        assert!(refused(&root.join("training")).contains("contains the input"));
+        assert!(refused(&split).contains("is the input"));
+        assert!(refused(&root.join("training/label_2/../label_2/x.csv")).contains("inside"));
+        // Beside the inputs is fine, existing or not.
+        for ok in [
+            root.join("training/label_2_fixed"),
+            dir.path().join("out/a"),
+        ] {
+            refuse_overlap("--out", &ok, &inputs).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_staging_folder_replaces_the_old_run_whole_and_cleans_up() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("train");
+        std::fs::create_dir(&target).unwrap();
+        std::fs::write(target.join("old.npy"), b"old").unwrap();
+        // A folder left by a run that no longer exists (an id above any
+        // pid_max, 2^22 on Linux).
+        let stale = dir.path().join(".train.tmp.4194999");
+        std::fs::create_dir(&stale).unwrap();
+        let staging = StagingDir::new(dir.path(), "train").unwrap();
+        assert!(!stale.exists());
+        std::fs::write(staging.path().join("new.npy"), b"new").unwrap();
+        // Until published, readers see the old run only.
+        assert!(target.join("old.npy").is_file());
+        staging.publish().unwrap();
+        assert!(target.join("new.npy").is_file() && !target.join("old.npy").exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        // Dropped without publishing: removed, the published run kept.
+        let staging = StagingDir::new(dir.path(), "train").unwrap();
+        let path = staging.path().to_path_buf();
+        drop(staging);
+        assert!(!path.exists() && target.join("new.npy").is_file());
+    }
+
+    #[test]
+    fn stale_temp_files_of_dead_runs_are_removed_and_live_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let dead = dir.path().join(".000001.txt.tmp.4194999.0");
+        let live = temp_path(&dir.path().join("000002.txt"));
+        let label = dir.path().join("000003.txt");
+        for p in [&dead, &live, &label] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        remove_stale_temp_files(dir.path());
+        assert!(!dead.exists() && live.exists() && label.exists());
+    }
 
     #[test]
     fn atomic_write_replaces_and_leaves_no_temp_file() {

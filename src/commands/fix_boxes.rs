@@ -11,16 +11,17 @@ use rayon::prelude::*;
 use anyhow::Context as _;
 
 use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs};
-use super::frame::{load_frame, FrameParts};
+use super::frame::{dataset_inputs, load_frame, FrameParts};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{ClipMode, Divisor};
 use crate::geometry::Rect;
-use crate::io::{same_dir, write_atomic, write_stdout};
+use crate::io::{refuse_overlap, remove_stale_temp_files, write_atomic, write_stdout};
+use crate::kitti::checks::object_errors;
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
-use crate::kitti::repair::{fix_box, FixStatus};
+use crate::kitti::repair::{fix_box, BoxFix, FixStatus};
 use crate::kitti::Dataset;
 use crate::problem::{Problem, Severity};
 
@@ -110,51 +111,48 @@ impl From<&FixBoxesArgs> for FixConfig {
 pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     let config = FixConfig::from(args);
     let ds = Dataset::open(&args.root)?;
-    // The report's folder too: a report written into label_2/ would
-    // overwrite a label file or add a file that is not one.
-    let report_dir = args.report.as_deref().map(|r| match r.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    });
-    for input in [&ds.label_dir, &ds.calib_dir, &ds.image_dir] {
-        if same_dir(&args.out, input) {
-            anyhow::bail!(
-                "--out {} is the input folder {}: fix-boxes never modifies its inputs",
-                args.out.display(),
-                input.display()
-            );
-        }
-        if report_dir.is_some_and(|d| same_dir(d, input)) {
-            anyhow::bail!(
-                "--report {} is in the input folder {}: fix-boxes never modifies its inputs",
-                args.report.as_ref().unwrap().display(),
-                input.display()
-            );
-        }
-    }
     let split = ds.split(args.split.as_deref())?;
+    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    refuse_overlap("--out", &args.out, &inputs)?;
+    if let Some(report) = &args.report {
+        refuse_overlap("--report", report, &inputs)?;
+    }
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    // Temporary files of a killed earlier run.
+    remove_stale_temp_files(&args.out);
 
-    let results: Vec<Result<Vec<ObjectFix>, Vec<Problem>>> = split
+    type FrameFixes = (Vec<ObjectFix>, Vec<Problem>);
+    let results: Vec<Result<FrameFixes, Vec<Problem>>> = split
         .ids
         .par_iter()
         .map(|id| {
             let frame = load_frame(&ds, id, &sizes);
+            let parts = frame.parts()?;
             let FrameParts {
                 labels,
                 calib,
                 size,
                 ..
-            } = frame.parts()?;
+            } = parts;
+            let invalid = parts.invalid_objects(&ds, id);
             let cam = calib
                 .camera(config.divisor)
                 .expect("parse_calib returns calibs with P2");
             let mut fixes = Vec::new();
             let mut boxes = Vec::new();
             for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
-                let fix = fix_box(label, &cam, size, config.clip, config.near);
+                let fix = if object_errors(label, line, size).is_empty() {
+                    fix_box(label, &cam, size, config.clip, config.near)
+                } else {
+                    BoxFix {
+                        rect: None,
+                        status: FixStatus::KeptInvalidLabel,
+                        near_clipped: false,
+                    }
+                };
                 if let Some(r) = fix.rect {
                     boxes.push((line, r));
                 }
@@ -180,15 +178,22 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
                     format!("cannot write: {e}"),
                 )]
             })?;
-            Ok(fixes)
+            Ok((fixes, invalid))
         })
         .collect();
 
     let mut fixes = Vec::new();
     let mut failed = 0;
+    let mut invalid = 0;
     for r in results {
         match r {
-            Ok(f) => fixes.extend(f),
+            Ok((f, problems)) => {
+                fixes.extend(f);
+                for p in problems {
+                    invalid += 1;
+                    errln!("{p} (kept as annotated: kept_invalid_label)");
+                }
+            }
             Err(problems) => {
                 failed += 1;
                 for p in problems {
@@ -221,7 +226,7 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
             split.ids.len()
         );
     }
-    Ok(if failed == 0 {
+    Ok(if failed == 0 && invalid == 0 {
         Outcome::Success
     } else {
         Outcome::DataErrors

@@ -2,8 +2,9 @@
 //! shared by the subcommands. One frame's failure never stops the others.
 
 use crate::kitti::calib::parse_calib;
+use crate::kitti::checks::object_errors;
 use crate::kitti::label::{parse_labels, ScoreField};
-use crate::kitti::{Calib, Dataset, ImageSizeSource, ImageSizes, LabelFile};
+use crate::kitti::{Calib, Dataset, ImageSizeSource, ImageSizes, LabelFile, Split};
 use crate::problem::{Problem, Severity};
 
 #[derive(Debug)]
@@ -22,6 +23,21 @@ pub struct FrameParts<'a> {
     pub calib: &'a Calib,
     pub size: (u32, u32),
     pub size_source: ImageSizeSource,
+}
+
+impl FrameParts<'_> {
+    /// The errors of the objects that no command may use (DontCare lines
+    /// aside), placed in the label file: the same rule as `validate`'s
+    /// errors ([`object_errors`]).
+    pub fn invalid_objects(&self, ds: &Dataset, id: &str) -> Vec<Problem> {
+        let path = ds.label_path(id);
+        self.labels
+            .objects()
+            .filter(|(_, l)| !l.is_dontcare())
+            .flat_map(|(line, l)| object_errors(l, line, self.size))
+            .map(|p| p.in_file(&path, Some(id)))
+            .collect()
+    }
 }
 
 impl LoadedFrame {
@@ -51,6 +67,23 @@ impl LoadedFrame {
             _ => Err(self.errors()),
         }
     }
+}
+
+/// Everything a command reads of a dataset: its three folders, the split
+/// file and the size table, for [`refuse_overlap`](crate::io::refuse_overlap).
+pub fn dataset_inputs(
+    ds: &Dataset,
+    split: &Split,
+    sizes: &super::args::ImageSizeArgs,
+) -> Vec<std::path::PathBuf> {
+    let mut inputs = vec![
+        ds.label_dir.clone(),
+        ds.calib_dir.clone(),
+        ds.image_dir.clone(),
+    ];
+    inputs.extend(split.file.clone());
+    inputs.extend(sizes.image_sizes.clone());
+    inputs
 }
 
 /// Reads and parses the label, calib and image size of frame `id`.

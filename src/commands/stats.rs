@@ -13,11 +13,11 @@ use serde_json::{json, Value};
 use anyhow::Context as _;
 
 use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
-use super::frame::{load_frame, FrameParts};
+use super::frame::{dataset_inputs, load_frame, FrameParts};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::binning::{centimetres, Rounding};
-use crate::io::{same_dir, write_stdout};
+use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::Problem;
 use crate::stats::objects::{frame_records, frame_table, object_table, FrameRecord};
@@ -200,16 +200,10 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
         }
     }
     let ds = Dataset::open(&args.root)?;
-    for input in [&ds.label_dir, &ds.calib_dir, &ds.image_dir] {
-        if same_dir(&args.out, input) {
-            anyhow::bail!(
-                "--out {} is the input folder {}: stats never writes into its inputs",
-                args.out.display(),
-                input.display()
-            );
-        }
-    }
     let split = ds.split(args.split.as_deref())?;
+    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
+    refuse_overlap("--out", &args.out, &inputs)?;
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
@@ -226,13 +220,23 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
         coarse_bin_m: args.coarse_bin,
     };
 
-    type FrameResult =
-        Result<(FrameRecord, Vec<crate::stats::objects::ObjectRecord>), Vec<Problem>>;
+    type FrameResult = Result<
+        (
+            FrameRecord,
+            Vec<crate::stats::objects::ObjectRecord>,
+            Vec<Problem>,
+        ),
+        Vec<Problem>,
+    >;
     let results: Vec<FrameResult> = split
         .ids
         .par_iter()
         .map(|id| {
             let frame = load_frame(&ds, id, &sizes);
+            let invalid = frame
+                .parts()
+                .map(|p| p.invalid_objects(&ds, id))
+                .unwrap_or_default();
             let FrameParts {
                 labels,
                 calib,
@@ -250,17 +254,23 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
                     size_source: source.as_str(),
                 },
                 records,
+                invalid,
             ))
         })
         .collect();
     let mut frames = Vec::new();
     let mut records = Vec::new();
     let mut failed = 0usize;
+    let mut invalid = 0usize;
     for r in results {
         match r {
-            Ok((f, rs)) => {
+            Ok((f, rs, problems)) => {
                 frames.push(f);
                 records.extend(rs);
+                for p in problems {
+                    invalid += 1;
+                    errln!("{p} (left out of the tables)");
+                }
             }
             Err(problems) => {
                 failed += 1;
@@ -433,7 +443,7 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
             split.ids.len()
         );
     }
-    Ok(if failed == 0 {
+    Ok(if failed == 0 && invalid == 0 {
         Outcome::Success
     } else {
         Outcome::DataErrors

@@ -8,17 +8,17 @@ use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 
 use super::args::{ClipArg, ImageSizeArgs};
-use super::frame::{load_frame, LoadedFrame};
+use super::frame::{dataset_inputs, load_frame, LoadedFrame};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::projection::Divisor;
-use crate::io::write_atomic;
+use crate::io::{refuse_overlap, write_atomic, StagingDir};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::targets::arrays::{array_specs, encode_into, ArraySpec};
 use crate::targets::encode::{BoxSource, CenterMode, MeanSizes, ObjectTarget, TargetConfig};
 use crate::targets::manifest::{self, ArrayRecord, FailedFrame, Manifest, TargetOptions};
 use crate::targets::npy::NpyWriter;
-use crate::targets::objects::{objects_csv, FrameObjects};
+use crate::targets::objects::{objects_csv, ColumnType, FrameObjects, OBJECT_COLUMNS};
 
 /// Build CenterNet/MonoDLE-style training targets with the paper's changes
 /// (projected 3D centres, projected 2D boxes) and geometric depth.
@@ -222,10 +222,15 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     let cfg = TargetConfig::try_from(args)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
+    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    refuse_overlap("--out", &args.out, &inputs)?;
     let sizes = args.sizes.load()?;
-    let out_dir = args.out.join(&split.name);
-    std::fs::create_dir_all(&out_dir)
-        .with_context(|| format!("{}: cannot create", out_dir.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    // The run is built beside DIR/SPLIT and swapped in whole at the end.
+    let staging = StagingDir::new(&args.out, &split.name)?;
+    let out_dir = staging.path().to_path_buf();
 
     // Pass 1: read every frame (small), so the arrays can be sized to the
     // frames that can be encoded.
@@ -236,6 +241,9 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         .collect();
     let mut failed = Vec::new();
     let mut frames = Vec::new();
+    // Objects with an error of validate: encoded with the skip reason
+    // invalid_label, each reported here.
+    let mut invalid = 0usize;
     for f in loaded {
         if let Err(problems) = f.parts() {
             let errors: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
@@ -247,6 +255,11 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
                 problems: errors,
             });
         } else {
+            let parts = f.parts().expect("checked above");
+            for p in parts.invalid_objects(&ds, &f.id) {
+                invalid += 1;
+                errln!("{p} (no target: skipped as invalid_label)");
+            }
             frames.push(f);
         }
     }
@@ -382,15 +395,17 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     let manifest_path = out_dir.join("manifest.json");
     let json = serde_json::to_vec_pretty(&manifest)?;
     write_atomic(&manifest_path, &json).with_context(|| manifest_path.display().to_string())?;
+    let published = staging.target().to_path_buf();
+    staging.publish()?;
     let kept = manifest.skipped.get("kept").copied().unwrap_or(0);
     errln!(
         "targets: {} frames ({} failed), {} objects in slots, written to {}",
         n,
         manifest.failed_frames.len(),
         kept,
-        out_dir.display()
+        published.display()
     );
-    Ok(if manifest.failed_frames.is_empty() {
+    Ok(if manifest.failed_frames.is_empty() && invalid == 0 {
         Outcome::Success
     } else {
         Outcome::DataErrors
@@ -421,22 +436,20 @@ fn frames_objects<'a>(
 /// hold the same rows and columns (ids stay strings, empty fields nulls).
 fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> anyhow::Result<()> {
     use polars::prelude::*;
-    let text_columns = [
-        "frame",
-        "class",
-        "skip_reason",
-        "difficulty",
-        "box_status",
-        "geo_case",
-    ];
-    let schema = Schema::from_iter(text_columns.map(|c| Field::new(c.into(), DataType::String)));
+    let schema = Schema::from_iter(OBJECT_COLUMNS.map(|(name, kind)| {
+        let dtype = match kind {
+            ColumnType::Int => DataType::Int64,
+            ColumnType::Float => DataType::Float64,
+            ColumnType::Text => DataType::String,
+        };
+        Field::new(name.into(), dtype)
+    }));
     let df = CsvReadOptions::default()
         .with_has_header(true)
-        .with_infer_schema_length(None)
-        .with_schema_overwrite(Some(Arc::new(schema)))
+        .with_schema(Some(Arc::new(schema)))
         .into_reader_with_file_handle(std::io::Cursor::new(csv_bytes.to_vec()))
         .finish()
-        .map_err(|e| anyhow::anyhow!("objects table: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("{}: objects table: {e}", path.display()))?;
     crate::stats::render::write_parquet(&df, path)
 }
 

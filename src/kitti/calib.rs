@@ -50,6 +50,11 @@ impl Calib {
 
 /// Parses a calib file. Returns the calib when `P2` could be read, and every
 /// problem found, each with its line and key.
+/// The largest magnitude accepted in P2: KITTI's focal lengths are about
+/// 700 px and its translations under 50 px m; 1e6 leaves room for any
+/// camera while keeping projections far from overflow.
+pub const MAX_P2_ENTRY: f64 = 1e6;
+
 pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
     let mut problems = Vec::new();
     let mut calib = Calib::default();
@@ -63,6 +68,20 @@ pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
         ));
         return (None, problems);
     }
+    let bytes = match bytes.strip_prefix(super::label::UTF8_BOM) {
+        Some(rest) => {
+            // As for label files: the mark would become part of the first key.
+            problems.push(LineProblem::error(
+                "encoding",
+                Some(1),
+                None,
+                "file starts with a UTF-8 byte-order mark (bytes EF BB BF), which KITTI loaders \
+                 read as part of the first key; save the file without it",
+            ));
+            rest
+        }
+        None => bytes,
+    };
     for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
         let line = Some(i + 1);
         let Ok(text) = std::str::from_utf8(raw) else {
@@ -176,6 +195,18 @@ pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
                 "P2 is not a KITTI camera matrix (needs fu > 0, fv > 0 and a third row 0 0 1 t)",
             ));
             calib.p[2] = None;
+        } else if let Some(v) = p.iter().find(|v| v.abs() > MAX_P2_ENTRY) {
+            // 1e308 parses as a finite number, then every projection
+            // overflows to infinity.
+            problems.push(LineProblem::error(
+                "calib_values",
+                None,
+                Some("P2"),
+                format!(
+                    "P2 holds {v:e}: no camera matrix in pixels and metres has an entry beyond {MAX_P2_ENTRY:e}"
+                ),
+            ));
+            calib.p[2] = None;
         }
     }
     let usable = calib.p[2].is_some();
@@ -187,6 +218,25 @@ mod tests {
     use super::*;
 
     const CALIB_000000: &str = include_str!("../../fixtures/kitti/training/calib/000000.txt");
+
+    #[test]
+    fn a_byte_order_mark_and_huge_p2_entries_are_errors() {
+        let with_bom = [b"\xef\xbb\xbf".as_slice(), CALIB_000000.as_bytes()].concat();
+        let (c, problems) = parse_calib(&with_bom);
+        assert!(c.is_some(), "the values are still read");
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!((problems[0].check, problems[0].line), ("encoding", Some(1)));
+        let huge = CALIB_000000.replacen("P2: 7.070493000000e+02", "P2: 1e308", 1);
+        assert_ne!(huge, CALIB_000000, "the fixture's P2 starts as expected");
+        let (c, problems) = parse_calib(huge.as_bytes());
+        assert!(c.is_none());
+        assert!(
+            problems
+                .iter()
+                .any(|p| p.field.as_deref() == Some("P2") && p.message.contains("1e308")),
+            "{problems:?}"
+        );
+    }
 
     #[test]
     fn parses_a_real_calib() {

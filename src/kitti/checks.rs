@@ -2,6 +2,10 @@
 //! bounds, depth, alpha against rotation_y, and the misalignment of the
 //! annotated box with the projected 3D box. Pure: problems come back
 //! with their line and field, and the caller places them in their file.
+//!
+//! The errors among them also decide which objects the other commands may
+//! use ([`object_errors`]): `targets`, `fix-boxes`, `stats` and `show` skip
+//! an object `validate` calls an error, with its reason.
 
 use crate::geometry::angles::{alpha_from_ry, angle_diff};
 use crate::geometry::box_corners;
@@ -18,11 +22,31 @@ pub struct ObjectChecks {
     pub near: f64,
 }
 
+impl Default for ObjectChecks {
+    /// `validate`'s defaults.
+    fn default() -> Self {
+        ObjectChecks {
+            alpha_tolerance: 0.2,
+            min_iou: 0.5,
+            near: crate::geometry::projection::DEFAULT_NEAR_PLANE,
+        }
+    }
+}
+
 /// Bounds slack: the canvas bound is W - 1 in the annotations but W in some
 /// tools, so a box up to a pixel past W - 1 is a warning, not an error.
 const BOUND_SLACK: f64 = 1.0;
 /// KITTI writes angles with two decimals, so |angle| may exceed pi by 0.005.
 const ANGLE_SLACK: f64 = 0.01;
+
+/// The errors of one object line (no warnings): what makes an object
+/// unusable for every command. Empty for a usable object. The thresholds
+/// of [`ObjectChecks`] only decide warnings, so none are needed here.
+pub fn object_errors(label: &Label, line: usize, image: (u32, u32)) -> Vec<LineProblem> {
+    let mut errors = check_object(label, line, image, None, &ObjectChecks::default());
+    errors.retain(|p| p.severity == crate::problem::Severity::Error);
+    errors
+}
 
 /// Checks one object line against the ranges and the geometry. Pure: the
 /// caller places the problems in their file.
@@ -248,6 +272,27 @@ mod tests {
             "Truck 1.00 0 -0.04 25.62 0.00 401.93 374.00 4.05 2.50 16.44 -3.53 1.58 -0.16 -1.58",
         );
         assert_eq!(got, vec![("depth", Severity::Warning, Some("z".into()))]);
+    }
+
+    #[test]
+    fn object_errors_are_the_errors_of_validate_only() {
+        let errors = |line: &str| {
+            let f = parse_labels(line.as_bytes().to_vec(), ScoreField::Optional);
+            let (n, label) = f.objects().next().expect("parsable line");
+            object_errors(label, n, (1242, 375))
+                .into_iter()
+                .map(|p| p.field.unwrap_or_default())
+                .collect::<Vec<_>>()
+        };
+        // The range errors: occluded -1, truncated -0.5, alpha 7,
+        // rotation_y -9.
+        assert_eq!(
+            errors("Car -0.5 -1 7 600 150 700 250 1.5 1.6 4 0 1.6 20 -9"),
+            ["truncated", "occluded", "alpha", "rotation_y"]
+        );
+        // A warning (alpha off by 1 rad) is not an error.
+        assert!(errors("Car 0 0 1.0 600 150 700 250 1.5 1.6 4 0 1.6 20 0").is_empty());
+        assert!(errors("Car 0 0 0 600 150 700 250 1.5 1.6 4 0 1.6 20 0").is_empty());
     }
 
     #[test]

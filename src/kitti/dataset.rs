@@ -98,8 +98,12 @@ impl Dataset {
             });
         };
         let as_path = PathBuf::from(spec);
+        // Something that reads as a path is never looked up as a name.
+        let looks_like_path = spec.contains(['/', '\\']) || spec.ends_with(".txt");
         let file = if as_path.is_file() {
             as_path
+        } else if looks_like_path {
+            anyhow::bail!("split file {spec}: no such file");
         } else if let Some(p) = self
             .imagesets_dir
             .as_ref()
@@ -123,7 +127,7 @@ impl Dataset {
         let Ok(text) = String::from_utf8(text) else {
             anyhow::bail!("{}: split file is not UTF-8 text", file.display());
         };
-        let ids = text.split_whitespace().map(str::to_owned).collect();
+        let ids = split_ids(&text, &file)?;
         let name = file
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -134,6 +138,49 @@ impl Dataset {
             ids,
         })
     }
+}
+
+/// Why `id` cannot name a frame, if it cannot. A frame id becomes a file
+/// name (`label_2/ID.txt`, `--out/ID.txt`), so it must be a plain file stem:
+/// not empty, no path separator, not starting with `.` (no `..`, no hidden
+/// names), no NUL, no control character. One rule for every split and for
+/// the frames `show` is given.
+pub fn check_frame_id(id: &str) -> Result<(), String> {
+    let bad = id.is_empty()
+        || id.starts_with('.')
+        || id.contains(['/', '\\'])
+        || id.chars().any(char::is_control);
+    if bad {
+        return Err(format!(
+            "'{}' is not a frame id (a file stem such as 000042)",
+            id.escape_debug()
+        ));
+    }
+    for ext in [".png", ".txt"] {
+        if let Some(stem) = id.strip_suffix(ext) {
+            return Err(format!("'{id}' is not a frame id; did you mean '{stem}'?"));
+        }
+    }
+    Ok(())
+}
+
+/// The ids of a split file, one or more per line (whitespace-separated),
+/// each checked by [`check_frame_id`]; `Err` names the file and line. An
+/// empty split is an error: a run over no frames has nothing to say.
+pub fn split_ids(text: &str, file: &Path) -> anyhow::Result<Vec<String>> {
+    let mut ids = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        for id in line.split_whitespace() {
+            if let Err(why) = check_frame_id(id) {
+                anyhow::bail!("{}:{}: field frame: {why}", file.display(), i + 1);
+            }
+            ids.push(id.to_string());
+        }
+    }
+    if ids.is_empty() {
+        anyhow::bail!("{}: the split lists no frames", file.display());
+    }
+    Ok(ids)
 }
 
 /// Sorted stems of the files with extension `ext` directly in `dir`.
@@ -299,6 +346,43 @@ mod tests {
         assert_eq!(t["000007"], (1241, 376));
         let e = parse_size_table("000007 12x1 376\n", Path::new("s")).unwrap_err();
         assert!(e.contains("s:1: field width"), "{e}");
+    }
+
+    #[test]
+    fn frame_ids_are_plain_file_stems() {
+        assert!(check_frame_id("000042").is_ok());
+        assert!(check_frame_id("2011_09_26_0001").is_ok());
+        for bad in [
+            "",
+            "../../X",
+            "/etc/passwd",
+            "a/b",
+            "a\\b",
+            ".hidden",
+            "..",
+            "x\u{0}y",
+        ] {
+            assert!(check_frame_id(bad).is_err(), "{bad:?}");
+        }
+        assert!(check_frame_id("000042.png")
+            .unwrap_err()
+            .contains("did you mean '000042'"));
+    }
+
+    #[test]
+    fn split_files_name_the_line_of_a_bad_id_and_refuse_no_ids() {
+        let f = Path::new("ImageSets/val.txt");
+        assert_eq!(
+            split_ids("000001\n000002 000003\n\n", f).unwrap(),
+            ["000001", "000002", "000003"]
+        );
+        let e = split_ids("000001\n../../X\n", f).unwrap_err().to_string();
+        assert!(
+            e.starts_with("ImageSets/val.txt:2: field frame: '../../X' is not a frame id"),
+            "{e}"
+        );
+        let e = split_ids(" \n\n", f).unwrap_err().to_string();
+        assert!(e.contains("lists no frames"), "{e}");
     }
 
     #[test]

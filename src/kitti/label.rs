@@ -190,7 +190,9 @@ impl LabelFile {
     }
 }
 
-const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
+/// The UTF-8 byte-order mark, an error at the start of label and calib
+/// files alike.
+pub const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
 
 fn is_ws(b: u8) -> bool {
     matches!(b, b' ' | b'\t' | b'\x0b' | b'\x0c' | b'\r')

@@ -36,6 +36,9 @@ pub enum FixStatus {
     Fitted(ProjectionStatus),
     /// A dimension is not positive: there is no 3D box to project.
     KeptInvalidBox,
+    /// The line has an error of `validate` (a value out of range, ...):
+    /// it is not rewritten (see `kitti::checks::object_errors`).
+    KeptInvalidLabel,
     /// Every corner is behind the near plane.
     KeptBehindCamera,
     /// Nothing of the projected box is inside the image.
@@ -48,6 +51,7 @@ impl FixStatus {
         match self {
             FixStatus::Fitted(status) => status.as_str(),
             FixStatus::KeptInvalidBox => "kept_invalid_box",
+            FixStatus::KeptInvalidLabel => "kept_invalid_label",
             FixStatus::KeptBehindCamera => "kept_behind_camera",
             FixStatus::KeptOutsideImage => "kept_outside_image",
         }

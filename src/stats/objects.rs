@@ -8,6 +8,7 @@ use crate::geometry::binning::{bin_start, box_height_px, centimetres};
 use crate::geometry::depth::{box_geometry, FormulaDepths, GeometricCase};
 use crate::geometry::projection::{project_box, ProjectionStatus};
 use crate::geometry::{dz_max, Rect};
+use crate::kitti::checks::object_errors;
 use crate::kitti::difficulty::{
     difficulty, difficulty_name, monodle_keeps, truncation_level, Difficulty, HeightRule,
     TRUNCATION_LEVELS,
@@ -58,7 +59,8 @@ impl ObjectRecord {
     }
 }
 
-/// The records of every object line (DontCare excluded) of one frame.
+/// The records of every usable object line of one frame (DontCare and
+/// objects with an error of `validate` excluded).
 pub fn frame_records(
     frame: &str,
     labels: &LabelFile,
@@ -72,7 +74,11 @@ pub fn frame_records(
     // P2 = K [I | t]: points relative to the colour camera are X + t.
     let t = calib.p2_offset().unwrap_or([0.0; 3]);
     let mut out = Vec::new();
-    for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
+    // Objects validate calls errors are left out (the command reports them).
+    let usable = |line: usize, l: &crate::kitti::Label| {
+        !l.is_dontcare() && object_errors(l, line, image).is_empty()
+    };
+    for (line, label) in labels.objects().filter(|(n, l)| usable(*n, l)) {
         let b = label.box3d();
         let valid = b.has_volume();
         let pb = valid.then(|| project_box(&b, &cam, image.0, image.1, opts.clip, opts.near));

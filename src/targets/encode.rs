@@ -5,6 +5,7 @@ use crate::geometry::angles::heading_bin;
 use crate::geometry::depth::{box_geometry, GeometricCase};
 use crate::geometry::projection::{project_box, Camera, ClipMode, DEFAULT_NEAR_PLANE};
 use crate::geometry::Rect;
+use crate::kitti::checks::object_errors;
 use crate::kitti::difficulty::{difficulty, Difficulty, HeightRule, MONODLE_DEPTH_RANGE};
 pub use crate::kitti::repair::BoxSource;
 use crate::kitti::{Calib, Label, ObjectClass};
@@ -209,6 +210,9 @@ impl TargetConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum SkipReason {
     DontCare,
+    /// An error of `validate` (a value out of range, a box inside out, an
+    /// object wholly behind the camera): the label cannot be trusted.
+    InvalidLabel,
     /// Not one of `--classes` (nor merged).
     Class,
     /// Drawn on a merged heatmap channel, no regression targets.
@@ -226,6 +230,7 @@ impl SkipReason {
     pub fn as_str(&self) -> &'static str {
         match self {
             SkipReason::DontCare => "dontcare",
+            SkipReason::InvalidLabel => "invalid_label",
             SkipReason::Class => "class",
             SkipReason::MergedHeatmapOnly => "merged_heatmap_only",
             SkipReason::UnknownDifficulty => "unknown_difficulty",
@@ -375,6 +380,8 @@ pub fn encode_frame(
             cell.0 >= 0 && cell.1 >= 0 && (cell.0 as usize) < out_w && (cell.1 as usize) < out_h;
         let skip = if label.is_dontcare() {
             Some(SkipReason::DontCare)
+        } else if !object_errors(label, line, image).is_empty() {
+            Some(SkipReason::InvalidLabel)
         } else if class_id.is_none() && merged.is_none() {
             Some(SkipReason::Class)
         } else if cfg.skip_unknown_difficulty && diff.is_none() {

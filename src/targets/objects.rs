@@ -7,66 +7,79 @@ use super::encode::ObjectTarget;
 use crate::kitti::difficulty::difficulty_name;
 use crate::kitti::LabelFile;
 
-/// Columns of objects.csv, in order.
-pub const OBJECT_COLUMNS: [&str; 58] = [
-    "frame_index",
-    "frame",
-    "line",
-    "class",
-    "class_id",
-    "slot",
-    "skip_reason",
-    "difficulty",
-    "truncated",
-    "occluded",
-    "alpha",
-    "x1",
-    "y1",
-    "x2",
-    "y2",
-    "h",
-    "w",
-    "l",
-    "x",
-    "y",
-    "z",
-    "rotation_y",
-    "box_x1",
-    "box_y1",
-    "box_x2",
-    "box_y2",
-    "box_status",
-    "center_2d_u",
-    "center_2d_v",
-    "center_3d_u",
-    "center_3d_v",
-    "cell_col",
-    "cell_row",
-    "index",
-    "radius",
-    "offset_2d_x",
-    "offset_2d_y",
-    "size_2d_w",
-    "size_2d_h",
-    "offset_3d_x",
-    "offset_3d_y",
-    "depth",
-    "size_3d_res_h",
-    "size_3d_res_w",
-    "size_3d_res_l",
-    "heading_bin",
-    "heading_res",
-    "dz_max",
-    "tan_beta",
-    "box_h",
-    "depth_eq1",
-    "depth_v1",
-    "depth_v2",
-    "depth_exact",
-    "geo_case",
-    "image_w",
-    "image_h",
-    "score",
+/// The type of an object-table column: the Parquet file is read from the
+/// CSV with these types, never inferred from the text, so no value can
+/// change a column's type (a score of `1e20` stays a float).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnType {
+    /// 64-bit integers.
+    Int,
+    /// 64-bit floats; empty where undefined.
+    Float,
+    /// Text; empty for none.
+    Text,
+}
+
+/// Columns of objects.csv, in order, with their types.
+pub const OBJECT_COLUMNS: [(&str, ColumnType); 58] = [
+    ("frame_index", ColumnType::Int),
+    ("frame", ColumnType::Text),
+    ("line", ColumnType::Int),
+    ("class", ColumnType::Text),
+    ("class_id", ColumnType::Int),
+    ("slot", ColumnType::Int),
+    ("skip_reason", ColumnType::Text),
+    ("difficulty", ColumnType::Text),
+    ("truncated", ColumnType::Float),
+    ("occluded", ColumnType::Int),
+    ("alpha", ColumnType::Float),
+    ("x1", ColumnType::Float),
+    ("y1", ColumnType::Float),
+    ("x2", ColumnType::Float),
+    ("y2", ColumnType::Float),
+    ("h", ColumnType::Float),
+    ("w", ColumnType::Float),
+    ("l", ColumnType::Float),
+    ("x", ColumnType::Float),
+    ("y", ColumnType::Float),
+    ("z", ColumnType::Float),
+    ("rotation_y", ColumnType::Float),
+    ("box_x1", ColumnType::Float),
+    ("box_y1", ColumnType::Float),
+    ("box_x2", ColumnType::Float),
+    ("box_y2", ColumnType::Float),
+    ("box_status", ColumnType::Text),
+    ("center_2d_u", ColumnType::Float),
+    ("center_2d_v", ColumnType::Float),
+    ("center_3d_u", ColumnType::Float),
+    ("center_3d_v", ColumnType::Float),
+    ("cell_col", ColumnType::Int),
+    ("cell_row", ColumnType::Int),
+    ("index", ColumnType::Int),
+    ("radius", ColumnType::Int),
+    ("offset_2d_x", ColumnType::Float),
+    ("offset_2d_y", ColumnType::Float),
+    ("size_2d_w", ColumnType::Float),
+    ("size_2d_h", ColumnType::Float),
+    ("offset_3d_x", ColumnType::Float),
+    ("offset_3d_y", ColumnType::Float),
+    ("depth", ColumnType::Float),
+    ("size_3d_res_h", ColumnType::Float),
+    ("size_3d_res_w", ColumnType::Float),
+    ("size_3d_res_l", ColumnType::Float),
+    ("heading_bin", ColumnType::Int),
+    ("heading_res", ColumnType::Float),
+    ("dz_max", ColumnType::Float),
+    ("tan_beta", ColumnType::Float),
+    ("box_h", ColumnType::Float),
+    ("depth_eq1", ColumnType::Float),
+    ("depth_v1", ColumnType::Float),
+    ("depth_v2", ColumnType::Float),
+    ("depth_exact", ColumnType::Float),
+    ("geo_case", ColumnType::Text),
+    ("image_w", ColumnType::Int),
+    ("image_h", ColumnType::Int),
+    ("score", ColumnType::Float),
 ];
 
 /// One frame of the object table: its id, labels, image size and encoded
@@ -83,7 +96,7 @@ pub struct FrameObjects<'a> {
 /// first, with the [`OBJECT_COLUMNS`].
 pub fn objects_csv(frames: &[FrameObjects]) -> Result<Vec<u8>, csv::Error> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(OBJECT_COLUMNS)?;
+    w.write_record(OBJECT_COLUMNS.map(|(name, _)| name))?;
     let f6 = |v: f64| {
         if v.is_finite() {
             format!("{v:.6}")

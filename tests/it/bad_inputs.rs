@@ -336,7 +336,10 @@ fn check_case(case: &str, rows: &[Row]) -> Result<(), String> {
         if !written(CLEAN_FRAME) {
             return Err("fix-boxes lost the clean frame".into());
         }
-        if written(CASE_FRAME) != (f.code == 0) {
+        // A frame whose files cannot be read is not written; one with
+        // invalid object lines is, those lines kept as they are.
+        let invalid_lines = f.stderr.contains("(kept as annotated: kept_invalid_label)");
+        if written(CASE_FRAME) != (f.code == 0 || invalid_lines) {
             return Err(format!(
                 "frame {CASE_FRAME} written = {} with exit {}",
                 written(CASE_FRAME),

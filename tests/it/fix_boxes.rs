@@ -275,7 +275,7 @@ fn refuses_to_write_into_its_inputs() {
         let r = run(["fix-boxes", &s(&root), "--out", &s(&out)]);
         r.expect_code(2);
         assert!(
-            r.stderr.contains("never modifies its inputs"),
+            r.stderr.contains("never writes into its inputs"),
             "{}",
             r.stderr
         );
@@ -388,8 +388,9 @@ fn a_frame_listed_many_times_is_written_without_races() {
 fn objects_that_cannot_be_fixed_are_kept_and_counted() {
     let tmp = tempfile::tempdir().unwrap();
     let root = six_frames(tmp.path());
-    // 000003: its Car, plus one far right of the view, one behind the
-    // camera and one without a size.
+    // 000003: its Car, plus one far right of the view, and two lines with
+    // an error of validate (wholly behind the camera, no size), which no
+    // command uses: kept as they are, reported, exit 1.
     let path = label_path(&root, "000003");
     let mut text = std::fs::read_to_string(&path).unwrap();
     text += "Car 0.00 0 0.77 387.63 181.54 423.81 203.12 1.67 1.87 3.69 60.00 2.39 58.49 1.57\n";
@@ -406,7 +407,15 @@ fn objects_that_cannot_be_fixed_are_kept_and_counted() {
         "--report",
         &s(&report),
     ]);
-    r.expect_code(0);
+    r.expect_code(1);
+    for (line, check) in [(5, "error[depth]: field z"), (6, "error[range]: field h")] {
+        let want = format!("000003.txt:{line}: {check}");
+        assert!(
+            r.stderr.contains(&want) && r.stderr.contains("kept_invalid_label"),
+            "stderr lacks {want:?}:\n{}",
+            r.stderr
+        );
+    }
     let rows = read_report(&report);
     let status: Vec<(&str, &str)> = rows
         .iter()
@@ -418,8 +427,8 @@ fn objects_that_cannot_be_fixed_are_kept_and_counted() {
         [
             ("1", "inside"),
             ("4", "kept_outside_image"),
-            ("5", "kept_behind_camera"),
-            ("6", "kept_invalid_box"),
+            ("5", "kept_invalid_label"),
+            ("6", "kept_invalid_label"),
         ]
     );
     for row in rows
@@ -436,11 +445,7 @@ fn objects_that_cannot_be_fixed_are_kept_and_counted() {
     for n in 3..6 {
         assert_eq!(a[n], b[n], "kept line {} must be unchanged", n + 1);
     }
-    for kept in [
-        "kept_outside_image | 1",
-        "kept_behind_camera | 1",
-        "kept_invalid_box | 1",
-    ] {
+    for kept in ["kept_outside_image | 1", "kept_invalid_label | 2"] {
         assert!(
             r.stdout.contains(kept),
             "summary lacks {kept:?}:\n{}",

@@ -31,7 +31,8 @@ use super::args::ImageSizeArgs;
 use super::frame::load_frame;
 use super::Outcome;
 use crate::errln;
-use crate::io::{same_dir, write_atomic, write_stdout};
+use crate::io::{refuse_overlap, write_atomic, write_stdout};
+use crate::kitti::dataset::check_frame_id;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, ImageSizeSource};
 use crate::problem::Severity;
@@ -128,19 +129,7 @@ pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, image::ImageError> {
 
 /// Why `id` cannot name a frame, if it cannot.
 fn check_id(id: &str) -> Result<(), String> {
-    if id.is_empty() || id.starts_with('.') || id.contains(['/', '\\']) {
-        return Err(format!(
-            "frame '{id}': not a frame id (a file stem such as 000042)"
-        ));
-    }
-    for ext in [".png", ".txt"] {
-        if let Some(stem) = id.strip_suffix(ext) {
-            return Err(format!(
-                "frame '{id}': not a frame id; did you mean '{stem}'?"
-            ));
-        }
-    }
-    Ok(())
+    check_frame_id(id).map_err(|why| format!("frame {why}"))
 }
 
 /// Reads one frame; `Err` holds its located errors. Warnings go to stderr.
@@ -265,8 +254,11 @@ fn canvas_note(ds: &Dataset, canvases: &[(&str, (u32, u32), ImageSizeSource)]) -
 pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     let ds = Dataset::open(&args.root)?;
     let mut ids: Vec<String> = args.frames.clone();
+    let mut split_file = None;
     if let Some(spec) = &args.split {
-        ids.extend(ds.split(Some(spec))?.ids);
+        let split = ds.split(Some(spec))?;
+        split_file = split.file;
+        ids.extend(split.ids);
     }
     if ids.is_empty() {
         anyhow::bail!("no frames to draw: give FRAME ids or --split");
@@ -279,18 +271,16 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
             anyhow::bail!("--labels {}: not a directory", dir.display());
         }
     }
-    let inputs = [&ds.label_dir, &ds.calib_dir, &ds.image_dir]
-        .into_iter()
-        .chain(args.labels.as_ref());
-    for input in inputs {
-        if same_dir(&args.out, input) {
-            anyhow::bail!(
-                "--out {} is the input folder {}: show never writes into its inputs",
-                args.out.display(),
-                input.display()
-            );
-        }
-    }
+    let mut inputs = vec![
+        ds.label_dir.clone(),
+        ds.calib_dir.clone(),
+        ds.image_dir.clone(),
+    ];
+    inputs.extend(split_file);
+    inputs.extend(args.labels.clone());
+    inputs.extend(args.sizes.image_sizes.clone());
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    refuse_overlap("--out", &args.out, &inputs)?;
     if args.boxes.is_empty() {
         anyhow::bail!("--boxes is empty");
     }
