@@ -5,6 +5,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use anyhow::Context as _;
 use candle_core::{Device, Tensor};
 
 use crate::model::ModelConfig;
@@ -18,44 +19,45 @@ pub fn save(
     store: &Store,
     config: &ModelConfig,
     extra: &[(&str, String)],
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let tensors = store.named_tensors();
     let mut meta = HashMap::new();
     meta.insert(
         CONFIG_KEY.to_string(),
-        serde_json::to_string(config).map_err(|e| e.to_string())?,
+        serde_json::to_string(config).context("cannot serialise the model configuration")?,
     );
     for (k, v) in extra {
         meta.insert(format!("kitti-train/{k}"), v.clone());
     }
     let views: Vec<(&str, &Tensor)> = tensors.iter().map(|(k, t)| (k.as_str(), t)).collect();
     let bytes = safetensors::tensor::serialize(views, Some(meta))
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    kitti_prep::io::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+        .with_context(|| format!("{}: cannot serialise the tensors", path.display()))?;
+    kitti_prep::io::write_atomic(path, &bytes)
+        .with_context(|| format!("{}: cannot write", path.display()))
 }
 
 /// Reads a checkpoint: the model configuration and every tensor.
 pub fn load(
     path: &Path,
     device: &Device,
-) -> Result<(ModelConfig, HashMap<String, Tensor>), String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+) -> anyhow::Result<(ModelConfig, HashMap<String, Tensor>)> {
+    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
-        .map_err(|e| format!("{}: not a safetensors file: {e}", path.display()))?;
+        .with_context(|| format!("{}: not a safetensors file", path.display()))?;
     let text = meta
         .metadata()
         .as_ref()
         .and_then(|m| m.get(CONFIG_KEY))
-        .ok_or_else(|| {
+        .with_context(|| {
             format!(
                 "{}: no {CONFIG_KEY} metadata (not a kitti-train checkpoint)",
                 path.display()
             )
         })?;
     let config: ModelConfig =
-        serde_json::from_str(text).map_err(|e| format!("{}: {CONFIG_KEY}: {e}", path.display()))?;
+        serde_json::from_str(text).with_context(|| format!("{}: {CONFIG_KEY}", path.display()))?;
     let tensors = candle_core::safetensors::load_buffer(&bytes, device)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .with_context(|| format!("{}: cannot read the tensors", path.display()))?;
     Ok((config, tensors))
 }
 
@@ -109,6 +111,7 @@ mod tests {
         // A file without the config is refused with its name.
         let bare = dir.path().join("bare.safetensors");
         candle_core::safetensors::save(&tensors, &bare).unwrap();
-        assert!(load(&bare, &dev).unwrap_err().contains("bare.safetensors"));
+        let err = format!("{:#}", load(&bare, &dev).unwrap_err());
+        assert!(err.contains("bare.safetensors"), "{err}");
     }
 }

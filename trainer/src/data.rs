@@ -5,6 +5,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Device, Tensor};
 use rayon::prelude::*;
 
@@ -47,46 +48,46 @@ pub struct TargetSet {
 
 /// Finds the folder holding manifest.json: DIR itself, or its only
 /// subfolder that has one (DIR as given to `kitti-prep targets --out`).
-fn manifest_dir(dir: &Path) -> Result<PathBuf, String> {
+fn manifest_dir(dir: &Path) -> anyhow::Result<PathBuf> {
     if dir.join("manifest.json").is_file() {
         return Ok(dir.to_path_buf());
     }
     let subs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .with_context(|| format!("{}: cannot read", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.join("manifest.json").is_file())
         .collect();
     match subs.as_slice() {
         [one] => Ok(one.clone()),
-        [] => Err(format!(
+        [] => bail!(
             "{}: no manifest.json here or in a subfolder (run `kitti-prep targets` first)",
             dir.display()
-        )),
-        _ => Err(format!(
+        ),
+        _ => bail!(
             "{}: several splits ({}); pass the split's folder",
             dir.display(),
             subs.iter()
                 .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
                 .collect::<Vec<_>>()
                 .join(", ")
-        )),
+        ),
     }
 }
 
 impl TargetSet {
-    pub fn open(dir: &Path, images: &Path) -> Result<TargetSet, String> {
+    pub fn open(dir: &Path, images: &Path) -> anyhow::Result<TargetSet> {
         let dir = manifest_dir(dir)?;
         let mpath = dir.join("manifest.json");
-        let text =
-            std::fs::read_to_string(&mpath).map_err(|e| format!("{}: {e}", mpath.display()))?;
-        let manifest: Manifest =
-            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", mpath.display()))?;
+        let text = std::fs::read_to_string(&mpath)
+            .with_context(|| format!("{}: cannot read", mpath.display()))?;
+        let manifest: Manifest = serde_json::from_str(&text)
+            .with_context(|| format!("{}: cannot parse", mpath.display()))?;
         if !manifest.schema.starts_with("kitti-prep/targets/") {
-            return Err(format!(
+            bail!(
                 "{}: schema '{}' is not kitti-prep targets",
                 mpath.display(),
                 manifest.schema
-            ));
+            );
         }
         let options = &manifest.options;
         let input = (options.resolution[0], options.resolution[1]);
@@ -99,7 +100,7 @@ impl TargetSet {
             .map(|c| {
                 kitti_prep::kitti::ObjectClass::from_name(c)
                     .map(|k| mean.of(k).map(|v| v as f32))
-                    .ok_or_else(|| format!("{}: class '{c}' unknown", mpath.display()))
+                    .ok_or_else(|| anyhow!("{}: class '{c}' unknown", mpath.display()))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let n = manifest.frames.len();
@@ -109,33 +110,33 @@ impl TargetSet {
                 .arrays
                 .iter()
                 .find(|a| a.name == name)
-                .ok_or_else(|| format!("{}: no array '{name}'", mpath.display()))?;
+                .with_context(|| format!("{}: no array '{name}'", mpath.display()))?;
             let a = NpyArray::open(&dir.join(&rec.file))?;
             if a.header.dtype != dtype || rec.dtype != dtype.name() {
-                return Err(format!(
+                bail!(
                     "{}: dtype {} (manifest {}), expected {}",
                     a.path.display(),
                     a.header.dtype.name(),
                     rec.dtype,
                     dtype.name()
-                ));
+                );
             }
             if a.header.shape != rec.shape || a.frames() != n {
-                return Err(format!(
+                bail!(
                     "{}: shape {:?}, the manifest says {:?} for {n} frames",
                     a.path.display(),
                     a.header.shape,
                     rec.shape
-                ));
+                );
             }
             arrays.insert(name, a);
         }
         let (ow, oh) = (manifest.output_size[0], manifest.output_size[1]);
         if ow * stride as usize != input.0 as usize || oh * stride as usize != input.1 as usize {
-            return Err(format!(
+            bail!(
                 "{}: output_size {ow}x{oh} is not resolution / stride",
                 mpath.display()
-            ));
+            );
         }
         let images = ImageSource::find(images, manifest.frames.first().map(String::as_str))?;
         Ok(TargetSet {
@@ -167,18 +168,18 @@ impl TargetSet {
     }
 
     /// The network input of frame `i`: its PNG through the frame's affine.
-    pub fn image(&self, i: usize) -> Result<Vec<f32>, String> {
+    pub fn image(&self, i: usize) -> anyhow::Result<Vec<f32>> {
         let id = &self.manifest.frames[i];
         let path = self.images.path(id);
         let (w, h, rgb) = read_rgb(&path)?;
         let size = self.i64s("image_size", i);
         if (w as i64, h as i64) != (size[0], size[1]) {
-            return Err(format!(
+            bail!(
                 "{}: {w}x{h} pixels, the targets were built for {}x{}",
                 path.display(),
                 size[0],
                 size[1]
-            ));
+            );
         }
         let affine = Affine::from_row_major(&self.f32s("affine", i));
         Ok(warp_normalise(w, h, &rgb, &affine, self.input))
@@ -191,20 +192,18 @@ impl TargetSet {
         cache: &ImageCache,
         device: &Device,
         dtype: DType,
-    ) -> Result<(Tensor, CameraBatch, BatchTargets), String> {
+    ) -> anyhow::Result<(Tensor, CameraBatch, BatchTargets)> {
         let b = ids.len();
         let (w, h) = (self.input.0 as usize, self.input.1 as usize);
         let imgs: Vec<Vec<f32>> = ids
             .par_iter()
             .map(|&i| cache.get(i, || self.image(i)))
-            .collect::<Result<_, _>>()?;
-        let e = |e: candle_core::Error| e.to_string();
+            .collect::<anyhow::Result<_>>()?;
         let images = Tensor::from_vec(imgs.concat(), (b, 3, h, w), device)
-            .and_then(|t| t.to_dtype(dtype))
-            .map_err(e)?;
+            .and_then(|t| t.to_dtype(dtype))?;
         let p2: Vec<Vec<f32>> = ids.iter().map(|&i| self.f32s("calib", i)).collect();
         let aff: Vec<Vec<f32>> = ids.iter().map(|&i| self.f32s("affine", i)).collect();
-        let cams = CameraBatch::new(&p2, &aff, device, dtype).map_err(e)?;
+        let cams = CameraBatch::new(&p2, &aff, device, dtype)?;
         let m = self.max_objects;
         let cat_f =
             |name: &str| -> Vec<f32> { ids.iter().flat_map(|&i| self.f32s(name, i)).collect() };
@@ -214,12 +213,10 @@ impl TargetSet {
                 .map(|v| v.max(0) as u32)
                 .collect()
         };
-        let ft = |v: Vec<f32>, shape: &[usize]| -> Result<Tensor, String> {
-            Tensor::from_vec(v, shape, device)
-                .and_then(|t| t.to_dtype(dtype))
-                .map_err(e)
+        let ft = |v: Vec<f32>, shape: &[usize]| {
+            Tensor::from_vec(v, shape, device).and_then(|t| t.to_dtype(dtype))
         };
-        let ut = |v: Vec<u32>| Tensor::from_vec(v, (b, m), device).map_err(e);
+        let ut = |v: Vec<u32>| Tensor::from_vec(v, (b, m), device);
         let (oh, ow) = (self.manifest.output_size[1], self.manifest.output_size[0]);
         let c = self.manifest.classes.len();
         let targets = BatchTargets {
@@ -245,7 +242,7 @@ pub struct ImageSource {
 }
 
 impl ImageSource {
-    pub fn find(dir: &Path, first: Option<&str>) -> Result<ImageSource, String> {
+    pub fn find(dir: &Path, first: Option<&str>) -> anyhow::Result<ImageSource> {
         let candidates = [
             dir.to_path_buf(),
             dir.join("image_2"),
@@ -260,7 +257,7 @@ impl ImageSource {
             .iter()
             .find(|d| d.join(format!("{id}.png")).is_file())
             .map(|d| ImageSource { dir: d.clone() })
-            .ok_or_else(|| {
+            .with_context(|| {
                 format!(
                     "{}: no image for frame {id} (looked for {id}.png in it, in image_2/ and in training/image_2/)",
                     dir.display()
@@ -292,8 +289,8 @@ impl ImageCache {
     fn get(
         &self,
         i: usize,
-        load: impl FnOnce() -> Result<Vec<f32>, String>,
-    ) -> Result<Vec<f32>, String> {
+        load: impl FnOnce() -> anyhow::Result<Vec<f32>>,
+    ) -> anyhow::Result<Vec<f32>> {
         if self.capacity == 0 {
             return load();
         }
@@ -392,16 +389,19 @@ mod tests {
         assert_ne!(changed, text);
         std::fs::write(&mpath, changed).unwrap();
         let err = TargetSet::open(&dir, &fixtures()).err().unwrap();
+        let err = format!("{err:#}");
         assert!(err.contains("depth.npy"), "{err}");
         std::fs::write(&mpath, &text).unwrap();
         // No images where they are looked for.
         let err = TargetSet::open(&dir, tmp.path()).err().unwrap();
+        let err = format!("{err:#}");
         assert!(err.contains("no image for frame 000000"), "{err}");
         // A truncated array.
         let p = dir.join("heatmap.npy");
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
         let err = TargetSet::open(&dir, &fixtures()).err().unwrap();
+        let err = format!("{err:#}");
         assert!(err.contains("heatmap.npy"), "{err}");
     }
 }

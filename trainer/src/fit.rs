@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use anyhow::{bail, Context as _};
 use candle_core::{DType, Device};
 use clap::Args;
 
@@ -99,10 +100,10 @@ pub struct FitArgs {
 }
 
 /// Picks the device.
-pub fn device(cuda: bool) -> Result<Device, String> {
+pub fn device(cuda: bool) -> anyhow::Result<Device> {
     if cuda {
         Device::new_cuda(0)
-            .map_err(|e| format!("--cuda: {e} (build kitti-train with --features cuda)"))
+            .context("--cuda: cannot use CUDA device 0 (build kitti-train with --features cuda)")
     } else {
         Ok(Device::Cpu)
     }
@@ -152,10 +153,10 @@ fn log_csv(rows: &[Row]) -> String {
     s
 }
 
-fn write_outputs(args: &FitArgs, rows: &[Row]) -> Result<(), String> {
+fn write_outputs(args: &FitArgs, rows: &[Row]) -> anyhow::Result<()> {
     let log = args.out.join("log.csv");
     kitti_prep::io::write_atomic(&log, log_csv(rows).as_bytes())
-        .map_err(|e| format!("{}: {e}", log.display()))?;
+        .with_context(|| format!("{}: cannot write", log.display()))?;
     let mut series: Vec<(&str, Vec<f64>)> =
         vec![("total", rows.iter().map(|r| r.terms.total()).collect())];
     for (k, name) in LossTerms::NAMES.iter().enumerate() {
@@ -164,21 +165,21 @@ fn write_outputs(args: &FitArgs, rows: &[Row]) -> Result<(), String> {
     crate::plot::loss_plot(&args.out.join("loss.png"), &series)
 }
 
-pub fn run(args: &FitArgs) -> Result<(), String> {
+pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     if args.batch == 0 || args.epochs == 0 {
-        return Err("--batch and --epochs must be at least 1".into());
+        bail!("--batch and --epochs must be at least 1");
     }
     if args.width == 0 {
-        return Err("--width must be at least 1".into());
+        bail!("--width must be at least 1");
     }
     if kitti_prep::io::same_dir(&args.out, &args.targets)
         || kitti_prep::io::same_dir(&args.out, &args.images)
     {
-        return Err("--out must not be an input folder".into());
+        bail!("--out must not be an input folder");
     }
     let set = TargetSet::open(&args.targets, &args.images)?;
     if set.is_empty() {
-        return Err(format!("{}: the split has no frames", set.dir.display()));
+        bail!("{}: the split has no frames", set.dir.display());
     }
     let device = device(args.cuda)?;
     let config = ModelConfig {
@@ -190,12 +191,13 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
         stride: set.stride,
     };
     let builder = Builder::new(args.seed, &device, DType::F32);
-    let net = Network::new(&builder, config.clone()).map_err(|e| e.to_string())?;
+    let net = Network::new(&builder, config.clone())?;
     let store = builder.store.clone();
     let vars = store.borrow().params.values().cloned().collect();
-    let mut opt = Adam::new(vars, args.lr, args.weight_decay).map_err(|e| e.to_string())?;
+    let mut opt = Adam::new(vars, args.lr, args.weight_decay)?;
     let ckpt_dir = args.out.join("checkpoints");
-    std::fs::create_dir_all(&ckpt_dir).map_err(|e| format!("{}: {e}", ckpt_dir.display()))?;
+    std::fs::create_dir_all(&ckpt_dir)
+        .with_context(|| format!("{}: cannot create", ckpt_dir.display()))?;
 
     let n = set.len();
     let per_epoch = n.div_ceil(args.batch);
@@ -214,7 +216,6 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
     let mut rng = Rng::new(args.seed.wrapping_add(1));
     let mut rows: Vec<Row> = Vec::new();
     let mut step = 0;
-    let e = |e: candle_core::Error| e.to_string();
     'epochs: for epoch in 0..args.epochs {
         opt.lr = step_lr(args.lr, &args.lr_steps, epoch);
         let mut order: Vec<usize> = (0..n).collect();
@@ -226,13 +227,13 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
             let t0 = Instant::now();
             let gw = geo_warmup(epoch as f64 + k as f64 / per_epoch as f64, args.geo_warmup);
             let (images, cams, targets) = set.batch(ids, &cache, &device, DType::F32)?;
-            let out = net.forward(&images, &cams, gw, true).map_err(e)?;
-            let (loss, terms) = losses(&out, &targets).map_err(e)?;
+            let out = net.forward(&images, &cams, gw, true)?;
+            let (loss, terms) = losses(&out, &targets)?;
             if !terms.total().is_finite() {
-                return Err(format!("step {step}: the loss is not finite ({terms:?})"));
+                bail!("step {step}: the loss is not finite ({terms:?})");
             }
-            let grads = loss.backward().map_err(e)?;
-            opt.step(&grads).map_err(e)?;
+            let grads = loss.backward()?;
+            opt.step(&grads)?;
             let ms = t0.elapsed().as_secs_f64() * 1e3;
             progress.set_message(format!("loss {:.3}", terms.total()));
             progress.inc(1);
@@ -272,7 +273,7 @@ pub fn run(args: &FitArgs) -> Result<(), String> {
     } else {
         timed.iter().sum::<f64>() / timed.len() as f64
     };
-    eprintln!(
+    kitti_prep::errln!(
         "fit: {step} steps of {} images at {}x{}, total loss {:.4} -> {:.4}, {:.1} ms a step (after the first), weights in {}",
         args.batch.min(n),
         set.input.0,

@@ -48,8 +48,9 @@ impl Affine {
 }
 
 /// Reads a PNG as 8-bit RGB: (width, height, row-major RGB bytes).
-pub fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<u8>), String> {
-    let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn read_rgb(path: &Path) -> anyhow::Result<(u32, u32, Vec<u8>)> {
+    use anyhow::Context as _;
+    let img = image::open(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let rgb = img.to_rgb8();
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))
 }

@@ -7,8 +7,10 @@
 //!   differentiable geometric depth.
 //! - [`loss`], [`optim`]: the training objective and Adam.
 //! - [`decode`]: heatmap peaks to KITTI detections.
-//! - [`fit`], [`predict`]: the two subcommands; [`Cli`] parses them and
-//!   [`markdown_reference`] renders their help as `docs/trainer-cli.md`.
+//! - [`fit`], [`predict`]: the two subcommands; [`Cli`] parses them (and
+//!   documents the exit codes), [`run`] runs one, [`exit_code`] maps its
+//!   result onto the exit status, and [`markdown_reference`] renders their
+//!   help as `docs/trainer-cli.md`.
 
 pub mod ckpt;
 pub mod data;
@@ -27,10 +29,22 @@ pub mod predict;
 pub mod rng;
 
 use clap::{Parser, Subcommand};
+use kitti_prep::commands::{is_broken_pipe, Outcome, EXIT_ERROR};
 
 /// The bundled reference trainer of kitti-prep: the seed paper's
 /// geometry-guided monocular 3D detector, trained on `kitti-prep targets`
 /// and written out as KITTI result files for `kitti-prep eval`.
+///
+/// The exit codes, in one place ([`run`] gives the outcome, [`exit_code`]
+/// maps it):
+///
+/// | code | meaning |
+/// |---:|---|
+/// | 0 | success: the run folder or every result file written; also a closed stdout pipe |
+/// | 1 | `predict` only: some frames could not be read (each reported on stderr); the others were written |
+/// | 2 | the command could not run: bad flags, unreadable targets, images or checkpoint, an output refused, an I/O error; one line `kitti-train: error: ...` names the file and the cause |
+///
+/// clap's own usage errors also exit 2.
 #[derive(Debug, Parser)]
 #[command(name = "kitti-train", version, about, long_about = None, max_term_width = 100)]
 pub struct Cli {
@@ -42,6 +56,37 @@ pub struct Cli {
 pub enum Command {
     Fit(fit::FitArgs),
     Predict(predict::PredictArgs),
+}
+
+/// Runs a subcommand. An `Err` is an error that stopped it (usage, I/O,
+/// unreadable inputs); frames `predict` could not read are
+/// [`Outcome::DataErrors`].
+pub fn run(command: Command) -> anyhow::Result<Outcome> {
+    match command {
+        Command::Fit(args) => fit::run(&args).map(|()| Outcome::Success),
+        Command::Predict(args) => predict::run(&args).map(|summary| {
+            if summary.failed > 0 {
+                Outcome::DataErrors
+            } else {
+                Outcome::Success
+            }
+        }),
+    }
+}
+
+/// The process exit code of a run (the table is on [`Cli`]): the outcome's
+/// code; 0, quietly, for a closed standard output pipe; otherwise 2, after
+/// printing the error and its causes once on standard error as
+/// `kitti-train: error: {err:#}`.
+pub fn exit_code(result: anyhow::Result<Outcome>) -> u8 {
+    match result {
+        Ok(outcome) => outcome.exit_code(),
+        Err(err) if is_broken_pipe(&err) => Outcome::Success.exit_code(),
+        Err(err) => {
+            kitti_prep::errln!("kitti-train: error: {err:#}");
+            EXIT_ERROR
+        }
+    }
 }
 
 /// The CLI reference in Markdown, rendered from the same clap definitions

@@ -1,7 +1,10 @@
+//! The `kitti-train` binary: parses the command line, runs the command and
+//! exits with its code (0, 1 or 2; the table is on `kitti_train::Cli`).
+
 use std::process::ExitCode;
 
 use clap::Parser;
-use kitti_train::{Cli, Command};
+use kitti_train::Cli;
 
 /// Keeps freed memory in the process. Every tensor op allocates a fresh
 /// output, often tens of MiB; glibc serves such blocks with mmap and hands
@@ -26,18 +29,10 @@ fn keep_freed_memory() {
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn keep_freed_memory() {}
 
+/// Parses the command line, runs the command and exits with its code (the
+/// table is on `kitti_train::Cli`).
 fn main() -> ExitCode {
     keep_freed_memory();
     let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Fit(args) => kitti_train::fit::run(&args).map(|_| 0),
-        Command::Predict(args) => kitti_train::predict::run(&args).map(|s| u8::from(s.failed > 0)),
-    };
-    match result {
-        Ok(code) => ExitCode::from(code),
-        Err(msg) => {
-            eprintln!("kitti-train: error: {msg}");
-            ExitCode::from(2)
-        }
-    }
+    ExitCode::from(kitti_train::exit_code(kitti_train::run(cli.command)))
 }

@@ -30,26 +30,23 @@ impl Store {
 
     /// Overwrites every tensor from `tensors` (a checkpoint); every name
     /// must be present with its shape.
-    pub fn load(
-        &self,
-        tensors: &std::collections::HashMap<String, Tensor>,
-    ) -> std::result::Result<(), String> {
+    pub fn load(&self, tensors: &std::collections::HashMap<String, Tensor>) -> anyhow::Result<()> {
+        use anyhow::Context as _;
         for (name, var) in self.params.iter().chain(self.buffers.iter()) {
             let t = tensors
                 .get(name)
-                .ok_or_else(|| format!("checkpoint has no tensor '{name}'"))?;
+                .with_context(|| format!("checkpoint has no tensor '{name}'"))?;
             if t.dims() != var.dims() {
-                return Err(format!(
+                anyhow::bail!(
                     "checkpoint tensor '{name}' has shape {:?}, the model {:?}",
                     t.dims(),
                     var.dims()
-                ));
+                );
             }
-            let t = t
-                .to_dtype(var.dtype())
-                .and_then(|t| t.to_device(var.device()));
-            var.set(&t.map_err(|e| e.to_string())?)
-                .map_err(|e| format!("{name}: {e}"))?;
+            t.to_dtype(var.dtype())
+                .and_then(|t| t.to_device(var.device()))
+                .and_then(|t| var.set(&t))
+                .with_context(|| format!("checkpoint tensor '{name}'"))?;
         }
         Ok(())
     }

@@ -5,6 +5,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
+use anyhow::{bail, Context as _};
 use memmap2::Mmap;
 
 /// The element types are the writer's own, so reader and writer cannot
@@ -20,9 +21,9 @@ pub struct Header {
 }
 
 /// Parses the header at the start of `bytes`. Errors name the field.
-pub fn parse_header(bytes: &[u8]) -> Result<Header, String> {
+pub fn parse_header(bytes: &[u8]) -> anyhow::Result<Header> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err("not an .npy file (magic \\x93NUMPY missing)".into());
+        bail!("not an .npy file (magic \\x93NUMPY missing)");
     }
     let (len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
@@ -30,41 +31,41 @@ pub fn parse_header(bytes: &[u8]) -> Result<Header, String> {
             u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
             12,
         ),
-        v => return Err(format!("unsupported .npy format version {v}")),
+        v => bail!("unsupported .npy format version {v}"),
     };
     let text = bytes
         .get(start..start + len)
-        .ok_or("header runs past the end of the file")?;
-    let text = std::str::from_utf8(text).map_err(|_| "header is not text")?;
-    let field = |key: &str| -> Result<&str, String> {
+        .context("header runs past the end of the file")?;
+    let text = std::str::from_utf8(text).context("header is not text")?;
+    let field = |key: &str| -> anyhow::Result<&str> {
         let pat = format!("'{key}':");
         let at = text
             .find(&pat)
-            .ok_or_else(|| format!("header: no '{key}'"))?;
+            .with_context(|| format!("header: no '{key}'"))?;
         Ok(text[at + pat.len()..].trim_start())
     };
     let descr = field("descr")?;
     let descr = descr
         .strip_prefix('\'')
         .and_then(|d| d.split('\'').next())
-        .ok_or("header: 'descr' is not a string")?;
+        .context("header: 'descr' is not a string")?;
     let dtype = Dtype::from_descr(descr)
-        .ok_or_else(|| format!("header: 'descr' {descr} is not one of <f4 <i8 <i2 |u1"))?;
+        .with_context(|| format!("header: 'descr' {descr} is not one of <f4 <i8 <i2 |u1"))?;
     if !field("fortran_order")?.starts_with("False") {
-        return Err("header: 'fortran_order' is not False (only C order is read)".into());
+        bail!("header: 'fortran_order' is not False (only C order is read)");
     }
     let shape = field("shape")?;
     let inner = shape
         .strip_prefix('(')
         .and_then(|s| s.split(')').next())
-        .ok_or("header: 'shape' is not a tuple")?;
+        .context("header: 'shape' is not a tuple")?;
     let shape = inner
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .map(|s| {
             s.parse::<usize>()
-                .map_err(|_| format!("header: shape entry '{s}'"))
+                .with_context(|| format!("header: shape entry '{s}'"))
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok(Header {
@@ -82,21 +83,22 @@ pub struct NpyArray {
 }
 
 impl NpyArray {
-    pub fn open(path: &Path) -> Result<NpyArray, String> {
-        let file = File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn open(path: &Path) -> anyhow::Result<NpyArray> {
+        let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
         // SAFETY: the targets are read-only inputs; nothing in this process
         // writes or truncates them while the map lives.
-        let map = unsafe { Mmap::map(&file) }.map_err(|e| format!("{}: {e}", path.display()))?;
-        let header = parse_header(&map).map_err(|e| format!("{}: {e}", path.display()))?;
+        let map = unsafe { Mmap::map(&file) }
+            .with_context(|| format!("{}: cannot map", path.display()))?;
+        let header = parse_header(&map).with_context(|| path.display().to_string())?;
         let count: usize = header.shape.iter().product();
         let need = header.data_offset + count * header.dtype.size();
         if map.len() < need {
-            return Err(format!(
+            bail!(
                 "{}: {} bytes, the header's shape {:?} needs {need}",
                 path.display(),
                 map.len(),
                 header.shape
-            ));
+            );
         }
         Ok(NpyArray {
             path: path.to_path_buf(),
@@ -180,19 +182,18 @@ mod tests {
 
     #[test]
     fn rejects_what_it_cannot_read() {
-        assert!(parse_header(b"PK\x03\x04 not numpy")
-            .unwrap_err()
-            .contains("magic"));
+        let err = |bytes: &[u8]| format!("{:#}", parse_header(bytes).unwrap_err());
+        assert!(err(b"PK\x03\x04 not numpy").contains("magic"));
         let dict = b"{'descr': '<f4', 'fortran_order': True, 'shape': (2,), }\n";
         let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
         bytes.extend_from_slice(&(dict.len() as u16).to_le_bytes());
         bytes.extend_from_slice(dict);
-        assert!(parse_header(&bytes).unwrap_err().contains("fortran_order"));
+        assert!(err(&bytes).contains("fortran_order"));
         let dict = b"{'descr': '>f8', 'fortran_order': False, 'shape': (2,), }\n";
         let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
         bytes.extend_from_slice(&(dict.len() as u16).to_le_bytes());
         bytes.extend_from_slice(dict);
-        assert!(parse_header(&bytes).unwrap_err().contains("descr"));
+        assert!(err(&bytes).contains("descr"));
     }
 
     #[test]
@@ -217,6 +218,7 @@ mod tests {
         // A truncated file is refused with its name.
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 3]).unwrap();
-        assert!(NpyArray::open(&p).err().unwrap().contains("b.npy"));
+        let err = format!("{:#}", NpyArray::open(&p).err().unwrap());
+        assert!(err.contains("b.npy"), "{err}");
     }
 }

@@ -3,10 +3,18 @@
 
 use std::path::Path;
 
+use anyhow::Context as _;
 use plotters::prelude::*;
 
 /// Draws `series` (name, values per step) as a grid of panels into a PNG.
-pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String> {
+pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> anyhow::Result<()> {
+    let png = draw(series).with_context(|| format!("{}: cannot draw the plot", path.display()))?;
+    kitti_prep::io::write_atomic(path, &png)
+        .with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// The plot as PNG bytes.
+fn draw(series: &[(&str, Vec<f64>)]) -> anyhow::Result<Vec<u8>> {
     kitti_prep::plot::register_fonts();
     let font = kitti_prep::plot::FONT_FAMILY;
     let cols = 4usize;
@@ -15,7 +23,7 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE)?;
         let panels = root.split_evenly((rows, cols));
         for ((name, values), area) in series.iter().zip(panels.iter()) {
             let finite: Vec<f64> = values.iter().cloned().filter(|v| v.is_finite()).collect();
@@ -31,28 +39,24 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
                 .margin(8)
                 .x_label_area_size(30)
                 .y_label_area_size(55)
-                .build_cartesian_2d(0f64..steps, (lo - pad)..(hi + pad))
-                .map_err(|e| e.to_string())?;
+                .build_cartesian_2d(0f64..steps, (lo - pad)..(hi + pad))?;
             chart
                 .configure_mesh()
                 .x_desc("step")
                 .x_label_formatter(&|x| format!("{x:.0}"))
                 .light_line_style(WHITE)
                 .label_style((font, 12))
-                .draw()
-                .map_err(|e| e.to_string())?;
-            chart
-                .draw_series(LineSeries::new(
-                    values
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, v)| v.is_finite())
-                        .map(|(i, v)| (i as f64, *v)),
-                    &BLUE,
-                ))
-                .map_err(|e| e.to_string())?;
+                .draw()?;
+            chart.draw_series(LineSeries::new(
+                values
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(i, v)| (i as f64, *v)),
+                &BLUE,
+            ))?;
         }
-        root.present().map_err(|e| e.to_string())?;
+        root.present()?;
     }
     let mut png = Vec::new();
     image::ImageEncoder::write_image(
@@ -65,9 +69,8 @@ pub fn loss_plot(path: &Path, series: &[(&str, Vec<f64>)]) -> Result<(), String>
         w,
         h,
         image::ExtendedColorType::Rgb8,
-    )
-    .map_err(|e| e.to_string())?;
-    kitti_prep::io::write_atomic(path, &png).map_err(|e| format!("{}: {e}", path.display()))
+    )?;
+    Ok(png)
 }
 
 #[cfg(test)]

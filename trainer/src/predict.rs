@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Tensor};
 use clap::Args;
 use kitti_prep::geometry::projection::Divisor;
@@ -61,23 +62,23 @@ pub struct PredictSummary {
     pub failed: usize,
 }
 
-pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
+pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
     let device = crate::fit::device(args.cuda)?;
     let (config, tensors) = crate::ckpt::load(&args.ckpt, &device)?;
     let builder = Builder::new(0, &device, DType::F32);
-    let net = Network::new(&builder, config.clone()).map_err(|e| e.to_string())?;
+    let net = Network::new(&builder, config.clone())?;
     builder
         .store
         .borrow()
         .load(&tensors)
-        .map_err(|e| format!("{}: {e}", args.ckpt.display()))?;
-    let ds = Dataset::open(&args.root).map_err(|e| format!("{e:#}"))?;
-    let split = ds.split(Some(&args.split)).map_err(|e| format!("{e:#}"))?;
+        .with_context(|| args.ckpt.display().to_string())?;
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(Some(&args.split))?;
     if kitti_prep::io::same_dir(&args.out, &args.root) {
-        return Err("--out must not be the dataset root".into());
+        bail!("--out must not be the dataset root");
     }
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
-    let e = |e: candle_core::Error| e.to_string();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let started = Instant::now();
     let (mut written, mut failed, mut detections) = (0, 0, 0);
     let progress = indicatif::ProgressBar::new(split.ids.len() as u64);
@@ -89,17 +90,19 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
     progress.set_prefix("predict");
     for id in &split.ids {
         progress.inc(1);
-        let frame = (|| -> Result<String, String> {
+        // A frame that cannot be read is a data error: reported, counted
+        // and skipped.
+        let frame = (|| -> anyhow::Result<String> {
             let calib_path = ds.calib_path(id);
-            let bytes =
-                std::fs::read(&calib_path).map_err(|e| format!("{}: {e}", calib_path.display()))?;
+            let bytes = std::fs::read(&calib_path)
+                .with_context(|| format!("{}: cannot read", calib_path.display()))?;
             let (calib, problems) = parse_calib(&bytes);
             let calib = calib.ok_or_else(|| {
                 let why: Vec<String> = problems
                     .into_iter()
                     .map(|p| p.in_file(&calib_path, Some(id)).to_string())
                     .collect();
-                format!("no usable P2: {}", why.join("; "))
+                anyhow!("no usable P2: {}", why.join("; "))
             })?;
             let p2 = calib.p[2].expect("a parsed calib has P2");
             let cam = calib.camera(Divisor::Homogeneous).expect("P2 present");
@@ -107,7 +110,7 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
             let affine = Affine::for_sizes((w, h), config.input);
             let input = warp_normalise(w, h, &rgb, &affine, config.input);
             let (iw, ih) = (config.input.0 as usize, config.input.1 as usize);
-            let x = Tensor::from_vec(input, (1, 3, ih, iw), &device).map_err(e)?;
+            let x = Tensor::from_vec(input, (1, 3, ih, iw), &device)?;
             let p2f: Vec<f32> = p2.iter().map(|v| *v as f32).collect();
             let aff = vec![
                 affine.s as f32,
@@ -117,15 +120,14 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
                 affine.s as f32,
                 affine.ty as f32,
             ];
-            let cams = CameraBatch::new(&[p2f], &[aff], &device, DType::F32).map_err(e)?;
-            let o = net.forward(&x, &cams, 1.0, false).map_err(e)?;
-            let v = |t: &Tensor| -> Result<Vec<f32>, String> {
+            let cams = CameraBatch::new(&[p2f], &[aff], &device, DType::F32)?;
+            let o = net.forward(&x, &cams, 1.0, false)?;
+            let v = |t: &Tensor| -> candle_core::Result<Vec<f32>> {
                 t.squeeze(0)
                     .and_then(|t| t.flatten_all())
                     .and_then(|t| t.to_vec1::<f32>())
-                    .map_err(e)
             };
-            let heat = v(&candle_nn::ops::sigmoid(&o.heatmap).map_err(e)?)?;
+            let heat = v(&candle_nn::ops::sigmoid(&o.heatmap)?)?;
             let (off2, size2, off3, size3, heading, depth) = (
                 v(&o.offset_2d)?,
                 v(&o.size_2d)?,
@@ -134,7 +136,7 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
                 v(&o.heading)?,
                 v(&o.depth)?,
             );
-            let (_, _, oh, ow) = o.heatmap.dims4().map_err(e)?;
+            let (_, _, oh, ow) = o.heatmap.dims4()?;
             let maps = FrameMaps {
                 width: ow,
                 height: oh,
@@ -169,18 +171,18 @@ pub fn run(args: &PredictArgs) -> Result<PredictSummary, String> {
                 detections += text.lines().count();
                 let path = args.out.join(format!("{id}.txt"));
                 kitti_prep::io::write_atomic(&path, text.as_bytes())
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
                 written += 1;
             }
-            Err(msg) => {
-                progress.suspend(|| eprintln!("frame {id}: {msg}"));
+            Err(err) => {
+                progress.suspend(|| kitti_prep::errln!("frame {id}: {err:#}"));
                 failed += 1;
             }
         }
     }
     progress.finish_and_clear();
     let secs = started.elapsed().as_secs_f64();
-    eprintln!(
+    kitti_prep::errln!(
         "predict: {written} frames written ({failed} failed), {detections} detections, {:.2} images/s, results in {}",
         written as f64 / secs.max(1e-9),
         args.out.display()
