@@ -3,4 +3,5 @@
 //! <module>`.
 
 mod docs;
+mod errors;
 mod overfit;
