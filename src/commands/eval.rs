@@ -18,7 +18,7 @@ use crate::eval::{
     evaluate, ClassResult, ClassSpec, Detection, Difficulty, Evaluation, Frame, GroundTruth,
     Metric, Options,
 };
-use crate::io::write_stdout;
+use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
@@ -281,6 +281,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let split = ds.split(args.split.as_deref())?;
     if split.ids.is_empty() {
         anyhow::bail!("split '{}' has no frames", split.name);
+    }
+    if let Some(out) = &args.out {
+        let mut inputs = vec![args.gt.as_path(), args.pred.as_path()];
+        inputs.extend(split.file.as_deref());
+        refuse_overlap("--out", out, &inputs)?;
     }
 
     let loaded: Vec<LoadedFrame> = split

@@ -620,3 +620,244 @@ fn a_closed_pipe_exits_quietly_and_a_full_disk_exits_2() {
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
 }
+
+/// The one output guard, for every command and every output flag: an
+/// output that is, lies inside, or contains an input (also through a
+/// symlink) is refused with exit 2 and nothing in the dataset changes.
+#[test]
+fn no_output_flag_can_point_into_an_input() {
+    use crate::common::{fixture_dataset, snapshot};
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("kitti");
+    fixture_dataset(&root, &["000000", "000001"]);
+    let sets = root.join("ImageSets");
+    std::fs::create_dir_all(&sets).unwrap();
+    std::fs::write(sets.join("trainval.txt"), "000000\n000001\n").unwrap();
+    let sizes = tmp.path().join("sizes.tsv");
+    std::fs::write(&sizes, "frame width height\n000000 1242 375\n").unwrap();
+    let link = tmp.path().join("labels_link");
+    std::os::unix::fs::symlink(root.join("training/label_2"), &link).unwrap();
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (r, labels, calib, images) = (
+        s(&root),
+        s(&root.join("training/label_2")),
+        s(&root.join("training/calib")),
+        s(&root.join("training/image_2")),
+    );
+    let split = s(&sets.join("trainval.txt"));
+    let sizes_s = s(&sizes);
+    let common = ["--split", "trainval", "--image-sizes", sizes_s.as_str()];
+    let with = |cmd: &[&str], flag: &str, target: &str| -> Vec<String> {
+        let mut v: Vec<String> = cmd.iter().map(|a| a.to_string()).collect();
+        v.extend(common.iter().map(|a| a.to_string()));
+        v.extend([flag.to_string(), target.to_string()]);
+        v
+    };
+    let out_dir = s(&tmp.path().join("out"));
+    let mut cases: Vec<Vec<String>> = Vec::new();
+    for target in [
+        labels.clone(),
+        format!("{labels}/new"),
+        s(&link.join("new")),
+        s(&root.join("training")),
+        calib.clone(),
+        images.clone(),
+        r.clone(),
+    ] {
+        cases.push(with(&["fix-boxes", &r], "--out", &target));
+        cases.push(with(&["stats", &r, "--no-plots"], "--out", &target));
+        cases.push(with(
+            &["targets", &r, "--resolution", "320x96"],
+            "--out",
+            &target,
+        ));
+        cases.push(with(&["show", &r, "000000"], "--out", &target));
+    }
+    for target in [
+        split.clone(),
+        sizes_s.clone(),
+        format!("{labels}/report.csv"),
+        s(&link.join("000000.txt")),
+    ] {
+        cases.push(with(
+            &["fix-boxes", &r, "--out", &out_dir],
+            "--report",
+            &target,
+        ));
+    }
+    // eval reads a ground-truth and a result folder (and the split).
+    for target in [labels.clone(), format!("{labels}/pr"), s(&link)] {
+        cases.push(vec![
+            "eval".into(),
+            "--gt".into(),
+            labels.clone(),
+            "--pred".into(),
+            calib.clone(),
+            "--out".into(),
+            target,
+        ]);
+    }
+    cases.push(vec![
+        "eval".into(),
+        "--gt".into(),
+        labels.clone(),
+        "--pred".into(),
+        s(&tmp.path().join("preds")),
+        "--out".into(),
+        s(&tmp.path().join("preds/pr")),
+    ]);
+    std::fs::create_dir_all(tmp.path().join("preds")).unwrap();
+    // show's second label set is an input too.
+    cases.push(vec![
+        "show".into(),
+        r.clone(),
+        "000000".into(),
+        "--labels".into(),
+        s(&tmp.path().join("preds")),
+        "--out".into(),
+        s(&tmp.path().join("preds")),
+    ]);
+    let before = (snapshot(&root), snapshot(&tmp.path().join("preds")));
+    for args in &cases {
+        let run = crate::common::run(args);
+        run.expect_code(2);
+        assert!(
+            run.stderr.contains("never writes into its inputs"),
+            "{args:?}: {}",
+            run.stderr
+        );
+    }
+    let after = (snapshot(&root), snapshot(&tmp.path().join("preds")));
+    assert!(before == after, "an input changed");
+    assert!(
+        !tmp.path().join("out").exists(),
+        "a refused run created --out"
+    );
+}
+
+/// Frame ids come from split files and become file names: one that is a
+/// path is refused where the split is read, naming the file and line, for
+/// every command; `show`'s positional frames follow the same rule.
+#[test]
+fn frame_ids_that_are_paths_are_refused_with_their_line() {
+    use crate::common::fixture_dataset;
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("kitti");
+    fixture_dataset(&root, &["000000"]);
+    let split = tmp.path().join("evil.txt");
+    for (i, bad) in ["../../X", "/etc/passwd", "000000.txt"].iter().enumerate() {
+        std::fs::write(&split, format!("000000\n{bad}\n")).unwrap();
+        let (r, sp) = (root.to_str().unwrap(), split.to_str().unwrap());
+        let out = tmp.path().join(format!("out{i}"));
+        let out = out.to_str().unwrap();
+        for args in [
+            vec!["validate", r, "--split", sp],
+            vec!["fix-boxes", r, "--split", sp, "--out", out],
+            vec!["targets", r, "--split", sp, "--out", out],
+            vec!["stats", r, "--split", sp, "--out", out, "--no-plots"],
+            vec!["show", r, "--split", sp, "--out", out],
+        ] {
+            let run = crate::common::run(&args);
+            run.expect_code(2);
+            let want = format!("evil.txt:2: field frame: '{bad}' is not a frame id");
+            assert!(run.stderr.contains(&want), "{args:?}: {}", run.stderr);
+        }
+        let run = crate::common::run(["show", r, bad, "--out", out]);
+        assert_eq!(run.code, 1, "{}", run.stderr);
+        assert!(run.stderr.contains("is not a frame id"), "{}", run.stderr);
+    }
+    // A split given as a path that does not exist is not looked up as a
+    // name, and an empty split is refused.
+    let r = root.to_str().unwrap();
+    let run = crate::common::run(["validate", r, "--split", "/missing.txt"]);
+    run.expect_code(2);
+    assert!(
+        run.stderr.contains("split file /missing.txt: no such file"),
+        "{}",
+        run.stderr
+    );
+    std::fs::write(&split, "\n\n").unwrap();
+    let run = crate::common::run(["validate", r, "--split", split.to_str().unwrap()]);
+    run.expect_code(2);
+    assert!(run.stderr.contains("lists no frames"), "{}", run.stderr);
+}
+
+/// One value never loses a split: a 16th field of 1e20 and z = 1e20 used
+/// to make the object table's type inference fail (no manifest, no
+/// parquet). Objects with an error of validate (here: occluded -1,
+/// truncated -0.5, alpha 7, rotation_y -9) get no slot in targets and are
+/// left out of stats, each reported, exit 1; the other frames are written.
+#[test]
+fn extreme_values_and_invalid_objects_keep_the_other_frames() {
+    use crate::common::fixture_dataset;
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("kitti");
+    let ids = ["000000", "000001", "000002"];
+    fixture_dataset(&root, &ids);
+    let sets = root.join("ImageSets");
+    std::fs::create_dir_all(&sets).unwrap();
+    std::fs::write(sets.join("trainval.txt"), ids.join("\n")).unwrap();
+    let label = |id: &str| root.join(format!("training/label_2/{id}.txt"));
+    // 000001: a car far away with a score column of 1e20.
+    let mut text = std::fs::read_to_string(label("000001")).unwrap();
+    text += "Car 0.00 0 0.00 100.00 100.00 150.00 140.00 1.50 1.60 3.90 1.00 1.70 100000000000000000000 0.00 100000000000000000000\n";
+    std::fs::write(label("000001"), &text).unwrap();
+    // 000002: the range errors on one more car.
+    let mut text = std::fs::read_to_string(label("000002")).unwrap();
+    text += "Car -0.50 -1 7.00 600.00 150.00 700.00 250.00 1.50 1.60 4.00 0.00 1.60 20.00 -9.00\n";
+    std::fs::write(label("000002"), &text).unwrap();
+    let (r, out) = (root.to_str().unwrap(), tmp.path().join("t"));
+    let run = crate::common::run([
+        "targets",
+        r,
+        "--split",
+        "trainval",
+        "--resolution",
+        "320x96",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    run.expect_code(1);
+    for field in ["truncated", "occluded", "alpha", "rotation_y"] {
+        let want = format!(
+            "000002.txt:{}: error[range]: field {field}",
+            text.lines().count()
+        );
+        assert!(run.stderr.contains(&want), "lacks {want:?}: {}", run.stderr);
+    }
+    let dir = out.join("trainval");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["frames"], serde_json::json!(ids));
+    assert_eq!(manifest["skipped"]["invalid_label"], 1);
+    assert!(dir.join("objects.parquet").is_file());
+    let csv = std::fs::read_to_string(dir.join("objects.csv")).unwrap();
+    assert!(
+        csv.contains(",100000000000000000000\n"),
+        "the score is kept"
+    );
+    assert!(csv.contains(",invalid_label,"));
+    // No staging folder is left beside the published run.
+    let names = crate::common::dir_names(&out);
+    assert_eq!(names, ["trainval"], "{names:?}");
+
+    let stats = tmp.path().join("s");
+    let run = crate::common::run([
+        "stats",
+        r,
+        "--split",
+        "trainval",
+        "--no-plots",
+        "--format",
+        "json",
+        "--out",
+        stats.to_str().unwrap(),
+    ]);
+    run.expect_code(1);
+    assert!(
+        run.stderr.contains("(left out of the tables)"),
+        "{}",
+        run.stderr
+    );
+    assert!(stats.join("objects.parquet").is_file());
+}
