@@ -88,7 +88,7 @@ pub struct EvalArgs {
     /// precision at each recall step being the best at any recall at least
     /// as high (the definition of AP|R40, for small sets such as overfitting
     /// checks). On the full val split `exact` came out 2.3 points below to
-    /// 0.3 above `devkit` on AP|R40 (8.4 below to 2.7 above on AP|R11),
+    /// 0.3 above `devkit` on AP|R40 (8.4 below to 3.0 above on AP|R11),
     /// mostly below because the devkit gives the last true positive a recall
     /// step of its own. With `exact`, AP|R11 is read off the same curve and
     /// `--r11` has no effect.
