@@ -15,8 +15,8 @@ use super::Outcome;
 use crate::errln;
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
 use crate::eval::{
-    evaluate, ClassResult, ClassSpec, Detection, Difficulty, Evaluation, Frame, GroundTruth,
-    Metric, Options,
+    evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, Evaluation, Frame,
+    GroundTruth, Metric, Options,
 };
 use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::label::{parse_labels, ScoreField};
@@ -100,6 +100,64 @@ pub struct EvalArgs {
     /// `pr_<class>_<metric>.png` plot, for metric 2d, bev, 3d and aos.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+
+    /// Also evaluate by distance: bin edges in metres, comma-separated and
+    /// increasing (`0,15,30,45,60` gives four bins). In the bin (lo, hi], a
+    /// ground-truth object whose label z is outside it is ignored as one
+    /// too hard for the difficulty is: neither a miss, nor is a detection
+    /// matched to it a false positive. JSON gets `"by_depth": {"0-15":
+    /// {<class>: ...}, ...}`, text one table per bin.
+    #[arg(long, value_name = "EDGES", value_delimiter = ',', num_args = 1..)]
+    pub depth_bins: Vec<f64>,
+
+    /// With --depth-bins, which side the bin filters: `gt`, ground truth
+    /// only (the rule of DEVIANT's per-distance devkits), or `both`,
+    /// detections whose z is outside the bin are also left out (CLOCs'
+    /// rule).
+    #[arg(long, value_enum, default_value_t = DepthFilterArg::Gt)]
+    pub depth_filter: DepthFilterArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DepthFilterArg {
+    Gt,
+    Both,
+}
+
+/// The bins `(lo, hi]` of `--depth-bins`, checked.
+fn depth_bins(edges: &[f64], filter: DepthFilterArg) -> anyhow::Result<Vec<DepthRange>> {
+    if edges.len() == 1 {
+        anyhow::bail!("--depth-bins: give at least two edges (one bin), e.g. 0,30");
+    }
+    for w in edges.windows(2) {
+        if !(w[0].is_finite() && w[1].is_finite() && w[0] < w[1]) {
+            anyhow::bail!(
+                "--depth-bins: edges must be finite and increasing, got {} then {}",
+                w[0],
+                w[1]
+            );
+        }
+    }
+    Ok(edges
+        .windows(2)
+        .map(|w| DepthRange {
+            lo: w[0],
+            hi: w[1],
+            filter_detections: filter == DepthFilterArg::Both,
+        })
+        .collect())
+}
+
+/// The JSON key of a bin: `lo-hi`, integers written without a fraction.
+pub fn bin_key(r: &DepthRange) -> String {
+    let num = |v: f64| {
+        if v.fract() == 0.0 && v.abs() < 1e15 {
+            format!("{v:.0}")
+        } else {
+            format!("{v}")
+        }
+    };
+    format!("{}-{}", num(r.lo), num(r.hi))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -262,7 +320,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let options = Options {
         r11: args.r11.into(),
         recall_points: args.recall_points.into(),
+        depth: None,
     };
+    let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
     for (flag, dir) in [("--gt", &args.gt), ("--pred", &args.pred)] {
         if !dir.is_dir() {
             anyhow::bail!("{flag} {}: not a directory", dir.display());
@@ -316,13 +376,50 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         );
     }
 
-    let evaluation = evaluate(&frames, &specs, options);
+    let runs: Vec<Options> = std::iter::once(options)
+        .chain(bins.iter().map(|&b| Options {
+            depth: Some(b),
+            ..options
+        }))
+        .collect();
+    let mut evaluations = evaluate_each(&frames, &specs, &runs);
+    let by_depth = evaluations.split_off(1);
+    let evaluation = evaluations.pop().expect("the plain run");
     if !evaluation.orientation_valid {
         errln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
     }
     let report = match args.format {
-        ReportFormat::Json => serde_json::to_string_pretty(&to_json(&evaluation))? + "\n",
-        ReportFormat::Text => to_text(&evaluation, &split.name, &args.pred),
+        ReportFormat::Json => {
+            let mut doc = to_json(&evaluation);
+            if !by_depth.is_empty() {
+                let bins: Map<String, Value> = bins
+                    .iter()
+                    .zip(&by_depth)
+                    .map(|(b, e)| (bin_key(b), to_json(e)))
+                    .collect();
+                doc.as_object_mut()
+                    .expect("an object")
+                    .insert("by_depth".into(), Value::Object(bins));
+            }
+            serde_json::to_string_pretty(&doc)? + "\n"
+        }
+        ReportFormat::Text => {
+            let mut text = to_text(&evaluation, &split.name, &args.pred);
+            for (b, e) in bins.iter().zip(&by_depth) {
+                text.push_str(&format!(
+                    "\n==== depth ({}, {}] m{} ====\n",
+                    b.lo,
+                    b.hi,
+                    if b.filter_detections {
+                        ", detections filtered too"
+                    } else {
+                        ""
+                    }
+                ));
+                text.push_str(&to_text(e, &split.name, &args.pred));
+            }
+            text
+        }
     };
     write_stdout(&report)?;
     if let Some(dir) = &args.out {

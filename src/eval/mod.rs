@@ -343,12 +343,33 @@ fn sampling_index(s: Sampling) -> usize {
     }
 }
 
-/// How the precision-recall curves are sampled.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// How the precision-recall curves are sampled, and which objects count.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Options {
     /// Where AP|R11 comes from (with [`RecallPoints::Devkit`] only).
     pub r11: R11Source,
     pub recall_points: RecallPoints,
+    /// Evaluate one depth bin only (`None`: every depth).
+    pub depth: Option<DepthRange>,
+}
+
+/// A depth bin `(lo, hi]` of the label z (metres). A ground-truth object of
+/// the evaluated class outside it is ignored exactly as one too hard for
+/// the difficulty is (neither a miss, nor does a detection matched to it
+/// become a false positive), the rule of DEVIANT's per-distance copies of
+/// the devkit. With `filter_detections` (CLOCs' rule) detections whose z
+/// is outside the bin are also left out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthRange {
+    pub lo: f64,
+    pub hi: f64,
+    pub filter_detections: bool,
+}
+
+impl DepthRange {
+    pub fn contains(&self, z: f64) -> bool {
+        z > self.lo && z <= self.hi
+    }
 }
 
 /// The result of [`evaluate`].
@@ -464,7 +485,15 @@ struct Slice {
 }
 
 impl Slice {
-    fn build(frames: &[Frame], prepared: &[Prepared], spec: &ClassSpec, d: Difficulty) -> Slice {
+    fn build(
+        frames: &[Frame],
+        prepared: &[Prepared],
+        spec: &ClassSpec,
+        d: Difficulty,
+        depth: Option<DepthRange>,
+    ) -> Slice {
+        let outside = |z: f64| depth.is_some_and(|r| !r.contains(z));
+        let drop_detection = |z: f64| depth.is_some_and(|r| r.filter_detections && !r.contains(z));
         let mut s = Slice::default();
         let mut gt_keep = Vec::new();
         let mut det_keep = Vec::new();
@@ -476,6 +505,7 @@ impl Slice {
                 let g = &frame.ground_truth[i];
                 let ignored = if g.class == spec.class {
                     d.excludes_ground_truth(g.truncation, g.occlusion, &g.bbox)
+                        || outside(g.box3d.z)
                 } else if spec.neighbour == Some(g.class) {
                     true
                 } else {
@@ -489,6 +519,9 @@ impl Slice {
             let det0 = s.det_ignored.len();
             for (k, &j) in p.det.iter().enumerate() {
                 let det = &frame.detections[j];
+                if drop_detection(det.box3d.z) {
+                    continue;
+                }
                 let ignored = if d.detection_too_small(&det.bbox) {
                     true
                 } else if det.class == Some(spec.class) {
@@ -755,19 +788,36 @@ impl SubView {
 /// thresholds, all difficulties and both samplings, sampled as `options`
 /// say.
 pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], options: Options) -> Evaluation {
+    let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
+    evaluate_prepared(frames, &prepared, classes, options)
+}
+
+/// [`evaluate`] once per option set (one per depth bin, say), the frames'
+/// overlaps computed once for all.
+pub fn evaluate_each(frames: &[Frame], classes: &[ClassSpec], runs: &[Options]) -> Vec<Evaluation> {
+    let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
+    runs.iter()
+        .map(|&options| evaluate_prepared(frames, &prepared, classes, options))
+        .collect()
+}
+
+fn evaluate_prepared(
+    frames: &[Frame],
+    prepared: &[Prepared],
+    classes: &[ClassSpec],
+    options: Options,
+) -> Evaluation {
     let orientation_valid = frames
         .iter()
         .flat_map(|f| &f.detections)
         .all(|d| d.alpha != -10.0);
-    let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
     let slice_keys: Vec<(usize, Difficulty)> = (0..classes.len())
         .flat_map(|c| Difficulty::ALL.map(|d| (c, d)))
         .collect();
     let slices: Vec<Slice> = slice_keys
         .par_iter()
-        .map(|&(c, d)| Slice::build(frames, &prepared, &classes[c], d))
+        .map(|&(c, d)| Slice::build(frames, prepared, &classes[c], d, options.depth))
         .collect();
-    drop(prepared);
     // (slice, overlap kind, IoU index)
     let jobs: Vec<(usize, OverlapKind, usize)> = (0..slices.len())
         .flat_map(|s| OverlapKind::ALL.map(|k| (s, k)))

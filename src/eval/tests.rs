@@ -373,7 +373,7 @@ fn grouped_counting_equals_counting_each_threshold() {
     let mut checked = 0;
     for spec in &classes {
         for d in Difficulty::ALL {
-            let slice = Slice::build(&frames, &prepared, spec, d);
+            let slice = Slice::build(&frames, &prepared, spec, d, None);
             for kind in OverlapKind::ALL {
                 // The devkit's thresholds, and every score (what
                 // `RecallPoints::Exact` counts at: long runs of thresholds).
@@ -602,6 +602,123 @@ fn exact_recall_points_give_100_for_perfect_detections() {
                     "{:?} {d:?} {s:?}: {ap}",
                     c.spec.class
                 );
+            }
+        }
+    }
+}
+
+/// The depth-bin rule by hand, with exact recall points so that a single
+/// object reads as 100 or 0. Two easy cars, at z = 10 and z = 40, in
+/// separate frames; the one at 40 is found with a box far off (a false
+/// positive at the far car's place) and the near one exactly.
+#[test]
+fn depth_bins_ignore_ground_truth_outside_and_optionally_detections() {
+    let near = car_gt(1.0, 10.0, Rect::new(500.0, 150.0, 620.0, 260.0));
+    let far = car_gt(1.0, 40.0, Rect::new(600.0, 170.0, 640.0, 215.0));
+    let mut wrong = as_detection(&far, 0.9);
+    wrong.bbox = Rect::new(100.0, 170.0, 140.0, 215.0);
+    wrong.box3d.x = -30.0;
+    let frames = vec![
+        Frame {
+            ground_truth: vec![near.clone()],
+            detections: vec![as_detection(&near, 0.5)],
+        },
+        Frame {
+            ground_truth: vec![far.clone()],
+            detections: vec![wrong, as_detection(&far, 0.8)],
+        },
+    ];
+    let bin = |lo, hi, filter_detections| Options {
+        recall_points: RecallPoints::Exact,
+        depth: Some(DepthRange {
+            lo,
+            hi,
+            filter_detections,
+        }),
+        ..Options::default()
+    };
+    let runs = [
+        bin(0.0, 15.0, false),
+        bin(0.0, 15.0, true),
+        bin(30.0, 60.0, false),
+    ];
+    let e = evaluate_each(&frames, &specs()[..1], &runs);
+    let ap = |e: &Evaluation| {
+        e.classes[0]
+            .ap(Metric::TwoD, 0, Difficulty::Easy, Sampling::R40)
+            .unwrap()
+    };
+    // (0, 15]: the far car is ignored and so is its correct detection, but
+    // the wrong box (score 0.9, matching nothing) stays a false positive:
+    // precision 1/2 at the only recall.
+    assert_eq!(e[0].classes[0].n_objects[0], 1);
+    assert!((ap(&e[0]) - 50.0).abs() < 1e-9, "{}", ap(&e[0]));
+    // With the detections filtered (CLOCs), the far boxes are gone: 100.
+    assert!((ap(&e[1]) - 100.0).abs() < 1e-9, "{}", ap(&e[1]));
+    // (30, 60]: the near car and its detection are out of the way; the
+    // far car is found after one false positive: precision 1/2.
+    assert!((ap(&e[2]) - 50.0).abs() < 1e-9, "{}", ap(&e[2]));
+    // The bin edges: z = 15 is in (0, 15], not in (15, 30].
+    let r = DepthRange {
+        lo: 0.0,
+        hi: 15.0,
+        filter_detections: false,
+    };
+    assert!(r.contains(15.0) && !r.contains(0.0));
+}
+
+/// The labels as their own detections give 100 in every bin, difficulty,
+/// metric and IoU, whichever side the bin filters.
+#[test]
+fn labels_as_predictions_give_100_in_every_depth_bin() {
+    let mut rng = Rng(7);
+    let frames: Vec<Frame> = (0..40)
+        .map(|i| {
+            let z = 5.0 + 55.0 * rng.next();
+            let x = -5.0 + 10.0 * rng.next();
+            let h = 3000.0 / z;
+            let u = 600.0 + 700.0 * x / z;
+            let g = car_gt(
+                x,
+                z,
+                Rect::new(u - h, 180.0 - h / 2.0, u + h, 180.0 + h / 2.0),
+            );
+            Frame {
+                detections: vec![as_detection(&g, 1.0 + i as f64)],
+                ground_truth: vec![g],
+            }
+        })
+        .collect();
+    let runs: Vec<Options> = [(0.0, 15.0), (15.0, 30.0), (30.0, 60.0)]
+        .into_iter()
+        .flat_map(|(lo, hi)| {
+            [false, true].map(|filter_detections| Options {
+                recall_points: RecallPoints::Exact,
+                depth: Some(DepthRange {
+                    lo,
+                    hi,
+                    filter_detections,
+                }),
+                ..Options::default()
+            })
+        })
+        .collect();
+    for e in evaluate_each(&frames, &specs()[..1], &runs) {
+        for m in [Metric::TwoD, Metric::Bev, Metric::ThreeD] {
+            for iou in 0..2 {
+                for d in Difficulty::ALL {
+                    if e.classes[0].n_objects[d.index()] == 0 {
+                        continue;
+                    }
+                    for s in [Sampling::R40, Sampling::R11] {
+                        let ap = e.classes[0].ap(m, iou, d, s).unwrap();
+                        assert!(
+                            (ap - 100.0).abs() < 1e-9,
+                            "{:?} {m:?} {d:?}: {ap}",
+                            e.options.depth
+                        );
+                    }
+                }
             }
         }
     }

@@ -443,3 +443,45 @@ fn named_split_text_report_and_curve_files() {
     let png = std::fs::read(out.join("pr_car_bev.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
 }
+
+/// `--depth-bins`: one nested result per bin under `by_depth`, keyed
+/// `lo-hi`; labels as predictions give 100 in every bin; bad edges are a
+/// usage error.
+#[test]
+fn depth_bins_nest_per_bin_and_refuse_bad_edges() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
+    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let pred = dir.path().to_str().unwrap();
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        pred,
+        "--format",
+        "json",
+        "--recall-points",
+        "exact",
+        "--depth-bins",
+        "0,15,30,80.5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json_of(&o);
+    let bins = v["by_depth"].as_object().unwrap();
+    assert_eq!(
+        bins.keys().collect::<Vec<_>>(),
+        ["0-15", "15-30", "30-80.5"]
+    );
+    for (key, result) in bins {
+        for (name, ap) in all_values(result) {
+            assert!(
+                ap.is_nan() || (ap - 100.0).abs() < 1e-9 || ap == 0.0,
+                "{key} {name}: {ap}"
+            );
+        }
+    }
+    for bad in ["30,15", "10", "0,nan"] {
+        let o = run(&["--gt", FIXTURE_LABELS, "--pred", pred, "--depth-bins", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
+    }
+}
