@@ -15,8 +15,8 @@ use super::Outcome;
 use crate::errln;
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
 use crate::eval::{
-    evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, Evaluation, Frame,
-    GroundTruth, Metric, Options,
+    evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, DifficultyRules,
+    Evaluation, Frame, GroundTruth, Metric, Options,
 };
 use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::label::{parse_labels, ScoreField};
@@ -116,6 +116,50 @@ pub struct EvalArgs {
     /// rule).
     #[arg(long, value_enum, default_value_t = DepthFilterArg::Gt)]
     pub depth_filter: DepthFilterArg,
+
+    /// IoU thresholds to evaluate every metric of every class at,
+    /// comma-separated (e.g. `0.1,0.3,0.5,0.7`), in place of the two
+    /// default ones (official and loose). JSON keys are the thresholds as
+    /// written (`"0.7"`).
+    #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1..)]
+    pub iou: Vec<f64>,
+
+    /// Which rules make the difficulty levels: `kitti` (height, occlusion
+    /// and truncation, as the devkit), `height` (only the minimum 2D
+    /// height of each level: 40 / 25 / 25 px, for labels whose occlusion
+    /// and truncation are missing or on another scale, e.g. KITTI-360), or
+    /// `none` (one level with every object of the class and every
+    /// detection, e.g. for nuScenes-style labels converted to KITTI files;
+    /// JSON lists then hold one value).
+    #[arg(long, value_enum, default_value_t = DifficultyArg::Kitti)]
+    pub difficulty: DifficultyArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DifficultyArg {
+    Kitti,
+    Height,
+    None,
+}
+
+impl From<DifficultyArg> for DifficultyRules {
+    fn from(d: DifficultyArg) -> Self {
+        match d {
+            DifficultyArg::Kitti => DifficultyRules::Kitti,
+            DifficultyArg::Height => DifficultyRules::Height,
+            DifficultyArg::None => DifficultyRules::None,
+        }
+    }
+}
+
+/// The levels reported: easy, moderate, hard, or the one level of
+/// `--difficulty none`.
+fn levels(e: &Evaluation) -> &'static [Difficulty] {
+    if e.options.difficulty == DifficultyRules::None {
+        &Difficulty::ALL[..1]
+    } else {
+        &Difficulty::ALL
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -316,11 +360,25 @@ fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
-    let specs = class_specs(&args.classes)?;
+    let mut specs = class_specs(&args.classes)?;
+    if !args.iou.is_empty() {
+        let mut ious: Vec<f64> = Vec::new();
+        for &iou in &args.iou {
+            if !(iou > 0.0 && iou <= 1.0) {
+                anyhow::bail!("--iou: {iou} is not an overlap in (0, 1]");
+            }
+            if !ious.contains(&iou) {
+                ious.push(iou);
+            }
+        }
+        specs = specs.into_iter().map(|s| s.with_ious(&ious)).collect();
+    }
+    let sweep = !args.iou.is_empty();
     let options = Options {
         r11: args.r11.into(),
         recall_points: args.recall_points.into(),
         depth: None,
+        difficulty: args.difficulty.into(),
     };
     let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
     for (flag, dir) in [("--gt", &args.gt), ("--pred", &args.pred)] {
@@ -404,7 +462,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
             serde_json::to_string_pretty(&doc)? + "\n"
         }
         ReportFormat::Text => {
-            let mut text = to_text(&evaluation, &split.name, &args.pred);
+            let mut text = to_text(&evaluation, &split.name, &args.pred, sweep);
             for (b, e) in bins.iter().zip(&by_depth) {
                 text.push_str(&format!(
                     "\n==== depth ({}, {}] m{} ====\n",
@@ -416,7 +474,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
                         ""
                     }
                 ));
-                text.push_str(&to_text(e, &split.name, &args.pred));
+                text.push_str(&to_text(e, &split.name, &args.pred, sweep));
             }
             text
         }
@@ -450,8 +508,7 @@ pub fn to_json(e: &Evaluation) -> Value {
             let mut by_iou = Map::new();
             for (k, &iou) in c.spec.ious.iter().enumerate() {
                 let aps = |s: Sampling| -> Value {
-                    let v: Option<Vec<f64>> =
-                        Difficulty::ALL.iter().map(|&d| c.ap(m, k, d, s)).collect();
+                    let v: Option<Vec<f64>> = levels(e).iter().map(|&d| c.ap(m, k, d, s)).collect();
                     json!(v)
                 };
                 by_iou.insert(
@@ -469,7 +526,8 @@ pub fn to_json(e: &Evaluation) -> Value {
 /// The summary: per class and IoU, one line per devkit result file name
 /// (`car_detection`, `car_orientation`, `car_detection_ground`,
 /// `car_detection_3d`) and sampling, with easy / moderate / hard.
-pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
+/// With `sweep` (`--iou`), the tables are titled by threshold only.
+pub fn to_text(e: &Evaluation, split: &str, pred: &Path, sweep: bool) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(
@@ -497,18 +555,27 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path) -> String {
             c.n_detections, c.n_objects[0], c.n_objects[1], c.n_objects[2]
         );
         for (k, &iou) in c.spec.ious.iter().enumerate() {
-            let which = if k == 0 { "official" } else { "loose" };
-            let title = format!("{name} AP@{} ({which})", iou_key(iou));
-            let _ = writeln!(
-                s,
-                "\n{title:<34}{:>10}{:>10}{:>10}",
-                "easy", "moderate", "hard"
-            );
+            let title = if sweep {
+                format!("{name} AP@{}", iou_key(iou))
+            } else {
+                let which = if k == 0 { "official" } else { "loose" };
+                format!("{name} AP@{} ({which})", iou_key(iou))
+            };
+            let _ = write!(s, "\n{title:<34}");
+            for d in levels(e) {
+                let heading = if levels(e).len() == 1 {
+                    "all"
+                } else {
+                    d.name()
+                };
+                let _ = write!(s, "{heading:>10}");
+            }
+            s.push('\n');
             for m in [Metric::TwoD, Metric::Aos, Metric::Bev, Metric::ThreeD] {
                 let label = format!("{}_{}", name.to_lowercase(), m.devkit_suffix());
                 for sampling in Sampling::ALL {
                     let _ = write!(s, "{label:<26} AP|{}:", sampling.name());
-                    for d in Difficulty::ALL {
+                    for &d in levels(e) {
                         match c.ap(m, k, d, sampling) {
                             Some(v) => {
                                 let _ = write!(s, "{v:>10.4}");

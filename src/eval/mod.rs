@@ -91,13 +91,15 @@ pub struct Frame {
 }
 
 /// A class the devkit evaluates, its neighbour class and its IoU thresholds.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ClassSpec {
     pub class: ObjectClass,
     /// Ground truth of this class is ignored rather than missed.
     pub neighbour: Option<ObjectClass>,
-    /// The official threshold, then the loose one papers also report.
-    pub ious: [f64; 2],
+    /// The thresholds to evaluate at: by default the official one, then
+    /// the loose one papers also report ([`ClassSpec::with_ious`] for a
+    /// sweep).
+    pub ious: Vec<f64>,
 }
 
 impl ClassSpec {
@@ -113,8 +115,14 @@ impl ClassSpec {
         Some(ClassSpec {
             class,
             neighbour,
-            ious,
+            ious: ious.to_vec(),
         })
+    }
+
+    /// The same class at other IoU thresholds (`--iou`), in the order given.
+    pub fn with_ious(mut self, ious: &[f64]) -> ClassSpec {
+        self.ious = ious.to_vec();
+        self
     }
 
     pub const EVALUATED: [ObjectClass; 3] = [
@@ -351,6 +359,22 @@ pub struct Options {
     pub recall_points: RecallPoints,
     /// Evaluate one depth bin only (`None`: every depth).
     pub depth: Option<DepthRange>,
+    /// Which rules make the difficulty levels.
+    pub difficulty: DifficultyRules,
+}
+
+/// Which rules of the devkit's difficulty levels apply (`--difficulty`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DifficultyRules {
+    /// Height, occlusion and truncation, as the devkit.
+    #[default]
+    Kitti,
+    /// The minimum 2D height of each level only (for labels without
+    /// occlusion and truncation, or with other scales of them).
+    Height,
+    /// No rule: one level with every object of the class and every
+    /// detection; the three levels are then the same.
+    None,
 }
 
 /// A depth bin `(lo, hi]` of the label z (metres). A ground-truth object of
@@ -491,8 +515,14 @@ impl Slice {
         spec: &ClassSpec,
         d: Difficulty,
         depth: Option<DepthRange>,
+        rules: DifficultyRules,
     ) -> Slice {
         let outside = |z: f64| depth.is_some_and(|r| !r.contains(z));
+        let rules_exclude = |g: &GroundTruth| match rules {
+            DifficultyRules::Kitti => d.excludes_ground_truth(g.truncation, g.occlusion, &g.bbox),
+            DifficultyRules::Height => g.bbox.height() <= d.min_height(),
+            DifficultyRules::None => false,
+        };
         let drop_detection = |z: f64| depth.is_some_and(|r| r.filter_detections && !r.contains(z));
         let mut s = Slice::default();
         let mut gt_keep = Vec::new();
@@ -504,8 +534,7 @@ impl Slice {
             for (k, &i) in p.gt.iter().enumerate() {
                 let g = &frame.ground_truth[i];
                 let ignored = if g.class == spec.class {
-                    d.excludes_ground_truth(g.truncation, g.occlusion, &g.bbox)
-                        || outside(g.box3d.z)
+                    rules_exclude(g) || outside(g.box3d.z)
                 } else if spec.neighbour == Some(g.class) {
                     true
                 } else {
@@ -522,7 +551,13 @@ impl Slice {
                 if drop_detection(det.box3d.z) {
                     continue;
                 }
-                let ignored = if d.detection_too_small(&det.bbox) {
+                let too_small = match rules {
+                    DifficultyRules::Kitti | DifficultyRules::Height => {
+                        d.detection_too_small(&det.bbox)
+                    }
+                    DifficultyRules::None => false,
+                };
+                let ignored = if too_small {
                     true
                 } else if det.class == Some(spec.class) {
                     false
@@ -816,12 +851,21 @@ fn evaluate_prepared(
         .collect();
     let slices: Vec<Slice> = slice_keys
         .par_iter()
-        .map(|&(c, d)| Slice::build(frames, prepared, &classes[c], d, options.depth))
+        .map(|&(c, d)| {
+            Slice::build(
+                frames,
+                prepared,
+                &classes[c],
+                d,
+                options.depth,
+                options.difficulty,
+            )
+        })
         .collect();
     // (slice, overlap kind, IoU index)
     let jobs: Vec<(usize, OverlapKind, usize)> = (0..slices.len())
         .flat_map(|s| OverlapKind::ALL.map(|k| (s, k)))
-        .flat_map(|(s, k)| [(s, k, 0), (s, k, 1)])
+        .flat_map(|(s, k)| (0..classes[slice_keys[s].0].ious.len()).map(move |i| (s, k, i)))
         .collect();
     let mut curves: Vec<Option<[Curve; 2]>> = jobs
         .par_iter()
@@ -845,7 +889,7 @@ fn evaluate_prepared(
             let slice_of = |d: Difficulty| 3 * c + d.index();
             let mut results = Vec::new();
             for kind in OverlapKind::ALL {
-                for iou in 0..2 {
+                for iou in 0..spec.ious.len() {
                     let per_difficulty = Difficulty::ALL.map(|d| take(slice_of(d), kind, iou));
                     results.push(OverlapResult {
                         kind,
@@ -855,7 +899,7 @@ fn evaluate_prepared(
                 }
             }
             ClassResult {
-                spec: *spec,
+                spec: spec.clone(),
                 n_objects: Difficulty::ALL.map(|d| slices[slice_of(d)].n_valid),
                 n_detections: frames
                     .iter()

@@ -373,7 +373,7 @@ fn grouped_counting_equals_counting_each_threshold() {
     let mut checked = 0;
     for spec in &classes {
         for d in Difficulty::ALL {
-            let slice = Slice::build(&frames, &prepared, spec, d, None);
+            let slice = Slice::build(&frames, &prepared, spec, d, None, DifficultyRules::Kitti);
             for kind in OverlapKind::ALL {
                 // The devkit's thresholds, and every score (what
                 // `RecallPoints::Exact` counts at: long runs of thresholds).

@@ -485,3 +485,108 @@ fn depth_bins_nest_per_bin_and_refuse_bad_edges() {
         assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
     }
 }
+
+/// `--iou`: every metric of every class at each listed threshold, keyed as
+/// written; AP cannot grow with the threshold; the sweep and the bins
+/// combine.
+#[test]
+fn an_iou_sweep_keys_each_threshold_and_is_monotone() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
+    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let pred = dir.path().to_str().unwrap();
+    let ious = ["0.1", "0.3", "0.5", "0.7", "0.9"];
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        pred,
+        "--format",
+        "json",
+        "--iou",
+        &ious.join(","),
+        "--depth-bins",
+        "0,20,80",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json_of(&o);
+    for doc in [&v, &v["by_depth"]["0-20"], &v["by_depth"]["20-80"]] {
+        for metric in ["2d", "bev", "3d", "aos"] {
+            let by_iou = doc["Car"][metric].as_object().unwrap();
+            assert_eq!(by_iou.keys().cloned().collect::<Vec<_>>(), ious);
+            let ap = |iou: &str, d: usize| by_iou[iou]["ap40"][d].as_f64().unwrap();
+            for d in 0..3 {
+                for w in ious.windows(2) {
+                    assert!(ap(w[0], d) >= ap(w[1], d) - 1e-9, "{metric} {w:?} {d}");
+                }
+            }
+        }
+    }
+    // The labels themselves overlap their own boxes fully.
+    assert_eq!(v["Car"]["3d"]["0.9"], v["Car"]["3d"]["0.1"]);
+    let o = run(&["--gt", FIXTURE_LABELS, "--pred", pred, "--iou", "0,0.5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+/// `--difficulty`: `none` gives one level (lists of one value) holding
+/// every object, `height` keeps the occluded and truncated objects the
+/// devkit's levels drop; labels as predictions give 100 in every mode.
+#[test]
+fn difficulty_modes_for_labels_without_occlusion_or_truncation() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
+    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let pred = dir.path().to_str().unwrap();
+    let eval_text = |mode: &str| {
+        let o = run(&[
+            "--gt",
+            FIXTURE_LABELS,
+            "--pred",
+            pred,
+            "--recall-points",
+            "exact",
+            "--classes",
+            "Car",
+            "--difficulty",
+            mode,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let objects = |text: &str| -> Vec<usize> {
+        let line = text.lines().find(|l| l.starts_with("Car:")).unwrap();
+        line.split(|c: char| !c.is_ascii_digit())
+            .filter(|t| !t.is_empty())
+            .map(|t| t.parse().unwrap())
+            .skip(1)
+            .collect()
+    };
+    let (kitti, height, none) = (eval_text("kitti"), eval_text("height"), eval_text("none"));
+    let (k, h, n) = (objects(&kitti), objects(&height), objects(&none));
+    for d in 0..3 {
+        assert!(k[d] <= h[d] && h[d] <= n[d], "{k:?} {h:?} {n:?}");
+    }
+    assert_eq!(n[0], n[2], "none: one level");
+    assert!(none.contains("      all\n"), "{none}");
+    let o = run(&[
+        "--gt",
+        FIXTURE_LABELS,
+        "--pred",
+        pred,
+        "--recall-points",
+        "exact",
+        "--classes",
+        "Car",
+        "--difficulty",
+        "none",
+        "--format",
+        "json",
+    ]);
+    let v = json_of(&o);
+    for metric in ["2d", "bev", "3d"] {
+        for iou in ["0.7", "0.5"] {
+            assert_eq!(v["Car"][metric][iou]["ap40"], serde_json::json!([100.0]));
+            assert_eq!(v["Car"][metric][iou]["ap11"], serde_json::json!([100.0]));
+        }
+    }
+}
