@@ -10,6 +10,7 @@ mod cli;
 mod docs;
 mod eval;
 mod fix_boxes;
+mod fuzz;
 mod shared_data;
 mod show;
 mod stats_cli;
