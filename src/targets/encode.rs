@@ -414,7 +414,10 @@ pub fn encode_frame(
             center_2d,
             center_3d,
             cell,
-            index: cell.1 * out_w as i64 + cell.0,
+            // Saturating: a centre projected absurdly far (a label with
+            // x = 1e20) saturates its cell, and is skipped as
+            // center_outside; its index must not overflow on the way.
+            index: cell.1.saturating_mul(out_w as i64).saturating_add(cell.0),
             radius: heatmap_radius(size_2d.0, size_2d.1),
             offset_2d: (c2x - cell.0 as f64, c2y - cell.1 as f64),
             size_2d,

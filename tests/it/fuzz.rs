@@ -114,7 +114,7 @@ fn config() -> Config {
         parser_cases,
         command_cases,
         only: env_str("KITTI_PREP_FUZZ_ONLY").map(|v| env_num("KITTI_PREP_FUZZ_ONLY", &v)),
-        known: env_str("KITTI_PREP_FUZZ_KNOWN").is_some_and(|v| v != "0"),
+        known: env_str("KITTI_PREP_FUZZ_KNOWN").map_or(true, |v| v != "0"),
         verbose: env_str("KITTI_PREP_FUZZ_VERBOSE").is_some_and(|v| v != "0"),
         timeout: Duration::from_secs(
             env_str("KITTI_PREP_FUZZ_TIMEOUT")
@@ -2990,7 +2990,6 @@ fn fuzz_harness_detects_failures() {
 /// still drawn. Un-ignore (and run the campaign with
 /// `KITTI_PREP_FUZZ_KNOWN=1`) once it is fixed.
 #[test]
-#[ignore = "known bug 1 in docs/fuzz.md: show allocates a huge blank canvas"]
 fn show_refuses_a_huge_blank_canvas() {
     let tmp = tempfile::tempdir().unwrap();
     let f = build_dataset(tmp.path());
@@ -3035,7 +3034,6 @@ fn show_refuses_a_huge_blank_canvas() {
 /// Un-ignore (and run the campaign with `KITTI_PREP_FUZZ_KNOWN=1`) once it
 /// is fixed.
 #[test]
-#[ignore = "known bug 2 in docs/fuzz.md: heatmap index overflow in targets and show"]
 fn targets_and_show_survive_a_far_away_object() {
     let tmp = tempfile::tempdir().unwrap();
     let f = build_dataset(tmp.path());

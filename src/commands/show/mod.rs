@@ -132,6 +132,10 @@ fn check_id(id: &str) -> Result<(), String> {
     check_frame_id(id).map_err(|why| format!("frame {why}"))
 }
 
+/// The largest blank canvas `show` draws: 100 megapixels (a KITTI image has
+/// half a megapixel).
+pub const MAX_CANVAS_PIXELS: u64 = 100_000_000;
+
 /// Reads one frame; `Err` holds its located errors. Warnings go to stderr.
 fn read_frame(
     ds: &Dataset,
@@ -199,6 +203,17 @@ fn read_frame(
             .map_err(|e| vec![format!("{}: cannot decode the PNG: {e}", path.display())])?;
         (img.to_rgb8(), None)
     } else {
+        // The size comes from --image-size or a table: a typo there must
+        // not become a 30 GB canvas.
+        if u64::from(size.0) * u64::from(size.1) > MAX_CANVAS_PIXELS {
+            return Err(vec![format!(
+                "frame {id}: a blank {}x{} canvas (size from {}) is too large to draw (more than {} megapixels)",
+                size.0,
+                size.1,
+                size_source(source),
+                MAX_CANVAS_PIXELS / 1_000_000
+            )]);
+        }
         (RgbImage::from_pixel(size.0, size.1, CANVAS), Some(source))
     };
     Ok(FrameInput {
