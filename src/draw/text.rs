@@ -133,21 +133,16 @@ pub fn overlap_area(a: &Rect, b: &Rect) -> f64 {
     w * h
 }
 
-/// Where a label of `size = (w, h)` goes for the box `anchor` in an image
-/// of `bounds = (W, H)`: above the box's left edge, else below it, else
-/// right-aligned above or below, else beside the box's top right or left;
-/// the first place that fits in the image and overlaps none of `taken`
-/// (labels and boxes to keep clear) wins, else the one that overlaps least.
-/// `below_first` tries below before above. Labels keep `gap` pixels from
-/// the box so its corners stay visible.
-pub fn place_label(
+/// The six places [`place_label`] tries, in order: each with whether it
+/// fits in the image before it is clamped into it, and the clamped,
+/// rounded rectangle. A label of integral `size` gets integral corners.
+pub fn label_candidates(
     size: (f64, f64),
     anchor: &Rect,
     bounds: (f64, f64),
-    taken: &[Rect],
     below_first: bool,
     gap: f64,
-) -> Rect {
+) -> [(bool, Rect); 6] {
     let (w, h) = size;
     let above = anchor.y1 - gap - h;
     let below = anchor.y2 + gap + 1.0;
@@ -166,13 +161,40 @@ pub fn place_label(
     ];
     let max_x = (bounds.0 - w).max(0.0);
     let max_y = (bounds.1 - h).max(0.0);
-    let mut best: Option<(f64, Rect)> = None;
-    for (x, y) in candidates {
+    candidates.map(|(x, y)| {
         let fits = y >= 0.0 && y <= max_y;
         let (x, y) = (x.clamp(0.0, max_x).round(), y.clamp(0.0, max_y).round());
-        let r = Rect::new(x, y, x + w - 1.0, y + h - 1.0);
-        let cost =
-            taken.iter().map(|t| overlap_area(&r, t)).sum::<f64>() + if fits { 0.0 } else { 1e9 };
+        (fits, Rect::new(x, y, x + w - 1.0, y + h - 1.0))
+    })
+}
+
+/// The cost [`place_label`] gives a place: the pixels it shares with
+/// `taken`, summed in `taken`'s order, plus 10^9 when it does not fit.
+pub fn placement_cost(r: &Rect, fits: bool, taken: &[Rect]) -> f64 {
+    taken.iter().map(|t| overlap_area(r, t)).sum::<f64>() + if fits { 0.0 } else { 1e9 }
+}
+
+/// Where a label of `size = (w, h)` goes for the box `anchor` in an image
+/// of `bounds = (W, H)`: above the box's left edge, else below it, else
+/// right-aligned above or below, else beside the box's top right or left;
+/// the first place that fits in the image and overlaps none of `taken`
+/// (labels and boxes to keep clear) wins, else the one that overlaps least.
+/// `below_first` tries below before above. Labels keep `gap` pixels from
+/// the box so its corners stay visible.
+///
+/// This scans all of `taken` for each place; for many labels
+/// [`super::place::LabelPlacer`] makes the same choices through indexes.
+pub fn place_label(
+    size: (f64, f64),
+    anchor: &Rect,
+    bounds: (f64, f64),
+    taken: &[Rect],
+    below_first: bool,
+    gap: f64,
+) -> Rect {
+    let mut best: Option<(f64, Rect)> = None;
+    for (fits, r) in label_candidates(size, anchor, bounds, below_first, gap) {
+        let cost = placement_cost(&r, fits, taken);
         if cost == 0.0 {
             return r;
         }
