@@ -119,10 +119,7 @@ pub(super) fn info_for(
         }
         for o in second {
             let l = o.label;
-            let text = match o
-                .same_as
-                .and_then(|line| gt.iter().find(|g| g.line == line))
-            {
+            let text = match o.same_as.map(|k| &gt[k]) {
                 Some(g) => format!(
                     "second: #{} same 3D box; 2D box {:.1} px from annotated (IoU {:.3})",
                     g.line,

@@ -2,7 +2,7 @@
 //! a blank canvas), with the legend panel below and, with `--bev`, the
 //! bird's-eye view beside it.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use image::RgbImage;
 
@@ -10,11 +10,12 @@ use super::bev::render_bev;
 use super::legend::{draw_info, info_for};
 use super::palette::*;
 use super::Layer;
+use crate::draw::place::LabelPlacer;
 use crate::draw::raster::{
     draw_ring, fill_disc, fill_rect, hatch_rect, overlay_heat, stroke_line, stroke_rect, Colour,
     Stroke,
 };
-use crate::draw::text::{draw_label, label_size, overlap_area, place_label};
+use crate::draw::text::{draw_label, label_size};
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 use crate::geometry::wireframe::{project_wireframe, EdgeKind};
 use crate::geometry::{Camera, Rect};
@@ -111,7 +112,8 @@ impl GtObject<'_> {
 /// One object of the second label set as drawn.
 pub(super) struct SecondObject<'a> {
     pub(super) label: &'a Label,
-    /// The ground-truth line with the same class and 3D box (a repaired
+    /// The first ground-truth object (its index in the frame's ground
+    /// truth, not its line) with the same class and 3D box (a repaired
     /// folder from fix-boxes changes only 2D boxes): then only the 2D box
     /// is drawn, the rest would hide the ground truth's.
     pub(super) same_as: Option<usize>,
@@ -128,6 +130,67 @@ pub(super) fn same_3d(a: &Label, b: &Label) -> bool {
         && close(a.y, b.y)
         && close(a.z, b.z)
         && close(a.ry, b.ry)
+}
+
+/// The ground-truth labels by class and 3D box quantised to buckets of
+/// 1/1024 (shifted off the two-decimal grid of label files), to find the
+/// first one [`same_3d`] as a label among the few in neighbouring buckets
+/// instead of scanning them all.
+pub(super) struct Same3dIndex<'a> {
+    labels: Vec<&'a Label>,
+    buckets: HashMap<(&'a str, [i64; 7]), Vec<usize>>,
+}
+
+fn box_values(l: &Label) -> [f64; 7] {
+    [l.h, l.w, l.l, l.x, l.y, l.z, l.ry]
+}
+
+/// The bucket of a value: values closer than 1e-6 share it or are in
+/// adjacent ones.
+fn bucket(v: f64) -> i64 {
+    (v * 1024.0 + 0.3718).floor() as i64
+}
+
+impl<'a> Same3dIndex<'a> {
+    pub(super) fn new(labels: impl IntoIterator<Item = &'a Label>) -> Self {
+        let labels: Vec<&Label> = labels.into_iter().collect();
+        let mut buckets: HashMap<(&str, [i64; 7]), Vec<usize>> = HashMap::new();
+        for (k, l) in labels.iter().enumerate() {
+            let key = box_values(l).map(bucket);
+            buckets
+                .entry((l.class_name.as_str(), key))
+                .or_default()
+                .push(k);
+        }
+        Same3dIndex { labels, buckets }
+    }
+
+    /// The index of the first label [`same_3d`] as `l`, as
+    /// `labels.iter().position(|g| same_3d(g, l))` finds it.
+    pub(super) fn find(&self, l: &Label) -> Option<usize> {
+        // Each value's possible buckets: one, or two near a bucket edge
+        // (the margin covers the rounding of the scaling).
+        let ranges = box_values(l).map(|v| (bucket(v - 2e-6), bucket(v + 2e-6)));
+        let mut key = ranges.map(|r| r.0);
+        let mut first: Option<usize> = None;
+        loop {
+            if let Some(ks) = self.buckets.get(&(l.class_name.as_str(), key)) {
+                if let Some(&k) = ks.iter().find(|&&k| same_3d(self.labels[k], l)) {
+                    first = Some(first.map_or(k, |f| f.min(k)));
+                }
+            }
+            // The next key of the product of the ranges, odometer-wise.
+            let mut d = 0;
+            while d < 7 && key[d] >= ranges[d].1 {
+                key[d] = ranges[d].0;
+                d += 1;
+            }
+            if d == 7 {
+                return first;
+            }
+            key[d] += 1;
+        }
+    }
 }
 
 pub(super) fn plural(n: usize, one: &str, many: &str) -> String {
@@ -242,6 +305,7 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         });
     }
     summary.dontcare = dontcare.len();
+    let same = Same3dIndex::new(gt.iter().map(|o| o.label));
     let second: Vec<SecondObject> = input
         .second
         .as_ref()
@@ -250,7 +314,7 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
                 .filter(|(_, l)| !l.is_dontcare())
                 .map(|(_, label)| SecondObject {
                     label,
-                    same_as: gt.iter().find(|o| same_3d(o.label, label)).map(|o| o.line),
+                    same_as: same.find(label),
                 })
                 .collect()
         })
@@ -342,8 +406,7 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
             // core inside the wider projected line, so both stay visible.
             let on_projected = opts.has(Layer::Projected)
                 && o.same_as
-                    .and_then(|line| gt.iter().find(|g| g.line == line))
-                    .and_then(|g| g.projected)
+                    .and_then(|k| gt[k].projected)
                     .is_some_and(|p| p.max_edge_shift(&b) < 0.5);
             let width = if on_projected { 1.0 } else { SECOND_WIDTH };
             stroke_rect(
@@ -377,15 +440,20 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
     // corners.
     let bounds = (size.0 as f64, size.1 as f64);
     let anchor = |o: &GtObject| union(&o.label.bbox, &o.projected.unwrap_or(o.label.bbox));
-    // Every box is kept clear, then every label placed.
-    let mut taken: Vec<Rect> = gt.iter().map(anchor).collect();
-    let mut labels: Vec<Rect> = Vec::new();
-    taken.extend(
-        second
-            .iter()
-            .filter(|o| o.same_as.is_none())
-            .map(|o| o.label.bbox),
-    );
+    // Every box is kept clear, then every label placed (the placer makes
+    // the choices of `place_label` over these rects, without scanning them
+    // all for each label).
+    let boxes: Vec<Rect> = gt
+        .iter()
+        .map(anchor)
+        .chain(
+            second
+                .iter()
+                .filter(|o| o.same_as.is_none())
+                .map(|o| o.label.bbox),
+        )
+        .collect();
+    let mut placer = LabelPlacer::new(bounds, boxes);
     for o in &gt {
         let head = format!(
             "#{} {} {}",
@@ -399,12 +467,11 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
             spans.push((r.as_str(), SKIP_TEXT));
         }
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
-        let r = place_label(wh, &anchor(o), bounds, &taken, false, 3.0);
+        let r = placer.place(wh, &anchor(o), false, 3.0);
         draw_label(
             &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
         );
-        taken.push(r);
-        labels.push(r);
+        placer.add_label(r);
     }
     for l in second
         .iter()
@@ -419,15 +486,14 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         };
         let spans = [(text.as_str(), SECOND)];
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
-        let r = place_label(wh, &l.bbox, bounds, &taken, true, 3.0);
-        if labels.iter().any(|p| overlap_area(&r, p) > 0.0) {
+        let r = placer.place(wh, &l.bbox, true, 3.0);
+        if placer.overlaps_label(&r) {
             continue;
         }
         draw_label(
             &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
         );
-        taken.push(r);
-        labels.push(r);
+        placer.add_label(r);
     }
 
     let info = info_for(input, opts, &gt, &second, &summary);
@@ -517,5 +583,126 @@ mod tests {
         );
         // The legend panel sits below the image.
         assert!(img.height() > 375 && img.width() == 1242);
+    }
+
+    /// Label lines of `n` random cars (deterministic), the first `copies`
+    /// of each `period` lines repeated.
+    fn random_cars(seed: u64, n: usize) -> Vec<String> {
+        let mut state = seed | 1;
+        let mut next = move |lo: f64, hi: f64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        (0..n)
+            .map(|_| {
+                let (x1, y1) = (next(0.0, 1200.0), next(100.0, 330.0));
+                let (x2, y2) = (x1 + next(10.0, 200.0), y1 + next(10.0, 120.0));
+                format!(
+                    "Car {:.2} {} {:.2} {x1:.2} {y1:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}",
+                    next(0.0, 0.5),
+                    next(0.0, 2.99) as u32,
+                    next(-3.0, 3.0),
+                    x2.min(1241.0),
+                    y2.min(374.0),
+                    next(1.3, 1.8),
+                    next(1.5, 2.0),
+                    next(3.2, 4.8),
+                    next(-20.0, 20.0),
+                    next(1.0, 2.5),
+                    next(5.0, 70.0),
+                    next(-3.1, 3.1)
+                )
+            })
+            .collect()
+    }
+
+    /// The index finds the first ground-truth label with the same class
+    /// and 3D box, as the scan over all of them does, also for values next
+    /// to bucket edges and for near misses.
+    #[test]
+    fn same_3d_index_finds_the_first_match() {
+        let mut gt_lines = random_cars(7, 300);
+        // Values on and just off bucket edges, repeated boxes, other classes.
+        for k in 0..40 {
+            let edge = (k as f64 - 0.3718) / 1024.0;
+            gt_lines.push(format!(
+                "Car 0 0 0 1 1 50 50 {edge} 1.6 4 {edge} 1.5 {:.7} 0.1",
+                20.0 + edge
+            ));
+        }
+        gt_lines.push(gt_lines[3].clone());
+        gt_lines.push(gt_lines[3].replacen("Car", "Van", 1));
+        let gt_text = gt_lines.join("\n") + "\n";
+        let gt = parse_labels(gt_text.into_bytes(), ScoreField::Optional);
+        let gt: Vec<&Label> = gt.objects().map(|(_, l)| l).collect();
+        let index = Same3dIndex::new(gt.iter().copied());
+        // Each ground-truth box moved by amounts around the 1e-6 tolerance.
+        let mut found = 0;
+        for (k, g) in gt.iter().enumerate() {
+            for shift in [0.0, 4e-7, -9e-7, 1.1e-6, -3e-6] {
+                let mut l = (*g).clone();
+                match k % 4 {
+                    0 => l.h += shift,
+                    1 => l.z += shift,
+                    2 => l.ry += shift,
+                    _ => l.x += shift,
+                }
+                let want = gt.iter().position(|o| same_3d(o, &l));
+                assert_eq!(index.find(&l), want, "object {k} shifted by {shift}");
+                found += want.is_some() as usize;
+            }
+        }
+        assert!(found >= 3 * gt.len(), "{found}");
+    }
+
+    /// A frame of 20,000 objects and 4,000 in a second set draws: the
+    /// placement and the lookups are linear in the objects, not quadratic
+    /// (no timing asserted here: this frame took minutes before).
+    #[test]
+    fn a_frame_of_twenty_thousand_objects_draws() {
+        let calib = parse_calib(b"P2: 700 0 600 0 0 700 180 0 0 0 1 0\n")
+            .0
+            .unwrap();
+        let lines = random_cars(42, 20_000);
+        // Every fifth object again in the second set, half of them with
+        // the ground truth's 3D box.
+        let second: Vec<String> = lines
+            .iter()
+            .step_by(5)
+            .enumerate()
+            .map(|(k, l)| {
+                if k % 2 == 0 {
+                    format!("{l} 0.5")
+                } else {
+                    format!("{} 0.25", l.replacen("Car", "Van", 1))
+                }
+            })
+            .collect();
+        let labels = parse_labels((lines.join("\n") + "\n").into_bytes(), ScoreField::Optional);
+        let second = parse_labels(
+            (second.join("\n") + "\n").into_bytes(),
+            ScoreField::Optional,
+        );
+        let input = FrameInput {
+            id: "crowded".into(),
+            image: RgbImage::from_pixel(1242, 375, CANVAS),
+            canvas: Some(ImageSizeSource::Default),
+            labels,
+            calib,
+            second: Some(second),
+        };
+        let opts = ShowOptions {
+            layers: vec![Layer::Annotated],
+            bev: false,
+            targets: TargetConfig::default(),
+            second_name: Some("second".into()),
+        };
+        let (img, summary) = render(&input, &opts);
+        assert_eq!(summary.objects, 20_000);
+        assert_eq!(summary.second, Some(4_000));
+        assert_eq!(img.width(), 1242);
+        assert!(img.height() > 375);
     }
 }
