@@ -45,8 +45,29 @@ impl Stroke {
 pub fn blend(dst: Colour, src: Colour, alpha: f32) -> Colour {
     let a = alpha.clamp(0.0, 1.0);
     Rgb(std::array::from_fn(|k| {
-        (dst.0[k] as f32 * (1.0 - a) + src.0[k] as f32 * a).round() as u8
+        blend_channel(dst.0[k], src.0[k], a)
     }))
+}
+
+/// One channel of [`blend`], `a` already clamped.
+#[inline]
+pub(super) fn blend_channel(dst: u8, src: u8, a: f32) -> u8 {
+    round_half_away(dst as f32 * (1.0 - a) + src as f32 * a) as u8
+}
+
+/// `v.round()` (halves away from zero) without the libm call for the
+/// values blends give: `as u8` of the two agrees for every `f32` (checked
+/// over all 2^32 bit patterns; only the sign of a zero can differ).
+#[inline]
+fn round_half_away(v: f32) -> f32 {
+    if (0.0..8_388_608.0).contains(&v) {
+        // Below 2^23 the truncation is exact, and so is `v - t`.
+        // (Added rather than branched on: the branch is unpredictable.)
+        let t = v as i32 as f32;
+        t + (v - t >= 0.5) as u8 as f32
+    } else {
+        v.round()
+    }
 }
 
 /// Paints pixel `(x, y)` if it is inside the image.
@@ -104,6 +125,12 @@ pub fn clip_segment(
 
 /// Distance from `p` to the segment `a`-`b`.
 pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    segment_distance_squared(p, a, b).sqrt()
+}
+
+/// The square of [`segment_distance`], before its `sqrt`.
+#[inline]
+fn segment_distance_squared(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let d = [b[0] - a[0], b[1] - a[1]];
     let len2 = d[0] * d[0] + d[1] * d[1];
     let t = if len2 > 0.0 {
@@ -112,7 +139,22 @@ pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
         0.0
     };
     let (qx, qy) = (a[0] + t * d[0], a[1] + t * d[1]);
-    ((p[0] - qx).powi(2) + (p[1] - qy).powi(2)).sqrt()
+    (p[0] - qx).powi(2) + (p[1] - qy).powi(2)
+}
+
+/// The largest `x` with `x.sqrt() <= r`, for `r >= 0` finite.
+fn sqrt_at_most(r: f64) -> f64 {
+    // Positive finite doubles order as their bits.
+    let up = |x: f64| f64::from_bits(x.to_bits() + 1);
+    let down = |x: f64| f64::from_bits(x.to_bits() - 1);
+    let mut x = r * r;
+    while x > 0.0 && x.sqrt() > r {
+        x = down(x);
+    }
+    while x.is_finite() && up(x).sqrt() <= r {
+        x = up(x);
+    }
+    x
 }
 
 /// Paints every pixel whose centre lies within `width / 2` of the segment
@@ -139,23 +181,75 @@ pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], colour: Colour, w
     let lo = (a_major.min(b_major) - r).floor() as i64;
     let hi = (a_major.max(b_major) + r).ceil() as i64;
     let span = 1.5 * r + 1.0;
+    // The pixels tested are the ones the walk always tested; the distance
+    // test is skipped where its outcome is certain. A pixel `|m - c|` off
+    // the line (`c` its minor coordinate at the step, unclamped) along the
+    // minor axis is `|m - c| / k` from the line, `k = len / |d_major|`
+    // (1 to sqrt 2), and exactly that far from the segment when the foot
+    // of its perpendicular lies on the segment. The test rounds far less
+    // than 1e-6 pixels (its coordinates are clipped near the image), so
+    // pixels beyond `(r + 1e-6) k` fail it, and pixels within
+    // `(r - 1e-6) k` whose foot is certainly on the segment pass it.
+    let (a_minor, d_minor) = if horizontal { (a[1], dy) } else { (a[0], dx) };
+    let len = (dx * dx + dy * dy).sqrt();
+    let k = len / d_major.abs();
+    let line = d_major != 0.0 && k.is_finite();
+    let (outer, inner) = ((r + 1e-6) * k, (r - 1e-6) * k);
+    // How far the foot's parameter can be from the step's.
+    let foot = (outer + 1.0) * d_minor.abs() / (len * len);
+    // `sqrt` is correctly rounded, so monotone: `d2.sqrt() <= r` holds
+    // exactly for `d2 <= r2_max`, the largest such `d2`.
+    let r2_max = sqrt_at_most(r);
     for s in lo..=hi {
-        let t = if d_major != 0.0 {
-            ((s as f64 - a_major) / d_major).clamp(0.0, 1.0)
+        let t_line = if d_major != 0.0 {
+            (s as f64 - a_major) / d_major
         } else {
             0.0
         };
-        let c = if horizontal {
-            a[1] + t * dy
+        let t = t_line.clamp(0.0, 1.0);
+        let c = a_minor + t * d_minor;
+        let c_line = a_minor + t_line * d_minor;
+        let sure = line && inner > 0.0 && t_line - foot > 1e-9 && t_line + foot < 1.0 - 1e-9;
+        let (sure_lo, sure_hi) = if sure {
+            (ceil_i64(c_line - inner), floor_i64(c_line + inner))
         } else {
-            a[0] + t * dx
+            (1, 0)
         };
-        for m in (c - span).floor() as i64..=(c + span).ceil() as i64 {
+        for m in floor_i64(c - span)..=ceil_i64(c + span) {
             let (x, y) = if horizontal { (s, m) } else { (m, s) };
-            if segment_distance([x as f64, y as f64], a, b) <= r {
+            let inside = if m >= sure_lo && m <= sure_hi {
+                true
+            } else if line && (m as f64 - c_line).abs() > outer {
+                false
+            } else {
+                segment_distance_squared([x as f64, y as f64], a, b) <= r2_max
+            };
+            if inside {
                 put(img, x, y, colour);
             }
         }
+    }
+}
+
+/// `v.floor() as i64` without the libm call.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+/// `v.ceil() as i64` without the libm call.
+#[inline]
+fn ceil_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) < v {
+        t.saturating_add(1)
+    } else {
+        t
     }
 }
 
@@ -249,9 +343,24 @@ pub fn fill_rect(
     alpha: f32,
 ) {
     let (w, h) = img.dimensions();
-    for y in centre_range(y1, y2, h) {
-        for x in centre_range(x1, x2, w) {
-            put_blend(img, x, y, colour, alpha);
+    let (xs, ys) = (centre_range(x1, x2, w), centre_range(y1, y2, h));
+    if xs.is_empty() || ys.is_empty() {
+        return;
+    }
+    // Each channel's result depends only on the pixel's value there: a
+    // table of the 256 blends is the same as blending pixel by pixel.
+    let a = alpha.clamp(0.0, 1.0);
+    let table: [[u8; 256]; 3] =
+        std::array::from_fn(|k| std::array::from_fn(|d| blend_channel(d as u8, colour.0[k], a)));
+    let (x0, x1) = (*xs.start() as usize, *xs.end() as usize);
+    let stride = w as usize * 3;
+    let buf: &mut [u8] = img;
+    for y in ys {
+        let row = &mut buf[y as usize * stride..][x0 * 3..(x1 + 1) * 3];
+        for px in row.chunks_exact_mut(3) {
+            for (v, t) in px.iter_mut().zip(&table) {
+                *v = t[*v as usize];
+            }
         }
     }
 }
@@ -427,6 +536,117 @@ mod tests {
         // Huge coordinates from a point near the camera plane.
         let (a, _) = clip_segment([5.0, 5.0], [5.0e9, 5.0], min, max).unwrap();
         assert_eq!(a, [5.0, 5.0]);
+    }
+
+    #[test]
+    fn the_squared_bound_is_the_sqrt_test() {
+        for r in [0.5, 0.75, 1.0, 1.125, 1.5, 2.0, 0.1, 0.3, 1.7] {
+            let x = sqrt_at_most(r);
+            assert!(x.sqrt() <= r, "{r}");
+            assert!(f64::from_bits(x.to_bits() + 1).sqrt() > r, "{r}");
+        }
+        // Exactly the pixels the distance test accepts.
+        for k in 0..2000 {
+            let v = 0.9 + k as f64 * 1e-4;
+            assert_eq!(v.sqrt() <= 1.0, v <= sqrt_at_most(1.0), "{v}");
+        }
+    }
+
+    #[test]
+    fn fast_floor_and_ceil() {
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999,
+            -2.999,
+            1e15 + 0.5,
+            -7.25,
+            1e300,
+            -1e300,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            4503599627370495.5,
+        ] {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
+            assert_eq!(ceil_i64(v), v.ceil() as i64, "{v}");
+        }
+    }
+
+    /// The lines drawn with the shortcuts cover the pixels the distance
+    /// test alone does, for many widths, slopes and lengths.
+    #[test]
+    fn lines_paint_the_pixels_the_distance_test_accepts() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..300 {
+            let (w, h) = (90u32, 60u32);
+            let a = [next() * 120.0 - 15.0, next() * 80.0 - 10.0];
+            let b = if case % 10 == 0 {
+                // Axis-aligned and degenerate ones too.
+                [a[0] + (case % 3) as f64 * 17.0, a[1]]
+            } else {
+                [next() * 120.0 - 15.0, next() * 80.0 - 10.0]
+            };
+            let width = [1.0, 1.5, 2.0, 3.0, 0.5, 2.5][case % 6];
+            let mut img = canvas(w, h);
+            draw_line(&mut img, a, b, RED, width);
+            let r = (width / 2.0).max(0.5);
+            for y in 0..h {
+                for x in 0..w {
+                    let want = segment_distance([x as f64, y as f64], a, b) <= r;
+                    assert_eq!(*img.get_pixel(x, y) == RED, want, "case {case} ({x}, {y})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_fast_rounding_is_f32_round() {
+        // Every value a blend can give around each half, and some more;
+        // `as u8` of both agrees for all 2^32 patterns (checked once).
+        for k in 0..=256u32 {
+            let half = k as f32 + 0.5;
+            let mut v = half;
+            for _ in 0..64 {
+                v = f32::from_bits(v.to_bits() - 1);
+            }
+            for _ in 0..128 {
+                assert_eq!(round_half_away(v) as u8, v.round() as u8, "{v}");
+                assert_eq!(round_half_away(v), v.round(), "{v}");
+                v = f32::from_bits(v.to_bits() + 1);
+            }
+        }
+        for v in [-1.5f32, -0.2, f32::NAN, 1e9, 8_388_607.5, f32::INFINITY] {
+            assert_eq!(round_half_away(v) as u8, v.round() as u8, "{v}");
+        }
+    }
+
+    #[test]
+    fn a_fill_is_the_same_as_blending_each_pixel() {
+        let mut img = RgbImage::from_fn(40, 30, |x, y| {
+            Rgb([(x * 6) as u8, (y * 8) as u8, (x * y) as u8])
+        });
+        let mut want = img.clone();
+        for alpha in [0.0, 0.35, 0.7, 1.0, 1.5] {
+            fill_rect(&mut img, 3.4, -2.0, 37.5, 20.2, Rgb([200, 10, 99]), alpha);
+            for y in 0..=20 {
+                for x in 4..=37 {
+                    let p = want.get_pixel_mut(x, y);
+                    *p = blend(*p, Rgb([200, 10, 99]), alpha);
+                }
+            }
+            assert_eq!(img, want, "{alpha}");
+        }
     }
 
     #[test]

@@ -2,12 +2,15 @@
 //! fonts), label boxes behind it, and the placement of labels beside the
 //! boxes they name so that they do not cover each other.
 
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::rc::Rc;
 use std::sync::OnceLock;
 
-use ab_glyph::{point, Font, FontRef, PxScale, ScaleFont};
+use ab_glyph::{point, Font, FontRef, Glyph, GlyphId, Outline, OutlinedGlyph, PxScale, ScaleFont};
 use image::RgbImage;
 
-use super::raster::{fill_rect, put_blend, Colour};
+use super::raster::{blend_channel, fill_rect, Colour};
 use crate::geometry::Rect;
 
 fn font() -> &'static FontRef<'static> {
@@ -69,22 +72,113 @@ pub fn draw_text(
             caret += f.kern(p, id);
         }
         let glyph = id.with_scale_and_position(PxScale::from(size), point(caret, baseline));
-        if let Some(outline) = font().outline_glyph(glyph) {
-            let b = outline.px_bounds();
-            outline.draw(|gx, gy, coverage| {
-                put_blend(
-                    img,
-                    b.min.x as i64 + gx as i64,
-                    b.min.y as i64 + gy as i64,
-                    colour,
-                    coverage,
-                );
-            });
-        }
+        GLYPHS.with(|cache| {
+            if let Some(g) = cache.borrow_mut().pixels(glyph) {
+                blit(img, g.min, g.w, &g.coverage, colour);
+            }
+        });
         caret += f.h_advance(id);
         prev = Some(id);
     }
     caret as f64 - x
+}
+
+/// `put_blend` of each pixel of a glyph's coverage (`w` wide, its corner
+/// at `min`) with `colour`, pixel by pixel as `ab_glyph` reports them.
+fn blit(img: &mut RgbImage, min: (i64, i64), w: usize, coverage: &[f32], colour: Colour) {
+    let (iw, ih) = (img.width() as i64, img.height() as i64);
+    let buf: &mut [u8] = img;
+    for (gy, row) in coverage.chunks(w).enumerate() {
+        let y = min.1 + gy as i64;
+        if y < 0 || y >= ih {
+            continue;
+        }
+        for (gx, &c) in row.iter().enumerate() {
+            let x = min.0 + gx as i64;
+            // A blend with opacity 0 leaves the pixel as it is, one with
+            // opacity 1 (or more) gives `colour` exactly.
+            if c <= 0.0 || x < 0 || x >= iw {
+                continue;
+            }
+            let i = (y * iw + x) as usize * 3;
+            let px = &mut buf[i..i + 3];
+            if c >= 1.0 {
+                px.copy_from_slice(&colour.0);
+            } else {
+                let a = c.clamp(0.0, 1.0);
+                for (v, s) in px.iter_mut().zip(colour.0) {
+                    *v = blend_channel(*v, s, a);
+                }
+            }
+        }
+    }
+}
+
+thread_local! {
+    static GLYPHS: RefCell<GlyphCache> = RefCell::new(GlyphCache::default());
+}
+
+/// What `ab_glyph` draws for a glyph depends only on its outline, its
+/// scale, where its position falls in its pixel box (`position -
+/// px_bounds.min`, as `OutlinedGlyph::draw` computes it) and the box's
+/// size: the coverage is kept by these, bit for bit, and reused for every
+/// glyph with the same ones (labels repeat the same few glyphs at the
+/// same subpixel offsets).
+#[derive(Default)]
+struct GlyphCache {
+    outlines: HashMap<GlyphId, Option<Rc<Outline>>>,
+    coverage: HashMap<[u32; 7], Rc<[f32]>>,
+}
+
+/// A glyph as drawn: its pixel box's corner and width, and the coverage of
+/// the box's pixels row by row.
+struct GlyphPixels {
+    min: (i64, i64),
+    w: usize,
+    coverage: Rc<[f32]>,
+}
+
+impl GlyphCache {
+    /// The pixels of a glyph (`None` for glyphs without an outline).
+    fn pixels(&mut self, glyph: Glyph) -> Option<GlyphPixels> {
+        let outline = self
+            .outlines
+            .entry(glyph.id)
+            .or_insert_with(|| font().outline(glyph.id).map(Rc::new))
+            .clone()?;
+        let scale = font().as_scaled(glyph.scale).scale_factor();
+        let b = outline.px_bounds(scale, glyph.position);
+        let offset = glyph.position - b.min;
+        let (w, h) = (b.width() as usize, b.height() as usize);
+        let key = [
+            glyph.id.0 as u32,
+            scale.horizontal.to_bits(),
+            scale.vertical.to_bits(),
+            offset.x.to_bits(),
+            offset.y.to_bits(),
+            w as u32,
+            h as u32,
+        ];
+        if self.coverage.len() >= 1 << 14 {
+            self.coverage.clear();
+        }
+        let coverage = self
+            .coverage
+            .entry(key)
+            .or_insert_with(|| {
+                let mut c = vec![0.0f32; w * h];
+                OutlinedGlyph::new(glyph, (*outline).clone(), scale).draw(|x, y, v| {
+                    c[y as usize * w + x as usize] = v;
+                });
+                c.into()
+            })
+            .clone();
+        Some(GlyphPixels {
+            min: (b.min.x as i64, b.min.y as i64),
+            w: w.max(1),
+            coverage,
+        })
+    }
 }
 
 /// Pieces of one line of text in their own colours.
@@ -252,6 +346,75 @@ mod tests {
         assert!(inked
             .iter()
             .any(|&(px, py)| px <= 13 && (py as f64) < top + e.ascent / 2.0 + 2.0));
+    }
+
+    /// `draw_text` as it was before the glyph cache: each glyph outlined
+    /// and drawn by `ab_glyph`, each pixel blended.
+    fn draw_text_uncached(
+        img: &mut RgbImage,
+        x: f64,
+        top: f64,
+        text: &str,
+        size: f32,
+        colour: Colour,
+    ) {
+        let f = font().as_scaled(PxScale::from(size));
+        let baseline = top as f32 + f.ascent();
+        let mut caret = x as f32;
+        let mut prev = None;
+        for ch in text.chars() {
+            let id = f.glyph_id(ch);
+            if let Some(p) = prev {
+                caret += f.kern(p, id);
+            }
+            let glyph = id.with_scale_and_position(PxScale::from(size), point(caret, baseline));
+            if let Some(outline) = font().outline_glyph(glyph) {
+                let b = outline.px_bounds();
+                outline.draw(|gx, gy, coverage| {
+                    super::super::raster::put_blend(
+                        img,
+                        b.min.x as i64 + gx as i64,
+                        b.min.y as i64 + gy as i64,
+                        colour,
+                        coverage,
+                    );
+                });
+            }
+            caret += f.h_advance(id);
+            prev = Some(id);
+        }
+    }
+
+    #[test]
+    fn cached_glyphs_draw_exactly_what_ab_glyph_draws() {
+        let background = RgbImage::from_fn(260, 60, |x, y| {
+            Rgb([
+                (x * 7 % 256) as u8,
+                (y * 11 % 256) as u8,
+                ((x + y) * 5 % 256) as u8,
+            ])
+        });
+        let texts = [
+            "#12 Car 13.2 m",
+            " skip: truncated",
+            "0.87",
+            "Pedestrian 4.0 m",
+            "AVWgy",
+        ];
+        for k in 0..120 {
+            let x = -6.0 + k as f64 * 2.137;
+            let top = -4.0 + (k % 13) as f64 * 3.71;
+            let size = [14.0, 13.0, 12.0, 16.0, 14.0][k % 5];
+            let colour = Rgb([255, (k * 40 % 256) as u8, 40]);
+            // Twice at each place: the second draw comes from the cache.
+            for _ in 0..2 {
+                let mut got = background.clone();
+                let mut want = background.clone();
+                draw_text(&mut got, x, top, texts[k % 5], size, colour);
+                draw_text_uncached(&mut want, x, top, texts[k % 5], size, colour);
+                assert!(got == want, "text {k} at ({x}, {top})");
+            }
+        }
     }
 
     #[test]
