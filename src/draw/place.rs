@@ -24,8 +24,9 @@
 //! - the other boxes: their coverage of each pixel in fixed point with
 //!   `q` fraction bits, and how many pixels each touches (to bound the
 //!   rounding);
-//! - labels (integral: whole pixels): exact counts, rebuilt every few
-//!   thousand labels, the newer ones found in a small grid of their own.
+//! - labels (integral: whole pixels): exact counts, rebuilt every
+//!   `w * h / 256` labels (1,819 on a KITTI image), the newer ones found
+//!   in a small grid of their own.
 //!
 //! A place whose overlaps are all integral has an exactly known sum (every
 //! partial sum is an integer below 2^53). Otherwise the sum is known to
@@ -47,8 +48,9 @@ pub const DENSE_MIN: usize = 512;
 /// `MAX_CELLS` cells a side).
 const CELL: f64 = 32.0;
 const MAX_CELLS: usize = 1024;
-/// The largest raster, in pixels, the placer allocates (a few of them, of
-/// 8 or 16 bytes a pixel).
+/// The largest raster, in pixels, the placer allocates (the boxes' of 32
+/// bytes a pixel, built from a difference array of as many, and the
+/// labels' two of 8).
 const MAX_RASTER: usize = 1 << 22;
 /// Most fraction bits of the fixed-point coverage.
 const MAX_Q: u32 = 40;
