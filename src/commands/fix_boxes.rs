@@ -18,7 +18,6 @@ use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{ClipMode, Divisor};
 use crate::geometry::Rect;
 use crate::io::{refuse_overlap, remove_stale_temp_files, write_atomic, write_stdout};
-use crate::kitti::checks::object_errors;
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
 use crate::kitti::repair::{fix_box, BoxFix, FixStatus};
@@ -144,7 +143,7 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
             let mut fixes = Vec::new();
             let mut boxes = Vec::new();
             for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
-                let fix = if object_errors(label, line, size).is_empty() {
+                let fix = if !invalid.iter().any(|p| p.line == Some(line)) {
                     fix_box(label, &cam, size, config.clip, config.near)
                 } else {
                     BoxFix {

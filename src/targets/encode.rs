@@ -598,25 +598,10 @@ mod tests {
         assert!((a.scale - 1280.0 / 1242.0).abs() < 1e-15);
     }
 
+    /// The configuration of `kitti-prep targets` without flags (MonoDLE's
+    /// input, stride, classes, depth range and mean sizes).
     fn config() -> TargetConfig {
-        TargetConfig {
-            input: (1280, 384),
-            stride: 4,
-            classes: vec![
-                ObjectClass::Pedestrian,
-                ObjectClass::Car,
-                ObjectClass::Cyclist,
-            ],
-            merged: vec![],
-            center: CenterMode::Projected3d,
-            boxes: BoxSource::Projected,
-            max_objects: 50,
-            depth_range: (2.0, 65.0),
-            mean_sizes: MeanSizes::Monodle,
-            skip_unknown_difficulty: true,
-            clip: ClipMode::Hull,
-            near: 0.1,
-        }
+        TargetConfig::default()
     }
 
     /// A single car on a pure pinhole calib (no P2 translation), so every

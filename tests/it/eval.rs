@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-use crate::common::shared_kitti;
+use crate::common::{fixture_ids, shared_kitti};
 
 const BIN: &str = env!("CARGO_BIN_EXE_kitti-prep");
 const FIXTURE_LABELS: &str = "fixtures/kitti/training/label_2";
@@ -115,6 +115,14 @@ fn shared_val_labels_as_predictions_give_100_also_with_a_1cm_shift() {
     }
 }
 
+/// The six fixture frames' labels as detections (score 0), in a temporary
+/// folder.
+fn fixture_labels_as_predictions() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    labels_as_predictions(Path::new(FIXTURE_LABELS), &fixture_ids(), dir.path(), 0.0);
+    dir
+}
+
 /// The fixture frames with their own labels as detections. There are few
 /// objects (Car: 1 easy, 3 moderate, 3 hard), so the devkit's recall
 /// sampling caps AP: with n objects all found at one score, the thresholds
@@ -123,9 +131,7 @@ fn shared_val_labels_as_predictions_give_100_also_with_a_1cm_shift() {
 /// is reached); the 11-step variant, with its own n thresholds, n / 11.
 #[test]
 fn fixture_labels_as_predictions_match_the_hand_computed_sampling() {
-    let dir = tempfile::tempdir().unwrap();
-    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
-    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let dir = fixture_labels_as_predictions();
     let pred = dir.path().to_str().unwrap();
     let eval_json = |extra: &[&str]| {
         let mut args = vec!["--gt", FIXTURE_LABELS, "--pred", pred, "--format", "json"];
@@ -449,9 +455,7 @@ fn named_split_text_report_and_curve_files() {
 /// usage error.
 #[test]
 fn depth_bins_nest_per_bin_and_refuse_bad_edges() {
-    let dir = tempfile::tempdir().unwrap();
-    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
-    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let dir = fixture_labels_as_predictions();
     let pred = dir.path().to_str().unwrap();
     let o = run(&[
         "--gt",
@@ -491,9 +495,7 @@ fn depth_bins_nest_per_bin_and_refuse_bad_edges() {
 /// combine.
 #[test]
 fn an_iou_sweep_keys_each_threshold_and_is_monotone() {
-    let dir = tempfile::tempdir().unwrap();
-    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
-    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let dir = fixture_labels_as_predictions();
     let pred = dir.path().to_str().unwrap();
     let ious = ["0.1", "0.3", "0.5", "0.7", "0.9"];
     let o = run(&[
@@ -533,9 +535,7 @@ fn an_iou_sweep_keys_each_threshold_and_is_monotone() {
 /// devkit's levels drop; labels as predictions give 100 in every mode.
 #[test]
 fn difficulty_modes_for_labels_without_occlusion_or_truncation() {
-    let dir = tempfile::tempdir().unwrap();
-    let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
-    labels_as_predictions(Path::new(FIXTURE_LABELS), &ids, dir.path(), 0.0);
+    let dir = fixture_labels_as_predictions();
     let pred = dir.path().to_str().unwrap();
     let eval_text = |mode: &str| {
         let o = run(&[
