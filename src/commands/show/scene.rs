@@ -54,6 +54,13 @@ pub struct FrameInput {
     pub second: Option<LabelFile>,
 }
 
+/// At most this many objects of each label set are drawn in a frame (the
+/// first ones in file order); the summary still counts them all. A KITTI
+/// frame has at most 24 label lines, so only synthetic or broken files
+/// reach it: 10^5 labels on a 1242x375 image cover it many times over, and
+/// drawing them would take seconds for an unreadable picture.
+pub const MAX_DRAWN_OBJECTS: usize = 1000;
+
 /// What a frame's picture shows, for the summary line.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FrameSummary {
@@ -62,6 +69,9 @@ pub struct FrameSummary {
     pub skipped: BTreeMap<&'static str, usize>,
     pub dontcare: usize,
     pub second: Option<usize>,
+    /// The objects drawn when [`MAX_DRAWN_OBJECTS`] cut a label set (of
+    /// the ground truth, of the second set), `None` when all were drawn.
+    pub drawn: Option<(usize, Option<usize>)>,
 }
 
 impl std::fmt::Display for FrameSummary {
@@ -85,6 +95,13 @@ impl std::fmt::Display for FrameSummary {
         write!(f, "; {} DontCare", self.dontcare)?;
         if let Some(n) = self.second {
             write!(f, "; second set {}", plural(n, "object", "objects"))?;
+        }
+        if let Some((gt, second)) = self.drawn {
+            write!(f, "; crowded frame: drew the first {gt}")?;
+            if let Some(n) = second {
+                write!(f, " and {n} of the second set")?;
+            }
+            write!(f, " (at most {MAX_DRAWN_OBJECTS} per set)")?;
         }
         Ok(())
     }
@@ -291,12 +308,15 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
             dontcare.push(label.bbox);
             continue;
         }
-        let projected = fix_box(label, &cam, size, ClipMode::Hull, DEFAULT_NEAR_PLANE).rect;
         summary.objects += 1;
         match target.skip {
             None => summary.kept += 1,
             Some(r) => *summary.skipped.entry(r.as_str()).or_default() += 1,
         }
+        if gt.len() == MAX_DRAWN_OBJECTS {
+            continue;
+        }
+        let projected = fix_box(label, &cam, size, ClipMode::Hull, DEFAULT_NEAR_PLANE).rect;
         gt.push(GtObject {
             line: *line,
             label,
@@ -305,13 +325,19 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         });
     }
     summary.dontcare = dontcare.len();
+    dontcare.truncate(MAX_DRAWN_OBJECTS);
     let same = Same3dIndex::new(gt.iter().map(|o| o.label));
+    let second_total = input
+        .second
+        .as_ref()
+        .map_or(0, |f| f.objects().filter(|(_, l)| !l.is_dontcare()).count());
     let second: Vec<SecondObject> = input
         .second
         .as_ref()
         .map(|f| {
             f.objects()
                 .filter(|(_, l)| !l.is_dontcare())
+                .take(MAX_DRAWN_OBJECTS)
                 .map(|(_, label)| SecondObject {
                     label,
                     same_as: same.find(label),
@@ -319,7 +345,14 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
                 .collect()
         })
         .unwrap_or_default();
-    summary.second = input.second.as_ref().map(|_| second.len());
+    summary.second = input.second.as_ref().map(|_| second_total);
+    let cut = |drawn: usize, total: usize| drawn < total;
+    if cut(gt.len(), summary.objects)
+        || cut(second.len(), second_total)
+        || cut(dontcare.len(), summary.dontcare)
+    {
+        summary.drawn = Some((gt.len(), summary.second.map(|_| second.len())));
+    }
 
     let mut img = input.image.clone();
     if opts.has(Layer::Heatmap) {
@@ -657,9 +690,52 @@ mod tests {
         assert!(found >= 3 * gt.len(), "{found}");
     }
 
-    /// A frame of 20,000 objects and 4,000 in a second set draws: the
-    /// placement and the lookups are linear in the objects, not quadratic
-    /// (no timing asserted here: this frame took minutes before).
+    /// Past [`MAX_DRAWN_OBJECTS`] objects a frame's image part is the one
+    /// of its first objects alone, and the summary counts them all and
+    /// says that the frame was cut.
+    #[test]
+    fn crowded_frames_draw_their_first_objects() {
+        let calib = parse_calib(b"P2: 700 0 600 0 0 700 180 0 0 0 1 0\n")
+            .0
+            .unwrap();
+        let lines = random_cars(9, MAX_DRAWN_OBJECTS + 300);
+        let input = |n: usize| FrameInput {
+            id: "crowded".into(),
+            image: RgbImage::from_pixel(1242, 375, CANVAS),
+            canvas: Some(ImageSizeSource::Default),
+            labels: parse_labels(
+                (lines[..n].join("\n") + "\n").into_bytes(),
+                ScoreField::Optional,
+            ),
+            calib: calib.clone(),
+            second: None,
+        };
+        let opts = ShowOptions {
+            layers: vec![Layer::Annotated, Layer::ThreeD, Layer::Center],
+            bev: false,
+            targets: TargetConfig::default(),
+            second_name: None,
+        };
+        let (all, summary) = render(&input(lines.len()), &opts);
+        let (first, first_summary) = render(&input(MAX_DRAWN_OBJECTS), &opts);
+        assert_eq!(summary.objects, MAX_DRAWN_OBJECTS + 300);
+        assert_eq!(summary.drawn, Some((MAX_DRAWN_OBJECTS, None)));
+        assert_eq!(first_summary.drawn, None);
+        assert!(summary
+            .to_string()
+            .contains("crowded frame: drew the first 1000"));
+        let image_part =
+            |img: &RgbImage| image::imageops::crop_imm(img, 0, 0, 1242, 375).to_image();
+        assert!(image_part(&all) == image_part(&first));
+        // The cut is real: one more object changes the picture.
+        let (fewer, _) = render(&input(MAX_DRAWN_OBJECTS - 1), &opts);
+        assert!(image_part(&fewer) != image_part(&first));
+    }
+
+    /// A frame of 20,000 objects and 4,000 in a second set draws, counts
+    /// them all and draws the first [`MAX_DRAWN_OBJECTS`] of each set (no
+    /// timing asserted here: this frame took minutes before the spatial
+    /// label index and the cap).
     #[test]
     fn a_frame_of_twenty_thousand_objects_draws() {
         let calib = parse_calib(b"P2: 700 0 600 0 0 700 180 0 0 0 1 0\n")
@@ -702,6 +778,10 @@ mod tests {
         let (img, summary) = render(&input, &opts);
         assert_eq!(summary.objects, 20_000);
         assert_eq!(summary.second, Some(4_000));
+        assert_eq!(
+            summary.drawn,
+            Some((MAX_DRAWN_OBJECTS, Some(MAX_DRAWN_OBJECTS)))
+        );
         assert_eq!(img.width(), 1242);
         assert!(img.height() > 375);
     }
