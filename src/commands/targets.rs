@@ -14,8 +14,10 @@ use crate::errln;
 use crate::geometry::projection::Divisor;
 use crate::io::{refuse_overlap, write_atomic, StagingDir};
 use crate::kitti::{Dataset, ObjectClass};
-use crate::targets::arrays::{array_specs, encode_into, ArraySpec};
-use crate::targets::encode::{BoxSource, CenterMode, MeanSizes, ObjectTarget, TargetConfig};
+use crate::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
+use crate::targets::encode::{
+    BoxSource, CenterMode, MeanSizes, ObjectTarget, SampleSpec, TargetConfig,
+};
 use crate::targets::manifest::{self, ArrayRecord, FailedFrame, Manifest, TargetOptions};
 use crate::targets::npy::NpyWriter;
 use crate::targets::objects::{objects_csv, ColumnType, FrameObjects, OBJECT_COLUMNS};
@@ -264,7 +266,8 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         }
     }
 
-    let specs: Vec<&ArraySpec> = array_specs(args.maps).collect();
+    let specs: Vec<&ArraySpec> = array_specs(args.maps, false).collect();
+    let plain = SampleSpec::plain(cfg.input);
     let n = frames.len();
     let shape_of = |s: &ArraySpec| {
         let mut shape = vec![n];
@@ -311,15 +314,13 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
                     .camera(Divisor::Homogeneous)
                     .unwrap();
                 let parts = frame.parts().expect("usable frames only");
-                encode_into(
-                    parts.labels,
-                    parts.calib,
-                    parts.size,
-                    &cfg,
-                    &cam,
-                    &specs,
-                    &mut slabs,
-                )
+                let input = FrameInput {
+                    labels: parts.labels,
+                    calib: parts.calib,
+                    size: parts.size,
+                    cam: &cam,
+                };
+                encode_into(input, &plain, &cfg, &specs, &mut slabs)
             })
             .collect();
         encoded.extend(chunk);

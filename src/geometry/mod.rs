@@ -5,6 +5,7 @@
 //! unit tests beside each one can check it against closed forms.
 
 pub mod angles;
+pub mod augment;
 pub mod binning;
 pub mod box3d;
 pub mod clip2d;

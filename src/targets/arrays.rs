@@ -5,21 +5,24 @@
 //! in, no files.
 
 use super::encode::{
-    dense_maps, encode_frame, heatmaps, AffineResize, DenseMaps, ObjectTarget, TargetConfig,
+    dense_maps, encode_sample, heatmaps, DenseMaps, ImageTransform, ObjectTarget, SampleSpec,
+    TargetConfig,
 };
 use super::npy::{Dtype, PutLe};
+use crate::geometry::augment::SampleCalibration;
 use crate::geometry::projection::Camera;
 use crate::kitti::{Calib, Label, LabelFile};
 
-/// One frame's targets, as every array row reads them.
+/// One sample's targets, as every array row reads them.
 pub struct FrameArrays<'a> {
     /// The objects with a slot, with their labels.
     kept: Vec<(&'a ObjectTarget, &'a Label)>,
     heat: Vec<f32>,
     maps: Option<DenseMaps>,
-    calib: &'a Calib,
     size: (u32, u32),
-    affine: AffineResize,
+    sample: &'a SampleSpec,
+    transform: ImageTransform,
+    calibration: SampleCalibration,
     cfg: &'a TargetConfig,
 }
 
@@ -71,6 +74,17 @@ pub enum Dim {
     OutW,
 }
 
+/// Which runs write an array.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ArrayGroup {
+    /// Every run.
+    Base,
+    /// Runs with `--augment` only.
+    Augment,
+    /// Runs with `--maps` only (the dense maps).
+    Maps,
+}
+
 /// One array of the output, declared once: its name, element type, shape
 /// after the frame axis, meaning (written into the manifest) and how a
 /// frame fills it. The table order is the file order; nothing else ties
@@ -80,8 +94,7 @@ pub struct ArraySpec {
     pub dtype: Dtype,
     pub shape: &'static [Dim],
     pub meaning: &'static str,
-    /// Only with `--maps`.
-    pub dense: bool,
+    pub group: ArrayGroup,
     pub fill: fn(&FrameArrays, &mut [u8]),
 }
 
@@ -104,14 +117,16 @@ impl ArraySpec {
 
 use Dim::{Classes, OutH, OutW, Slots, N};
 
-/// Every array `targets` writes.
+/// Every array `targets` writes. The meanings are those of a plain run
+/// (they are in every manifest, which a plain run keeps byte for byte);
+/// what they are on augmented samples is in docs/targets.md.
 pub const ARRAYS: &[ArraySpec] = &[
     ArraySpec {
         name: "heatmap",
         dtype: Dtype::F32,
         shape: &[Classes, OutH, OutW],
         meaning: "class heatmaps at output resolution, Gaussian peaks of 1 at the heatmap centres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.heat.put_le_sparse(o, f.out_w()),
     },
     ArraySpec {
@@ -119,7 +134,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::I64,
         shape: &[Slots],
         meaning: "heatmap cell of each slot: row * W_out + col",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slot_ints(|t| t.index).put_le(o),
     },
     ArraySpec {
@@ -127,7 +142,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::U8,
         shape: &[Slots],
         meaning: "1 where the slot holds an object",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slot_ints(|_| 1u8).put_le(o),
     },
     ArraySpec {
@@ -135,7 +150,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::I64,
         shape: &[Slots],
         meaning: "class id (heatmap channel) of each slot",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| {
             f.slot_ints(|t| t.class_id.expect("kept objects have a class") as i64)
                 .put_le(o)
@@ -146,7 +161,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots, N(2)],
         meaning: "2D box centre minus the heatmap cell, output cells (x, y)",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.offset_2d.0, t.offset_2d.1]).put_le(o),
     },
     ArraySpec {
@@ -154,7 +169,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots, N(2)],
         meaning: "2D box width and height, output cells",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.size_2d.0, t.size_2d.1]).put_le(o),
     },
     ArraySpec {
@@ -162,13 +177,12 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots, N(4)],
         meaning: "2D ground-truth box x1, y1, x2, y2, output cells",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| {
             let s = f.cfg.stride as f64;
             f.slots(|t, _| {
-                let (x1, y1) = f.affine.apply(t.box_2d.x1, t.box_2d.y1);
-                let (x2, y2) = f.affine.apply(t.box_2d.x2, t.box_2d.y2);
-                [x1 / s, y1 / s, x2 / s, y2 / s]
+                let b = f.transform.apply_rect(&t.box_2d);
+                [b.x1 / s, b.y1 / s, b.x2 / s, b.y2 / s]
             })
             .put_le(o)
         },
@@ -178,7 +192,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots, N(2)],
         meaning: "projected 3D centre minus the heatmap cell, output cells (x, y)",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.offset_3d.0, t.offset_3d.1]).put_le(o),
     },
     ArraySpec {
@@ -186,7 +200,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "labelled depth z of the bottom centre, metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.depth]).put_le(o),
     },
     ArraySpec {
@@ -194,7 +208,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots, N(3)],
         meaning: "3D size h, w, l, metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| t.size_3d).put_le(o),
     },
     ArraySpec {
@@ -202,7 +216,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots, N(3)],
         meaning: "3D size minus the class mean size (h, w, l)",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| t.size_3d_residual).put_le(o),
     },
     ArraySpec {
@@ -210,7 +224,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::I64,
         shape: &[Slots],
         meaning: "alpha's bin of 12 (bin k centred on k pi/6)",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slot_ints(|t| t.heading_bin as i64).put_le(o),
     },
     ArraySpec {
@@ -218,7 +232,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "alpha minus its bin centre, radians",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.heading_res]).put_le(o),
     },
     ArraySpec {
@@ -226,23 +240,23 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "rotation_y of the label, radians",
-        dense: false,
-        fill: |f, o| f.slots(|_, l| [l.ry]).put_le(o),
+        group: ArrayGroup::Base,
+        fill: |f, o| f.slots(|t, _| [t.rotation_y]).put_le(o),
     },
     ArraySpec {
         name: "alpha",
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "alpha of the label, radians",
-        dense: false,
-        fill: |f, o| f.slots(|_, l| [l.alpha]).put_le(o),
+        group: ArrayGroup::Base,
+        fill: |f, o| f.slots(|t, _| [t.alpha]).put_le(o),
     },
     ArraySpec {
         name: "dz_max",
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "(l |sin ry| + w |cos ry|) / 2, metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.dz_max]).put_le(o),
     },
     ArraySpec {
@@ -250,7 +264,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "(v_bottom - c_v) / f_v of the projected bottom centre",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.tan_beta]).put_le(o),
     },
     ArraySpec {
@@ -258,7 +272,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "height of the 2D ground-truth box, image pixels (the h of Eq. 1)",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.box_h]).put_le(o),
     },
     ArraySpec {
@@ -266,7 +280,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "geometric depth by the paper's Eq. 1 (full), metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.depth_eq1]).put_le(o),
     },
     ArraySpec {
@@ -274,7 +288,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "geometric depth by Eq. 3 (v1), metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.depth_v1]).put_le(o),
     },
     ArraySpec {
@@ -282,7 +296,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "geometric depth by Eq. 2 (v2, f_v H / h), metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.depth_v2]).put_le(o),
     },
     ArraySpec {
@@ -290,7 +304,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[Slots],
         meaning: "geometric depth by the exact case-aware solution, metres",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slots(|t, _| [t.geometry.depth_exact]).put_le(o),
     },
     ArraySpec {
@@ -298,7 +312,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::U8,
         shape: &[Slots],
         meaning: "0 top below camera, 1 top above camera, 2 bottom above camera",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| f.slot_ints(|t| t.geometry.case.code()).put_le(o),
     },
     ArraySpec {
@@ -306,22 +320,19 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[N(3), N(4)],
         meaning: "P2 of the frame (original image pixels)",
-        dense: false,
-        fill: |f, o| {
-            let p2 = f.calib.p[2].expect("usable frames have P2");
-            p2.map(|v| v as f32).put_le(o)
-        },
+        group: ArrayGroup::Base,
+        fill: |f, o| f.calibration.calib.map(|v| v as f32).put_le(o),
     },
     ArraySpec {
         name: "affine",
         dtype: Dtype::F32,
         shape: &[N(2), N(3)],
         meaning: "image pixel to network input pixel: [[s, 0, tx], [0, s, ty]]",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| {
             let m: Vec<f32> = f
+                .calibration
                 .affine
-                .matrix()
                 .iter()
                 .flatten()
                 .map(|v| *v as f32)
@@ -334,7 +345,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::I64,
         shape: &[N(2)],
         meaning: "original image width, height",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| [f.size.0 as i64, f.size.1 as i64].put_le(o),
     },
     ArraySpec {
@@ -342,15 +353,41 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::I64,
         shape: &[],
         meaning: "slots used",
-        dense: false,
+        group: ArrayGroup::Base,
         fill: |f, o| [f.kept.len() as i64].put_le(o),
+    },
+    ArraySpec {
+        name: "mask_3d",
+        dtype: Dtype::U8,
+        shape: &[Slots],
+        meaning:
+            "1 where the slot's 3D terms are trained (0 on crops under --depth-convention monodle)",
+        group: ArrayGroup::Augment,
+        fill: |f, o| f.slot_ints(|t| t.mask_3d as u8).put_le(o),
+    },
+    ArraySpec {
+        name: "augment",
+        dtype: Dtype::F32,
+        shape: &[N(4)],
+        meaning: "the sample's augmentation: flip (0 or 1), scale, shift x, shift y (pixels)",
+        group: ArrayGroup::Augment,
+        fill: |f, o| {
+            let a = &f.sample.augment;
+            [
+                a.flip as u8 as f32,
+                a.scale as f32,
+                a.shift.0 as f32,
+                a.shift.1 as f32,
+            ]
+            .put_le(o)
+        },
     },
     ArraySpec {
         name: "depth_map",
         dtype: Dtype::F32,
         shape: &[OutH, OutW],
         meaning: "Eq. 1 depth of the object owning each cell, 0 where none",
-        dense: true,
+        group: ArrayGroup::Maps,
         fill: |f, o| f.maps().depth.put_le_sparse(o, f.out_w()),
     },
     ArraySpec {
@@ -358,7 +395,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[OutH, OutW],
         meaning: "dz_max of the object owning each cell, 0 where none",
-        dense: true,
+        group: ArrayGroup::Maps,
         fill: |f, o| f.maps().dz_max.put_le_sparse(o, f.out_w()),
     },
     ArraySpec {
@@ -366,7 +403,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::F32,
         shape: &[N(3), OutH, OutW],
         meaning: "cell centre back-projected at depth_map: x, y, z in metres",
-        dense: true,
+        group: ArrayGroup::Maps,
         fill: |f, o| f.maps().xyz.put_le_sparse(o, f.out_w()),
     },
     ArraySpec {
@@ -374,7 +411,7 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::I16,
         shape: &[OutH, OutW],
         meaning: "slot + 1 of the object owning each cell (nearest wins), 0 where none",
-        dense: true,
+        group: ArrayGroup::Maps,
         fill: |f, o| f.maps().object.put_le_sparse(o, f.out_w()),
     },
     ArraySpec {
@@ -382,30 +419,45 @@ pub const ARRAYS: &[ArraySpec] = &[
         dtype: Dtype::U8,
         shape: &[OutH, OutW],
         meaning: "1 where a cell is covered by an object",
-        dense: true,
+        group: ArrayGroup::Maps,
         fill: |f, o| f.maps().mask.put_le_sparse(o, f.out_w()),
     },
 ];
 
-/// The arrays of a run: all, or all but the dense maps.
-pub fn array_specs(maps: bool) -> impl Iterator<Item = &'static ArraySpec> {
-    ARRAYS.iter().filter(move |s| maps || !s.dense)
+/// The arrays of a run: the base arrays, the augmentation's with
+/// `augment`, the dense maps with `maps`.
+pub fn array_specs(maps: bool, augment: bool) -> impl Iterator<Item = &'static ArraySpec> {
+    ARRAYS.iter().filter(move |s| match s.group {
+        ArrayGroup::Base => true,
+        ArrayGroup::Augment => augment,
+        ArrayGroup::Maps => maps,
+    })
 }
 
-/// Encodes one frame and fills its slab of every array in `specs`
-/// (`slabs[i]` belongs to `specs[i]`); returns its encoded objects.
+/// What a frame is encoded from.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameInput<'a> {
+    pub labels: &'a LabelFile,
+    pub calib: &'a Calib,
+    pub size: (u32, u32),
+    pub cam: &'a Camera,
+}
+
+/// Encodes one sample of a frame and fills its slab of every array in
+/// `specs` (`slabs[i]` belongs to `specs[i]`); returns its encoded objects.
 pub fn encode_into(
-    labels: &LabelFile,
-    calib: &Calib,
-    size: (u32, u32),
+    frame: FrameInput,
+    sample: &SampleSpec,
     cfg: &TargetConfig,
-    cam: &Camera,
     specs: &[&ArraySpec],
     slabs: &mut [&mut [u8]],
 ) -> Vec<ObjectTarget> {
-    let objects: Vec<_> = labels.objects().collect();
-    let targets = encode_frame(&objects, cam, calib, size, cfg);
-    let with_maps = specs.iter().any(|s| s.dense);
+    let objects: Vec<_> = frame.labels.objects().collect();
+    let size = frame.size;
+    let targets = encode_sample(&objects, frame.cam, frame.calib, size, cfg, sample);
+    let with_maps = specs.iter().any(|s| s.group == ArrayGroup::Maps);
+    let transform = sample.transform(size);
+    let p2 = frame.calib.p[2].expect("usable frames have P2");
     let arrays = FrameArrays {
         kept: targets
             .iter()
@@ -414,10 +466,12 @@ pub fn encode_into(
             .map(|(t, (_, l))| (t, *l))
             .collect(),
         heat: heatmaps(&targets, &objects, cfg),
-        maps: with_maps.then(|| dense_maps(&targets, cam, size, cfg)),
-        calib,
+        maps: with_maps
+            .then(|| dense_maps(&targets, frame.cam, &transform, sample.mirrors_3d(), cfg)),
         size,
-        affine: AffineResize::new(size, cfg.input),
+        sample,
+        transform,
+        calibration: sample.calibration(&p2, size),
         cfg,
     };
     for (spec, slab) in specs.iter().zip(slabs.iter_mut()) {
@@ -431,18 +485,33 @@ pub fn encode_into(
 mod tests {
     use super::*;
 
-    /// Every array is declared once; names are unique and the dense maps
-    /// come last, so a run without --maps writes a prefix of the table.
+    /// Every array is declared once; names are unique and the groups come
+    /// in order (base, augmentation, dense maps), so a plain run writes a
+    /// prefix of the table, in the order it always had.
     #[test]
-    fn the_array_table_has_unique_names_and_maps_last() {
+    fn the_array_table_has_unique_names_and_groups_in_order() {
         let names: Vec<&str> = ARRAYS.iter().map(|a| a.name).collect();
         let mut unique = names.clone();
         unique.sort();
         unique.dedup();
         assert_eq!(unique.len(), names.len());
-        let first_dense = ARRAYS.iter().position(|a| a.dense).unwrap();
-        assert!(ARRAYS[first_dense..].iter().all(|a| a.dense));
-        assert_eq!(array_specs(false).count(), first_dense);
-        assert_eq!(array_specs(true).count(), ARRAYS.len());
+        let rank = |g: ArrayGroup| match g {
+            ArrayGroup::Base => 0,
+            ArrayGroup::Augment => 1,
+            ArrayGroup::Maps => 2,
+        };
+        assert!(ARRAYS
+            .windows(2)
+            .all(|w| rank(w[0].group) <= rank(w[1].group)));
+        let base = ARRAYS
+            .iter()
+            .filter(|a| a.group == ArrayGroup::Base)
+            .count();
+        assert_eq!(array_specs(false, false).count(), base);
+        assert!(array_specs(false, false)
+            .zip(ARRAYS)
+            .all(|(a, b)| a.name == b.name));
+        assert_eq!(array_specs(true, true).count(), ARRAYS.len());
+        assert_eq!(array_specs(true, false).count(), ARRAYS.len() - 2);
     }
 }

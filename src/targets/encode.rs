@@ -1,7 +1,11 @@
-//! Pure target encoders: the affine resize, CenterNet's Gaussian heatmap,
-//! the per-object regression targets and the dense geometry maps.
+//! Pure target encoders: CenterNet's Gaussian heatmap, the per-object
+//! regression targets and the dense geometry maps, for a frame as it is or
+//! as an augmented sample ([`encode_sample`]); the image transform itself
+//! is [`ImageTransform`].
 
 use crate::geometry::angles::heading_bin;
+use crate::geometry::augment::mirror_angle;
+pub use crate::geometry::augment::{Augment, DepthConvention, ImageTransform, SampleSpec};
 use crate::geometry::depth::{box_geometry, GeometricCase};
 use crate::geometry::projection::{project_box, Camera, ClipMode, DEFAULT_NEAR_PLANE};
 use crate::geometry::Rect;
@@ -9,47 +13,6 @@ use crate::kitti::checks::object_errors;
 use crate::kitti::difficulty::{difficulty, Difficulty, HeightRule, MONODLE_DEPTH_RANGE};
 pub use crate::kitti::repair::BoxSource;
 use crate::kitti::{Calib, Label, ObjectClass};
-
-/// MonoDLE's resize: an isotropic scale by the width that maps the image
-/// centre `(W/2, H/2)` to the centre of the network input.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AffineResize {
-    pub scale: f64,
-    pub src: (u32, u32),
-    pub dst: (u32, u32),
-}
-
-impl AffineResize {
-    pub fn new(src: (u32, u32), dst: (u32, u32)) -> Self {
-        AffineResize {
-            scale: dst.0 as f64 / src.0 as f64,
-            src,
-            dst,
-        }
-    }
-
-    /// Image pixel to network-input pixel.
-    pub fn apply(&self, u: f64, v: f64) -> (f64, f64) {
-        (
-            self.scale * (u - self.src.0 as f64 / 2.0) + self.dst.0 as f64 / 2.0,
-            self.scale * (v - self.src.1 as f64 / 2.0) + self.dst.1 as f64 / 2.0,
-        )
-    }
-
-    /// Network-input pixel back to image pixel.
-    pub fn invert(&self, u: f64, v: f64) -> (f64, f64) {
-        (
-            (u - self.dst.0 as f64 / 2.0) / self.scale + self.src.0 as f64 / 2.0,
-            (v - self.dst.1 as f64 / 2.0) / self.scale + self.src.1 as f64 / 2.0,
-        )
-    }
-
-    /// The 2x3 matrix `[[s, 0, tx], [0, s, ty]]` of [`AffineResize::apply`].
-    pub fn matrix(&self) -> [[f64; 3]; 2] {
-        let (tx, ty) = self.apply(0.0, 0.0);
-        [[self.scale, 0.0, tx], [0.0, self.scale, ty]]
-    }
-}
 
 /// CornerNet's `gaussian_radius` for a box of `w x h` cells and the
 /// minimum IoU `min_overlap`, as every CenterNet descendant kept it
@@ -281,7 +244,15 @@ pub struct ObjectTarget {
     pub offset_2d: (f64, f64),
     pub size_2d: (f64, f64),
     pub offset_3d: (f64, f64),
+    /// The depth target: the label's z, times the crop scale under the
+    /// `monodle` convention.
     pub depth: f64,
+    /// Whether the 3D terms are trained on this object: false on crops
+    /// under the `monodle` convention (MonoDLE's `mask_3d`).
+    pub mask_3d: bool,
+    /// alpha and rotation_y of the sample (`pi - a` when it is flipped).
+    pub alpha: f64,
+    pub rotation_y: f64,
     pub size_3d: [f64; 3],
     pub size_3d_residual: [f64; 3],
     pub heading_bin: usize,
@@ -320,13 +291,43 @@ pub fn encode_frame(
     image: (u32, u32),
     cfg: &TargetConfig,
 ) -> Vec<ObjectTarget> {
+    encode_sample(
+        labels,
+        cam,
+        calib,
+        image,
+        cfg,
+        &SampleSpec::plain(cfg.input),
+    )
+}
+
+/// Encodes every label line of a frame as the sample `sample` takes of
+/// it. Which objects are used is decided on the frame (class, difficulty,
+/// depth range, box: the label's own values), where they land on the
+/// sample: the box, the centres and the cells go through the sample's
+/// [`ImageTransform`] (the mirror and the crop), alpha becomes `pi -
+/// alpha` on a flip, and the depth convention sets the depth target and
+/// `mask_3d`. Boxes and centres in the result stay in frame pixels; the
+/// geometry (`dz_max`, `tan_beta`, the depths) is that of the frame, which
+/// the `geometric` convention leaves invariant. An object whose centre
+/// leaves the sample is skipped as `center_outside`: a sample can be empty.
+pub fn encode_sample(
+    labels: &[(usize, &Label)],
+    cam: &Camera,
+    calib: &Calib,
+    image: (u32, u32),
+    cfg: &TargetConfig,
+    sample: &SampleSpec,
+) -> Vec<ObjectTarget> {
     let (out_w, out_h) = cfg.output_size();
-    let affine = AffineResize::new(image, cfg.input);
+    let augment = &sample.augment;
+    let transform = sample.transform(image);
     let stride = cfg.stride as f64;
     let to_cells = |u: f64, v: f64| {
-        let (x, y) = affine.apply(u, v);
+        let (x, y) = transform.apply(u, v);
         (x / stride, y / stride)
     };
+    let (depth_factor, mask_3d) = (sample.depth_factor(), sample.mask_3d());
     let mut next_slot = 0;
     let mut out = Vec::with_capacity(labels.len());
     for &(line, label) in labels {
@@ -366,15 +367,22 @@ pub fn encode_frame(
         let cell = (hx.floor() as i64, hy.floor() as i64);
         let (c2x, c2y) = to_cells(center_2d.0, center_2d.1);
         let (c3x, c3y) = to_cells(center_3d.0, center_3d.1);
-        let (bx1, by1) = to_cells(b.x1, b.y1);
-        let (bx2, by2) = to_cells(b.x2, b.y2);
-        let size_2d = (bx2 - bx1, by2 - by1);
+        let sample_box = transform.apply_rect(&b);
+        let size_2d = (
+            sample_box.x2 / stride - sample_box.x1 / stride,
+            sample_box.y2 / stride - sample_box.y1 / stride,
+        );
         let mean = label
             .class
             .map(|c| cfg.mean_sizes.of(c))
             .unwrap_or([0.0; 3]);
         let size_3d = [label.h, label.w, label.l];
-        let (heading_bin, heading_res) = heading_bin(label.alpha);
+        let (alpha, rotation_y) = if augment.flip {
+            (mirror_angle(label.alpha), mirror_angle(label.ry))
+        } else {
+            (label.alpha, label.ry)
+        };
+        let (heading_bin, heading_res) = heading_bin(alpha);
         let geometry = object_geometry(label, cam, calib, b.height());
         let inside =
             cell.0 >= 0 && cell.1 >= 0 && (cell.0 as usize) < out_w && (cell.1 as usize) < out_h;
@@ -422,7 +430,11 @@ pub fn encode_frame(
             offset_2d: (c2x - cell.0 as f64, c2y - cell.1 as f64),
             size_2d,
             offset_3d: (c3x - cell.0 as f64, c3y - cell.1 as f64),
-            depth: label.z,
+            // z * 1 is z: the plain frame's depths are unchanged bit for bit.
+            depth: label.z * depth_factor,
+            mask_3d,
+            alpha,
+            rotation_y,
             size_3d,
             size_3d_residual: [
                 size_3d[0] - mean[0],
@@ -493,11 +505,14 @@ pub struct DenseMaps {
 /// For every cell whose centre lies inside an object's 2D box (objects
 /// with a slot), the object's Eq. 1 depth and `dz_max`, and the 3D point at
 /// that depth through the cell centre. The nearest object (smallest label
-/// z) wins where boxes overlap.
+/// z) wins where boxes overlap. Cells are those of the sample `transform`
+/// makes; with `mirror_3d` (a flip under the `geometric` convention) the
+/// points are in the mirrored world, `x -> -x`.
 pub fn dense_maps(
     targets: &[ObjectTarget],
     cam: &Camera,
-    image: (u32, u32),
+    transform: &ImageTransform,
+    mirror_3d: bool,
     cfg: &TargetConfig,
 ) -> DenseMaps {
     let (w, h) = cfg.output_size();
@@ -510,7 +525,6 @@ pub fn dense_maps(
         mask: vec![0; n],
     };
     let mut owner_z = vec![f64::INFINITY; n];
-    let affine = AffineResize::new(image, cfg.input);
     let stride = cfg.stride as f64;
     for t in targets {
         let (Some(slot), depth) = (t.slot, t.geometry.depth_eq1) else {
@@ -519,8 +533,8 @@ pub fn dense_maps(
         if !depth.is_finite() {
             continue;
         }
-        let (x1, y1) = affine.apply(t.box_2d.x1, t.box_2d.y1);
-        let (x2, y2) = affine.apply(t.box_2d.x2, t.box_2d.y2);
+        let sample_box = transform.apply_rect(&t.box_2d);
+        let (x1, y1, x2, y2) = (sample_box.x1, sample_box.y1, sample_box.x2, sample_box.y2);
         // Cells whose centre (c + 0.5) * stride lies in [x1, x2].
         let first = |a: f64| ((a / stride - 0.5).ceil().max(0.0)) as usize;
         let last = |b: f64, limit: usize| ((b / stride - 0.5).floor()).min(limit as f64 - 1.0);
@@ -536,8 +550,11 @@ pub fn dense_maps(
                     continue;
                 }
                 owner_z[i] = t.depth;
-                let (u, v) = affine.invert((c as f64 + 0.5) * stride, (r as f64 + 0.5) * stride);
-                let p = cam.back_project(u, v, depth);
+                let (u, v) = transform.invert((c as f64 + 0.5) * stride, (r as f64 + 0.5) * stride);
+                let mut p = cam.back_project(u, v, depth);
+                if mirror_3d {
+                    p.x = -p.x;
+                }
                 maps.depth[i] = depth as f32;
                 maps.dz_max[i] = t.geometry.dz_max as f32;
                 maps.xyz[i] = p.x as f32;
@@ -586,16 +603,6 @@ mod tests {
         draw_gaussian(&mut ch, w, h, 1, 5, 0);
         assert_eq!(ch[5 * w + 1], 1.0);
         assert_eq!(ch[5 * w], 1.0);
-    }
-
-    #[test]
-    fn affine_resize_maps_centres_and_inverts() {
-        let a = AffineResize::new((1242, 375), (1280, 384));
-        assert_eq!(a.apply(621.0, 187.5), (640.0, 192.0));
-        let (u, v) = a.apply(100.0, 50.0);
-        let (bu, bv) = a.invert(u, v);
-        assert!((bu - 100.0).abs() < 1e-9 && (bv - 50.0).abs() < 1e-9);
-        assert!((a.scale - 1280.0 / 1242.0).abs() < 1e-15);
     }
 
     /// The configuration of `kitti-prep targets` without flags (MonoDLE's
@@ -668,7 +675,7 @@ mod tests {
         let labels: Vec<_> = f.objects().collect();
         let cfg = config();
         let image = (1224, 370);
-        let affine = AffineResize::new(image, cfg.input);
+        let affine = ImageTransform::resize(image, cfg.input);
         for (t, (_, label)) in encode_frame(&labels, &cam, &calib, image, &cfg)
             .iter()
             .zip(&labels)
@@ -749,7 +756,13 @@ mod tests {
         let labels: Vec<_> = f.objects().collect();
         let cfg = config();
         let targets = encode_frame(&labels, &cam, &calib, (1280, 384), &cfg);
-        let maps = dense_maps(&targets, &cam, (1280, 384), &cfg);
+        let maps = dense_maps(
+            &targets,
+            &cam,
+            &ImageTransform::resize((1280, 384), cfg.input),
+            false,
+            &cfg,
+        );
         let (w, h) = cfg.output_size();
         let b = targets[0].box_2d;
         let covered = maps.mask.iter().filter(|m| **m == 1).count();

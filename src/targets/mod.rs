@@ -1,12 +1,14 @@
 //! Training targets for CenterNet / MonoDLE-style monocular 3D detectors,
 //! with the seed paper's changes and geometric quantities.
 //!
-//! `encode` is pure (label + camera in, targets out), `arrays` declares
+//! `encode` is pure (label + camera in, targets out), `augment` applies an
+//! augmented sample to a frame (labels, calibration, image), `arrays` declares
 //! every output array once and fills a frame's slabs, `objects` writes the
 //! object table, `manifest` is the typed `manifest.json`, and `npy` writes
 //! arrays as `.npy` files through memory maps.
 
 pub mod arrays;
+pub mod augment;
 pub mod encode;
 pub mod manifest;
 pub mod npy;

@@ -9,10 +9,11 @@ use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Device, Tensor};
 use rayon::prelude::*;
 
-use crate::image::{read_rgb, warp_normalise, Affine};
+use crate::image::{read_rgb, warp_normalise};
 use crate::loss::BatchTargets;
 use crate::model::CameraBatch;
 use crate::npy::{Dtype, NpyArray};
+use kitti_prep::targets::encode::ImageTransform;
 
 pub use kitti_prep::targets::manifest::{ArrayRecord, Manifest};
 
@@ -181,8 +182,12 @@ impl TargetSet {
                 size[1]
             );
         }
-        let affine = Affine::from_row_major(&self.f32s("affine", i));
-        Ok(warp_normalise(w, h, &rgb, &affine, self.input))
+        Ok(warp_normalise(
+            w,
+            h,
+            &rgb,
+            &ImageTransform::resize((w, h), self.input),
+        ))
     }
 
     /// Images, cameras and targets of frames `ids`, on `device`.

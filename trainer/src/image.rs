@@ -1,9 +1,13 @@
-//! Network input images: the PNG decoded, resized by the same affine map as
-//! the targets (MonoDLE's: isotropic scale by the width, image centre to
-//! input centre), bilinear, black outside the image, then MonoDLE's
+//! Network input images: the PNG decoded, warped by the library's one image
+//! transform (MonoDLE's resize, with the sample's flip and crop when it is
+//! augmented; bilinear, black outside the image,
+//! [`kitti_prep::targets::augment::warp_bilinear`]), then MonoDLE's
 //! normalisation (ImageNet mean and std on [0, 1] RGB), channel-major.
 
 use std::path::Path;
+
+use kitti_prep::targets::augment::warp_bilinear;
+use kitti_prep::targets::encode::ImageTransform;
 
 /// ImageNet RGB mean and std, as MonoDLE normalises.
 pub const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -29,8 +33,7 @@ impl Affine {
 
     /// The resize `kitti-prep targets` uses for an image of `src` pixels.
     pub fn for_sizes(src: (u32, u32), dst: (u32, u32)) -> Affine {
-        let a = kitti_prep::targets::encode::AffineResize::new(src, dst);
-        let m = a.matrix();
+        let m = ImageTransform::resize(src, dst).matrix();
         Affine {
             s: m[0][0],
             tx: m[0][2],
@@ -55,43 +58,16 @@ pub fn read_rgb(path: &Path) -> anyhow::Result<(u32, u32, Vec<u8>)> {
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))
 }
 
-/// Warps an RGB image into a `dst` canvas by the affine map and normalises
-/// it: `[3, H, W]` channel-major f32. Output pixel centres `(x + 0.5,
-/// y + 0.5)` are mapped back into the image and sampled bilinearly between
-/// source pixel centres; points outside the image are black (0 before
-/// normalisation), as PIL's affine transform leaves them.
-pub fn warp_normalise(
-    width: u32,
-    height: u32,
-    rgb: &[u8],
-    affine: &Affine,
-    dst: (u32, u32),
-) -> Vec<f32> {
-    let (dw, dh) = (dst.0 as usize, dst.1 as usize);
-    let (w, h) = (width as i64, height as i64);
-    let plane = dw * dh;
+/// Warps an RGB image into the network input of `t` and normalises it:
+/// `[3, H, W]` channel-major f32.
+pub fn warp_normalise(width: u32, height: u32, rgb: &[u8], t: &ImageTransform) -> Vec<f32> {
+    let plane = t.dst.0 as usize * t.dst.1 as usize;
     let mut out = vec![0f32; 3 * plane];
-    let px = |x: i64, y: i64, c: usize| -> f32 {
-        if x < 0 || y < 0 || x >= w || y >= h {
-            0.0
-        } else {
-            rgb[((y * w + x) * 3) as usize + c] as f32
+    warp_bilinear(width, height, rgb, t, |i, p| {
+        for c in 0..3 {
+            out[c * plane + i] = (p[c] / 255.0 - MEAN[c]) / STD[c];
         }
-    };
-    for y in 0..dh {
-        for x in 0..dw {
-            let (u, v) = affine.invert(x as f64 + 0.5, y as f64 + 0.5);
-            let (fu, fv) = (u - 0.5, v - 0.5);
-            let (x0, y0) = (fu.floor() as i64, fv.floor() as i64);
-            let (ax, ay) = ((fu - x0 as f64) as f32, (fv - y0 as f64) as f32);
-            for c in 0..3 {
-                let top = px(x0, y0, c) * (1.0 - ax) + px(x0 + 1, y0, c) * ax;
-                let bottom = px(x0, y0 + 1, c) * (1.0 - ax) + px(x0 + 1, y0 + 1, c) * ax;
-                let value = (top * (1.0 - ay) + bottom * ay) / 255.0;
-                out[c * plane + y * dw + x] = (value - MEAN[c]) / STD[c];
-            }
-        }
-    }
+    });
     out
 }
 
@@ -105,7 +81,7 @@ mod tests {
         let rgb = [255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255];
         let a = Affine::for_sizes((2, 2), (2, 2));
         assert_eq!((a.s, a.tx, a.ty), (1.0, 0.0, 0.0));
-        let out = warp_normalise(2, 2, &rgb, &a, (2, 2));
+        let out = warp_normalise(2, 2, &rgb, &ImageTransform::resize((2, 2), (2, 2)));
         let red_of_first = out[0];
         assert!((red_of_first - (1.0 - MEAN[0]) / STD[0]).abs() < 1e-6);
         // Green plane, second pixel is 255.
@@ -121,7 +97,7 @@ mod tests {
         let rgb: Vec<u8> = vals.iter().flat_map(|v| [*v, *v, *v]).collect();
         let a = Affine::for_sizes((4, 2), (2, 2));
         assert_eq!(a.s, 0.5);
-        let out = warp_normalise(4, 2, &rgb, &a, (2, 2));
+        let out = warp_normalise(4, 2, &rgb, &ImageTransform::resize((4, 2), (2, 2)));
         let grey = |i: usize| out[i] * STD[0] + MEAN[0];
         // Output (0, y): centre maps to u = 1.0, halfway between 0 and 100;
         // rows 0 and 1 straddle the image vertically (v = -0.5..2.5 range).

@@ -108,7 +108,12 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
             let cam = calib.camera(Divisor::Homogeneous).expect("P2 present");
             let (w, h, rgb) = read_rgb(&ds.image_path(id))?;
             let affine = Affine::for_sizes((w, h), config.input);
-            let input = warp_normalise(w, h, &rgb, &affine, config.input);
+            let input = warp_normalise(
+                w,
+                h,
+                &rgb,
+                &kitti_prep::targets::encode::ImageTransform::resize((w, h), config.input),
+            );
             let (iw, ih) = (config.input.0 as usize, config.input.1 as usize);
             let x = Tensor::from_vec(input, (1, 3, ih, iw), &device)?;
             let p2f: Vec<f32> = p2.iter().map(|v| *v as f32).collect();

@@ -22,7 +22,7 @@ use crate::geometry::{Camera, Rect};
 use crate::kitti::repair::fix_box;
 use crate::kitti::{Calib, ImageSizeSource, Label, LabelFile};
 use crate::targets::encode::{
-    encode_frame, heatmaps, AffineResize, ObjectTarget, SkipReason, TargetConfig,
+    encode_frame, heatmaps, ImageTransform, ObjectTarget, SkipReason, TargetConfig,
 };
 
 /// What is drawn, for every frame.
@@ -325,7 +325,7 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
     if opts.has(Layer::Heatmap) {
         let heat = max_heatmap(&targets, &objects, &opts.targets);
         let (ow, oh) = opts.targets.output_size();
-        let affine = AffineResize::new(size, opts.targets.input);
+        let affine = ImageTransform::resize(size, opts.targets.input);
         let stride = opts.targets.stride as f64;
         overlay_heat(&mut img, |x, y| {
             // The cell a pixel falls in, as the encoder assigns centres.
