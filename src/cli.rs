@@ -24,12 +24,13 @@ pub enum Command {
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
     Show(crate::commands::show::ShowArgs),
+    CheckAug(crate::commands::check_aug::CheckAugArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
-    use crate::commands::{eval, fix_boxes, show, stats, targets, validate};
+    use crate::commands::{check_aug, eval, fix_boxes, show, stats, targets, validate};
     match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
@@ -37,6 +38,7 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Show(args) => show::run(&args),
+        Command::CheckAug(args) => check_aug::run(&args),
     }
 }
 

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 
+use crate::geometry::augment::{Augment, DepthConvention};
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 
 /// Where image sizes come from when a frame's PNG is absent.
@@ -96,4 +97,107 @@ impl From<ClipArg> for ClipMode {
 pub enum ReportFormat {
     Text,
     Json,
+}
+
+/// `--depth-convention`: what an augmented sample's depth target and
+/// calibration are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DepthConventionArg {
+    /// z * scale, no 3D loss on crops, calibration unchanged (MonoDLE,
+    /// GUPNet).
+    Monodle,
+    /// Metric z, the 3D location mirrored with a flip, the calibration of
+    /// the transformed image (the paper's geometry module).
+    Geometric,
+}
+
+impl From<DepthConventionArg> for DepthConvention {
+    fn from(d: DepthConventionArg) -> Self {
+        match d {
+            DepthConventionArg::Monodle => DepthConvention::Monodle,
+            DepthConventionArg::Geometric => DepthConvention::Geometric,
+        }
+    }
+}
+
+/// One augmentation written out, as `--augment` of `show` and `check-aug`
+/// read it: comma-separated `flip`, `scale=S` (crop size over image size)
+/// and `shift=X,Y` (crop centre shift in pixels), any of them, in any order.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AugmentSpec {
+    pub flip: bool,
+    pub scale: Option<f64>,
+    pub shift: Option<(f64, f64)>,
+}
+
+impl AugmentSpec {
+    /// The augmentation into a network input of `output` pixels.
+    pub fn augment(&self, output: (u32, u32)) -> Augment {
+        Augment {
+            flip: self.flip,
+            scale: self.scale.unwrap_or(1.0),
+            shift: self.shift.unwrap_or((0.0, 0.0)),
+            output,
+        }
+    }
+}
+
+/// Parses [`AugmentSpec`] (`flip,scale=1.2,shift=40,-10`).
+pub fn parse_augment_spec(s: &str) -> Result<AugmentSpec, String> {
+    let number = |t: &str, what: &str| -> Result<f64, String> {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("'{s}': {what} '{t}' is not a number"))
+    };
+    let mut spec = AugmentSpec::default();
+    let mut tokens = s.split(',').map(str::trim);
+    while let Some(t) = tokens.next() {
+        if t == "flip" {
+            spec.flip = true;
+        } else if let Some(v) = t.strip_prefix("scale=") {
+            let v = number(v, "scale")?;
+            if v <= 0.0 {
+                return Err(format!("'{s}': scale must be above 0"));
+            }
+            spec.scale = Some(v);
+        } else if let Some(x) = t.strip_prefix("shift=") {
+            let y = tokens
+                .next()
+                .ok_or_else(|| format!("'{s}': shift needs X,Y (pixels)"))?;
+            spec.shift = Some((number(x, "shift x")?, number(y, "shift y")?));
+        } else {
+            return Err(format!("'{s}': '{t}' is none of flip, scale=S, shift=X,Y"));
+        }
+    }
+    Ok(spec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn augment_specs_parse_and_bad_ones_are_named() {
+        let s = parse_augment_spec("flip,scale=1.2,shift=40,-10").unwrap();
+        assert_eq!(
+            s,
+            AugmentSpec {
+                flip: true,
+                scale: Some(1.2),
+                shift: Some((40.0, -10.0))
+            }
+        );
+        assert_eq!(
+            parse_augment_spec("flip").unwrap().augment((8, 4)).scale,
+            1.0
+        );
+        assert!(parse_augment_spec("flop").unwrap_err().contains("'flop'"));
+        assert!(parse_augment_spec("shift=4").unwrap_err().contains("X,Y"));
+        assert!(parse_augment_spec("scale=0")
+            .unwrap_err()
+            .contains("above 0"));
+        assert!(parse_augment_spec("scale=x").unwrap_err().contains("'x'"));
+    }
 }

@@ -5,6 +5,7 @@
 //! groups), [`frame`] (reading one frame) or the library.
 
 pub mod args;
+pub mod check_aug;
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;

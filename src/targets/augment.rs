@@ -9,11 +9,36 @@
 use nalgebra::Vector3;
 
 use super::encode::{encode_sample, ImageTransform, ObjectTarget, SampleSpec, TargetConfig};
-use crate::geometry::augment::mirror_angle;
+use crate::geometry::augment::{mirror_angle, Augment, AugmentSampler, Rng};
 use crate::geometry::box3d::box_corners;
 use crate::geometry::projection::{near_clipped_vertices, Camera, Divisor};
 use crate::geometry::Rect;
 use crate::kitti::{Calib, Label};
+
+/// The generator of copy `copy` of frame `id` under `seed`: keyed by the
+/// frame id (FNV-1a), so a frame gets the same augmentations in any split,
+/// order or thread count.
+pub fn sample_rng(seed: u64, id: &str, copy: u64) -> Rng {
+    let key = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    Rng::for_sample(seed, key, copy)
+}
+
+/// The `copies` samples `targets --augment`, `check-aug` and the trainer
+/// draw for frame `id` of `size` pixels: MonoDLE's sampler, seeded.
+pub fn seeded_samples(
+    sampler: &AugmentSampler,
+    seed: u64,
+    id: &str,
+    size: (u32, u32),
+    output: (u32, u32),
+    copies: u64,
+) -> Vec<Augment> {
+    (0..copies)
+        .map(|k| sampler.sample(&mut sample_rng(seed, id, k), size, output))
+        .collect()
+}
 
 /// A label as the sample sees it: the 2D box in network-input pixels (the
 /// mirror reorders its edges), alpha and rotation_y `pi - a` on a flip,
@@ -240,7 +265,7 @@ pub fn sample_consistency(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::augment::{Augment, AugmentSampler, DepthConvention, Rng};
+    use crate::geometry::augment::DepthConvention;
     use crate::geometry::depth::box_geometry;
     use crate::kitti::calib::parse_calib;
     use crate::kitti::label::{parse_labels, ScoreField};

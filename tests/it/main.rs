@@ -5,6 +5,7 @@
 
 mod common;
 
+mod augment;
 mod bad_inputs;
 mod cli;
 mod docs;
