@@ -7,18 +7,22 @@ use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 
-use super::args::{ClipArg, ImageSizeArgs};
+use super::args::{ClipArg, DepthConventionArg, ImageSizeArgs};
 use super::frame::{dataset_inputs, load_frame, LoadedFrame};
 use super::Outcome;
 use crate::errln;
+use crate::geometry::augment::{AugmentSampler, MIRROR_CONVENTION};
 use crate::geometry::projection::Divisor;
 use crate::io::{refuse_overlap, write_atomic, StagingDir};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
+use crate::targets::augment::seeded_samples;
 use crate::targets::encode::{
     BoxSource, CenterMode, MeanSizes, ObjectTarget, SampleSpec, TargetConfig,
 };
-use crate::targets::manifest::{self, ArrayRecord, FailedFrame, Manifest, TargetOptions};
+use crate::targets::manifest::{
+    self, ArrayRecord, AugmentRecord, FailedFrame, Manifest, SampleRecord, TargetOptions,
+};
 use crate::targets::npy::NpyWriter;
 use crate::targets::objects::{objects_csv, ColumnType, FrameObjects, OBJECT_COLUMNS};
 
@@ -103,6 +107,21 @@ pub struct TargetsArgs {
     /// Near plane in metres for boxes crossing the camera plane.
     #[arg(long, value_name = "METRES", default_value_t = crate::geometry::projection::DEFAULT_NEAR_PLANE)]
     pub near: f64,
+
+    /// Write N augmented samples of every frame instead of the frame as it
+    /// is: MonoDLE's flip and crop, drawn by a generator seeded with --seed
+    /// and the frame id. Sample i * N + k is copy k of the i-th frame; the
+    /// parameters are in augment.npy and the manifest. 0: no augmentation.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub augment: u64,
+
+    /// Seed of --augment.
+    #[arg(long, default_value_t = 0, requires = "augment")]
+    pub seed: u64,
+
+    /// Depth target and calibration of augmented samples.
+    #[arg(long, value_enum, default_value_t = DepthConventionArg::Geometric, requires = "augment")]
+    pub depth_convention: DepthConventionArg,
 
     /// Frames encoded per memory-mapped slab (bounds the writer's memory).
     #[arg(long, default_value_t = 64, hide = true)]
@@ -266,9 +285,39 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         }
     }
 
-    let specs: Vec<&ArraySpec> = array_specs(args.maps, false).collect();
-    let plain = SampleSpec::plain(cfg.input);
-    let n = frames.len();
+    let augmenting = args.augment > 0;
+    let specs: Vec<&ArraySpec> = array_specs(args.maps, augmenting).collect();
+    // Every sample as (its frame, how it is taken): the frames themselves,
+    // or --augment seeded copies of each.
+    let samples: Vec<(usize, u64, SampleSpec)> = if augmenting {
+        let sampler = AugmentSampler::default();
+        let convention = args.depth_convention.into();
+        frames
+            .iter()
+            .enumerate()
+            .flat_map(|(i, f)| {
+                let size = f.parts().expect("usable frames only").size;
+                seeded_samples(&sampler, args.seed, &f.id, size, cfg.input, args.augment)
+                    .into_iter()
+                    .enumerate()
+                    .map(move |(k, augment)| {
+                        (
+                            i,
+                            k as u64,
+                            SampleSpec {
+                                augment,
+                                convention,
+                            },
+                        )
+                    })
+            })
+            .collect()
+    } else {
+        (0..frames.len())
+            .map(|i| (i, 0, SampleSpec::plain(cfg.input)))
+            .collect()
+    };
+    let n = samples.len();
     let shape_of = |s: &ArraySpec| {
         let mut shape = vec![n];
         shape.extend(s.frame_shape(&cfg));
@@ -305,8 +354,9 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         }
         let chunk: Vec<Vec<ObjectTarget>> = per_frame
             .into_par_iter()
-            .zip(&frames[start..end])
-            .map(|(mut slabs, frame)| {
+            .zip(&samples[start..end])
+            .map(|(mut slabs, (i, _, sample))| {
+                let frame = &frames[*i];
                 let cam = frame
                     .calib
                     .as_ref()
@@ -320,7 +370,7 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
                     size: parts.size,
                     cam: &cam,
                 };
-                encode_into(input, &plain, &cfg, &specs, &mut slabs)
+                encode_into(input, sample, &cfg, &specs, &mut slabs)
             })
             .collect();
         encoded.extend(chunk);
@@ -336,7 +386,7 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     }
 
     let csv_path = out_dir.join("objects.csv");
-    let csv_bytes = objects_csv(&frames_objects(&frames, &encoded))
+    let csv_bytes = objects_csv(&samples_objects(&frames, &samples, &encoded))
         .with_context(|| csv_path.display().to_string())?;
     write_atomic(&csv_path, &csv_bytes).with_context(|| csv_path.display().to_string())?;
     write_objects_parquet(&csv_bytes, &out_dir.join("objects.parquet"))?;
@@ -377,7 +427,10 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         },
         output_size: [out_w, out_h],
         classes: class_names,
-        frames: frames.iter().map(|f| f.id.clone()).collect(),
+        frames: samples
+            .iter()
+            .map(|(i, ..)| frames[*i].id.clone())
+            .collect(),
         failed_frames: failed,
         arrays: specs
             .iter()
@@ -392,6 +445,24 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         objects_csv: "objects.csv".into(),
         objects_parquet: "objects.parquet".into(),
         skipped,
+        augment: augmenting.then(|| AugmentRecord {
+            copies: args.augment,
+            seed: args.seed,
+            depth_convention: args.depth_convention.into(),
+            sampler: AugmentSampler::default(),
+            mirror: MIRROR_CONVENTION.into(),
+            array: "augment.npy".into(),
+            samples: samples
+                .iter()
+                .map(|(i, copy, s)| SampleRecord {
+                    frame: frames[*i].id.clone(),
+                    copy: *copy,
+                    flip: s.augment.flip,
+                    scale: s.augment.scale,
+                    shift: [s.augment.shift.0, s.augment.shift.1],
+                })
+                .collect(),
+        }),
     };
     let manifest_path = out_dir.join("manifest.json");
     let json = serde_json::to_vec_pretty(&manifest)?;
@@ -399,9 +470,14 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     let published = staging.target().to_path_buf();
     staging.publish()?;
     let kept = manifest.skipped.get("kept").copied().unwrap_or(0);
+    let samples_note = if augmenting {
+        format!(" x {} augmented samples = {n} samples", args.augment)
+    } else {
+        String::new()
+    };
     errln!(
-        "targets: {} frames ({} failed), {} objects in slots, written to {}",
-        n,
+        "targets: {} frames{samples_note} ({} failed), {} objects in slots, written to {}",
+        frames.len(),
         manifest.failed_frames.len(),
         kept,
         published.display()
@@ -413,15 +489,17 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     })
 }
 
-/// The object-table rows of the encoded frames.
-fn frames_objects<'a>(
+/// The object-table rows of the encoded samples.
+fn samples_objects<'a>(
     frames: &'a [LoadedFrame],
+    samples: &[(usize, u64, SampleSpec)],
     encoded: &'a [Vec<ObjectTarget>],
 ) -> Vec<FrameObjects<'a>> {
-    frames
+    samples
         .iter()
         .zip(encoded)
-        .map(|(frame, targets)| {
+        .map(|((i, ..), targets)| {
+            let frame = &frames[*i];
             let parts = frame.parts().expect("usable frames only");
             FrameObjects {
                 id: &frame.id,

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::encode::{BoxSource, CenterMode, MeanSizes};
+use crate::geometry::augment::{AugmentSampler, DepthConvention};
 use crate::geometry::projection::ClipMode;
 
 /// The schema name written into every manifest.
@@ -35,6 +36,39 @@ pub struct Manifest {
     pub objects_parquet: String,
     /// Objects per skip reason (`kept`: objects with a slot).
     pub skipped: BTreeMap<String, usize>,
+    /// With `--augment` only (absent from a plain run's manifest): how the
+    /// samples were drawn, and each one's parameters. `frames[i]` is then
+    /// the frame of sample `i`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub augment: Option<AugmentRecord>,
+}
+
+/// The augmentation of a `targets --augment` run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AugmentRecord {
+    /// Samples per frame: sample `i * copies + k` is copy `k` of a frame.
+    pub copies: u64,
+    pub seed: u64,
+    pub depth_convention: DepthConvention,
+    /// The distributions the samples were drawn from.
+    pub sampler: AugmentSampler,
+    /// The mirror's pixel convention.
+    pub mirror: String,
+    /// The array with the same parameters per sample.
+    pub array: String,
+    pub samples: Vec<SampleRecord>,
+}
+
+/// One sample's augmentation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    pub frame: String,
+    pub copy: u64,
+    pub flip: bool,
+    /// Crop size over image size.
+    pub scale: f64,
+    /// Crop centre minus image centre, pixels.
+    pub shift: [f64; 2],
 }
 
 /// The options of the run (keys in alphabetical order, as written since

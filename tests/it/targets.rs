@@ -282,3 +282,135 @@ fn shared_train_split_matches_monodle_kept_objects() {
     shared.sort();
     assert_eq!(shared, ["000462", "004229", "006467", "006627"]);
 }
+
+/// The f32 values of a `.npy` file.
+fn read_f32(path: &Path) -> Vec<f32> {
+    let (_, data) = read_npy(path);
+    data.chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+fn read_i64(path: &Path) -> Vec<i64> {
+    let (_, data) = read_npy(path);
+    data.chunks_exact(8)
+        .map(|b| i64::from_le_bytes(b.try_into().unwrap()))
+        .collect()
+}
+
+/// `--augment 4`: four samples per frame with their parameters, and the
+/// geometric convention's files decode back to the (mirrored) 3D centres:
+/// cell + offset_3d through the sample's affine and calib at its depth.
+#[test]
+fn augmented_samples_carry_their_parameters_and_decode_to_mirrored_centres() {
+    let dir = tempfile::tempdir().unwrap();
+    run_targets(dir.path(), &["--augment", "4", "--seed", "3"]);
+    let split = dir.path().join("trainval");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(split.join("manifest.json")).unwrap()).unwrap();
+    let frames = manifest["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 24);
+    assert_eq!(frames[4], "000001");
+    let aug = &manifest["augment"];
+    assert_eq!(aug["copies"], 4);
+    assert_eq!(aug["depth_convention"], "geometric");
+    let params = read_f32(&split.join("augment.npy"));
+    let samples = aug["samples"].as_array().unwrap();
+    for (i, s) in samples.iter().enumerate() {
+        assert_eq!(s["copy"], (i % 4) as u64);
+        assert_eq!(params[i * 4], s["flip"].as_bool().unwrap() as u8 as f32);
+        assert_eq!(params[i * 4 + 1], s["scale"].as_f64().unwrap() as f32);
+    }
+    assert!(samples.iter().any(|s| s["flip"] == true));
+    assert!(samples.iter().any(|s| s["scale"] != 1.0));
+    let (calib, affine) = (
+        read_f32(&split.join("calib.npy")),
+        read_f32(&split.join("affine.npy")),
+    );
+    let (indices, depth, off3) = (
+        read_i64(&split.join("indices.npy")),
+        read_f32(&split.join("depth.npy")),
+        read_f32(&split.join("offset_3d.npy")),
+    );
+    let mut rows = csv::Reader::from_path(split.join("objects.csv")).unwrap();
+    let headers = rows.headers().unwrap().clone();
+    let col = |name: &str| headers.iter().position(|h| h == name).unwrap();
+    let mut decoded = 0;
+    for row in rows.records() {
+        let row = row.unwrap();
+        let Ok(slot) = row[col("slot")].parse::<usize>() else {
+            continue;
+        };
+        let i: usize = row[col("frame_index")].parse().unwrap();
+        let field = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        let flip = params[i * 4] == 1.0;
+        let k = i * 50 + slot;
+        let (cx, cy) = (
+            (indices[k] % 320) as f64 + off3[k * 2] as f64,
+            (indices[k] / 320) as f64 + off3[k * 2 + 1] as f64,
+        );
+        // Input pixel -> pixel of calib's image (affine [[s, 0, tx], [0, s, ty]]).
+        let a = &affine[i * 6..i * 6 + 6];
+        let (s, tx, ty) = (a[0] as f64, a[2] as f64, a[5] as f64);
+        assert!(s > 0.0, "the geometric convention's affine never mirrors");
+        let (u, v) = ((cx * 4.0 - tx) / s, (cy * 4.0 - ty) / s);
+        let p: Vec<f64> = calib[i * 12..i * 12 + 12]
+            .iter()
+            .map(|v| *v as f64)
+            .collect();
+        let z = depth[k] as f64;
+        // Back-project: u (z + p23) = fu x + cu z + p03, v likewise.
+        let x = (u * (z + p[11]) - p[2] * z - p[3]) / p[0];
+        let y = (v * (z + p[11]) - p[6] * z - p[7]) / p[5];
+        let want_x = if flip { -field("x") } else { field("x") };
+        let want_y = field("y") - field("h") / 2.0;
+        assert!((z - field("z")).abs() < 1e-4, "row {i}: depth {z}");
+        assert!(
+            (x - want_x).abs() < 2e-3,
+            "sample {i} (flip {flip}): x {x} vs {want_x}"
+        );
+        assert!((y - want_y).abs() < 2e-3, "sample {i}: y {y} vs {want_y}");
+        decoded += 1;
+    }
+    assert!(decoded >= 15, "{decoded}");
+    // Under monodle: depth times the scale, mask_3d off on crops.
+    let dir = tempfile::tempdir().unwrap();
+    run_targets(
+        dir.path(),
+        &[
+            "--augment",
+            "4",
+            "--seed",
+            "3",
+            "--depth-convention",
+            "monodle",
+        ],
+    );
+    let split_m = dir.path().join("trainval");
+    let depth_m = read_f32(&split_m.join("depth.npy"));
+    let (_, mask_3d) = read_npy(&split_m.join("mask_3d.npy"));
+    let (_, mask) = read_npy(&split_m.join("mask.npy"));
+    for (i, s) in samples.iter().enumerate() {
+        let scale = s["scale"].as_f64().unwrap();
+        let crop = scale != 1.0 || s["shift"] != serde_json::json!([0.0, 0.0]);
+        for slot in 0..50 {
+            let k = i * 50 + slot;
+            if mask[k] == 1 {
+                assert_eq!(mask_3d[k], !crop as u8);
+                assert!((depth_m[k] as f64 - depth[k] as f64 * scale).abs() < 1e-4);
+            }
+        }
+    }
+}
+
+/// A plain run has no trace of the augmentation (its files are those of
+/// before the augmentation existed).
+#[test]
+fn a_plain_run_writes_no_augmentation_arrays_or_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    run_targets(dir.path(), &[]);
+    let split = dir.path().join("trainval");
+    let text = std::fs::read_to_string(split.join("manifest.json")).unwrap();
+    assert!(!text.contains("augment"), "{text}");
+    assert!(!split.join("augment.npy").exists() && !split.join("mask_3d.npy").exists());
+}
