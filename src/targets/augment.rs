@@ -13,7 +13,8 @@ use crate::geometry::augment::{mirror_angle, Augment, AugmentSampler, Rng};
 use crate::geometry::box3d::box_corners;
 use crate::geometry::projection::{near_clipped_vertices, Camera, Divisor};
 use crate::geometry::Rect;
-use crate::kitti::{Calib, Label};
+use crate::kitti::label::LineContent;
+use crate::kitti::{Calib, Label, LabelFile};
 
 /// The generator of copy `copy` of frame `id` under `seed`: keyed by the
 /// frame id (FNV-1a), so a frame gets the same augmentations in any split,
@@ -93,6 +94,29 @@ pub fn augment_frame(
         calib,
         size: sample.augment.output,
     }
+}
+
+/// The label file as the sample sees it: every object line's label through
+/// [`transform_label`], everything else (bytes, line numbers, problems)
+/// as it was.
+pub fn transform_label_file(file: &LabelFile, t: &ImageTransform, mirror_3d: bool) -> LabelFile {
+    let mut out = file.clone();
+    for line in &mut out.lines {
+        if let LineContent::Object { label, .. } = &mut line.content {
+            *label = transform_label(label, t, mirror_3d);
+        }
+    }
+    out
+}
+
+/// An encoded object with its frame-pixel positions (2D box, centres)
+/// taken into the sample's pixels, for drawing on the warped image.
+pub fn target_in_sample(target: &ObjectTarget, t: &ImageTransform) -> ObjectTarget {
+    let mut out = target.clone();
+    out.box_2d = t.apply_rect(&target.box_2d);
+    out.center_2d = t.apply(target.center_2d.0, target.center_2d.1);
+    out.center_3d = t.apply(target.center_3d.0, target.center_3d.1);
+    out
 }
 
 /// Warps an 8-bit RGB image (row-major, `width x height`) into the

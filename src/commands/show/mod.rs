@@ -27,7 +27,7 @@ use clap::{Args, ValueEnum};
 use image::RgbImage;
 use rayon::prelude::*;
 
-use super::args::ImageSizeArgs;
+use super::args::{parse_augment_spec, AugmentSpec, DepthConventionArg, ImageSizeArgs};
 use super::frame::load_frame;
 use super::Outcome;
 use crate::errln;
@@ -36,7 +36,7 @@ use crate::kitti::dataset::check_frame_id;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, ImageSizeSource};
 use crate::problem::Severity;
-use crate::targets::encode::TargetConfig;
+use crate::targets::encode::{SampleSpec, TargetConfig};
 pub use palette::*;
 pub use scene::{render, FrameInput, FrameSummary, ShowOptions};
 
@@ -90,6 +90,22 @@ pub struct ShowArgs {
     /// the objects' footprints, and a list of the objects.
     #[arg(long)]
     pub bev: bool,
+
+    /// Draw each frame as this augmented training sample, from the same
+    /// transform `targets --augment` and `kitti-train` use:
+    /// `flip,scale=S,shift=X,Y` (any part; scale is the crop size over the
+    /// image size, shift the crop centre's offset in pixels). The picture
+    /// is the network input (1280x384) with the transformed boxes, centres
+    /// and heatmap.
+    #[arg(long, value_name = "SPEC", value_parser = parse_augment_spec)]
+    pub augment: Option<AugmentSpec>,
+
+    /// Depth convention of --augment: `geometric` mirrors the 3D boxes with
+    /// the image and draws them with the transformed calibration;
+    /// `monodle` leaves them (and projects them with the image-space
+    /// mirror).
+    #[arg(long, value_enum, default_value_t = DepthConventionArg::Geometric, requires = "augment")]
+    pub depth_convention: DepthConventionArg,
 
     #[command(flatten)]
     pub sizes: ImageSizeArgs,
@@ -306,6 +322,10 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
         layers: args.boxes.clone(),
         bev: args.bev,
         targets: TargetConfig::default(),
+        sample: args.augment.map(|spec| SampleSpec {
+            augment: spec.augment(TargetConfig::default().input),
+            convention: args.depth_convention.into(),
+        }),
         second_name: args.labels.as_ref().map(|d| {
             d.file_name()
                 .map(|n| n.to_string_lossy().into_owned())

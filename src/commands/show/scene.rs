@@ -21,8 +21,10 @@ use crate::geometry::wireframe::{project_wireframe, EdgeKind};
 use crate::geometry::{Camera, Rect};
 use crate::kitti::repair::fix_box;
 use crate::kitti::{Calib, ImageSizeSource, Label, LabelFile};
+use crate::targets::augment::{augment_frame, target_in_sample, transform_label_file, warp_rgb8};
 use crate::targets::encode::{
-    encode_frame, heatmaps, ImageTransform, ObjectTarget, SkipReason, TargetConfig,
+    encode_frame, encode_sample, heatmaps, ImageTransform, ObjectTarget, SampleSpec, SkipReason,
+    TargetConfig,
 };
 
 /// What is drawn, for every frame.
@@ -31,6 +33,8 @@ pub struct ShowOptions {
     pub layers: Vec<Layer>,
     pub bev: bool,
     pub targets: TargetConfig,
+    /// Draw this augmented sample of each frame instead of the frame.
+    pub sample: Option<SampleSpec>,
     /// The name of the second label set in the legend.
     pub second_name: Option<String>,
 }
@@ -274,15 +278,60 @@ pub(super) fn depth_text(z: f64) -> String {
 }
 
 /// Draws one frame: the annotated image, the legend panel below it and
-/// with `--bev` the bird's-eye view beside the legend.
+/// with `--bev` the bird's-eye view beside the legend. With
+/// `opts.sample`, the frame as that augmented sample: the warped image,
+/// the transformed labels and the calibration of the transformed image
+/// ([`augment_frame`]), and the targets [`encode_sample`] gives the frame.
 pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary) {
+    let Some(sample) = &opts.sample else {
+        return render_frame(input, opts, None);
+    };
     let cam = input
         .calib
         .camera(Divisor::Homogeneous)
         .expect("parse_calib returns calibs with P2");
     let size = input.image.dimensions();
     let objects: Vec<(usize, &Label)> = input.labels.objects().collect();
-    let targets = encode_frame(&objects, &cam, &input.calib, size, &opts.targets);
+    let t = sample.transform(size);
+    let targets: Vec<ObjectTarget> =
+        encode_sample(&objects, &cam, &input.calib, size, &opts.targets, sample)
+            .iter()
+            .map(|o| target_in_sample(o, &t))
+            .collect();
+    let p2 = input.calib.p[2].expect("parse_calib returns calibs with P2");
+    let moved = augment_frame(&objects, &p2, size, sample);
+    let (w, h) = sample.augment.output;
+    let warped = warp_rgb8(size.0, size.1, input.image.as_raw(), &t);
+    let mirror = sample.mirrors_3d();
+    let sample_input = FrameInput {
+        id: input.id.clone(),
+        image: RgbImage::from_raw(w, h, warped).expect("the warp fills the canvas"),
+        canvas: input.canvas,
+        labels: transform_label_file(&input.labels, &t, mirror),
+        calib: moved.calib,
+        second: input
+            .second
+            .as_ref()
+            .map(|f| transform_label_file(f, &t, mirror)),
+    };
+    render_frame(&sample_input, opts, Some(targets))
+}
+
+/// [`render`] of a frame, or of a sample's frame with the targets of the
+/// sample (`targets`, in the sample's pixels).
+fn render_frame(
+    input: &FrameInput,
+    opts: &ShowOptions,
+    targets: Option<Vec<ObjectTarget>>,
+) -> (RgbImage, FrameSummary) {
+    let cam = input
+        .calib
+        .camera(Divisor::Homogeneous)
+        .expect("parse_calib returns calibs with P2");
+    let size = input.image.dimensions();
+    let objects: Vec<(usize, &Label)> = input.labels.objects().collect();
+    let targets =
+        targets.unwrap_or_else(|| encode_frame(&objects, &cam, &input.calib, size, &opts.targets));
     let mut gt = Vec::new();
     let mut dontcare = Vec::new();
     let mut summary = FrameSummary::default();
@@ -549,6 +598,7 @@ mod tests {
             layers: vec![l],
             bev: false,
             targets: TargetConfig::default(),
+            sample: None,
             second_name: None,
         };
         let (img, summary) = render(&input, &only(Layer::Annotated));
@@ -583,6 +633,63 @@ mod tests {
         );
         // The legend panel sits below the image.
         assert!(img.height() > 375 && img.width() == 1242);
+    }
+
+    /// `--augment flip` on a 1280x384 canvas (the resize is the identity):
+    /// the centre, the annotated box and the heatmap peak move to `W - u`,
+    /// the picture has the input's size, and the plain render is untouched.
+    #[test]
+    fn a_flipped_sample_draws_everything_mirrored() {
+        let calib = parse_calib(b"P2: 700 0 600 0 0 700 180 0 0 0 1 0\n")
+            .0
+            .unwrap();
+        let labels = parse_labels(
+            b"Car 0.00 0 0.00 500.3 150.6 700.2 250.4 1.50 1.60 4.00 0.00 1.75 20.00 0.00\n"
+                .to_vec(),
+            ScoreField::Optional,
+        );
+        let input = FrameInput {
+            id: "x".into(),
+            image: RgbImage::from_pixel(1280, 384, CANVAS),
+            canvas: Some(ImageSizeSource::Default),
+            labels,
+            calib,
+            second: None,
+        };
+        let px =
+            |img: &RgbImage, x: f64, y: f64| *img.get_pixel(x.round() as u32, y.round() as u32);
+        let flipped = |l: Layer| ShowOptions {
+            layers: vec![l],
+            bev: false,
+            targets: TargetConfig::default(),
+            sample: Some(SampleSpec {
+                augment: crate::geometry::augment::Augment {
+                    flip: true,
+                    ..crate::geometry::augment::Augment::none((1280, 384))
+                },
+                convention: crate::geometry::augment::DepthConvention::Geometric,
+            }),
+            second_name: None,
+        };
+        // The centre (600, 215) is drawn at (1280 - 600, 215).
+        let (img, summary) = render(&input, &flipped(Layer::Center));
+        assert_eq!((summary.objects, summary.kept), (1, 1));
+        assert_eq!(px(&img, 680.0, 215.0), CENTER);
+        assert_eq!(px(&img, 600.0, 215.0), CANVAS);
+        // The annotated box x1..x2 = 500.3..700.2 becomes 579.8..779.7.
+        let (img, _) = render(&input, &flipped(Layer::Annotated));
+        assert_eq!(px(&img, 1280.0 - 700.2, 150.6), ANNOTATED);
+        assert_eq!(px(&img, 1280.0 - 500.3, 250.4), ANNOTATED);
+        // The projected (mirrored) 3D box through the mirrored P2 lands on
+        // the mirror of the frame's projected box.
+        let (img, _) = render(&input, &flipped(Layer::Projected));
+        let (u1, v1) = (600.0 - 1400.0 / 19.2, 180.0 + 175.0 / 20.8);
+        assert_eq!(px(&img, 1280.0 - u1, v1), PROJECTED);
+        let plain = ShowOptions {
+            sample: None,
+            ..flipped(Layer::Center)
+        };
+        assert_eq!(px(&render(&input, &plain).0, 600.0, 215.0), CENTER);
     }
 
     /// Label lines of `n` random cars (deterministic), the first `copies`
@@ -697,6 +804,7 @@ mod tests {
             layers: vec![Layer::Annotated],
             bev: false,
             targets: TargetConfig::default(),
+            sample: None,
             second_name: Some("second".into()),
         };
         let (img, summary) = render(&input, &opts);
