@@ -7,9 +7,10 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::encode::{BoxSource, CenterMode, MeanSizes};
+use super::encode::{BoxSource, CenterMode, MeanSizes, TargetConfig};
 use crate::geometry::augment::{AugmentSampler, DepthConvention};
 use crate::geometry::projection::ClipMode;
+use crate::kitti::ObjectClass;
 
 /// The schema name written into every manifest.
 pub const SCHEMA: &str = "kitti-prep/targets/1";
@@ -118,6 +119,43 @@ pub struct ArrayRecord {
     /// Full shape, frame axis first.
     pub shape: Vec<usize>,
     pub meaning: String,
+}
+
+impl TargetOptions {
+    /// The encoder configuration these options were written with, so a
+    /// reader (kitti-train's on-the-fly augmentation) re-encodes exactly as
+    /// the run did; `Err` names an option it cannot read back.
+    pub fn config(&self) -> Result<TargetConfig, String> {
+        let classes = self
+            .classes
+            .iter()
+            .map(|c| {
+                ObjectClass::from_name(c).ok_or_else(|| format!("options.classes: '{c}' unknown"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let car = classes.iter().position(|c| *c == ObjectClass::Car);
+        let merged = match (self.merge_classes, car) {
+            (false, _) => vec![],
+            (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
+            (true, None) => {
+                return Err("options.merge_classes without Car among the classes".into())
+            }
+        };
+        Ok(TargetConfig {
+            input: (self.resolution[0], self.resolution[1]),
+            stride: self.stride,
+            classes,
+            merged,
+            center: self.center,
+            boxes: self.boxes,
+            max_objects: self.max_objects,
+            depth_range: (self.depth_range[0], self.depth_range[1]),
+            mean_sizes: self.mean_size,
+            skip_unknown_difficulty: !self.keep_unknown_difficulty,
+            clip: self.clip,
+            near: self.near,
+        })
+    }
 }
 
 impl Manifest {

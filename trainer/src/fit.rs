@@ -7,7 +7,7 @@ use anyhow::{bail, Context as _};
 use candle_core::{DType, Device};
 use clap::Args;
 
-use crate::data::{ImageCache, TargetSet};
+use crate::data::{Augmenter, ImageCache, TargetSet};
 use crate::loss::{losses, LossTerms};
 use crate::model::{GeoMode, ModelConfig, Network};
 use crate::nn::Builder;
@@ -94,9 +94,39 @@ pub struct FitArgs {
     #[arg(long, value_name = "N")]
     pub max_steps: Option<usize>,
 
+    /// Augment every training sample on the fly: MonoDLE's flip and crop
+    /// (flip p = 0.5, crop p = 0.5 with scale in [0.6, 1.4] and shift up to
+    /// 0.2 of the image), seeded by --seed, the frame and the epoch, and
+    /// encoded by kitti-prep's library from the frame's labels and calib
+    /// under the `geometric` convention (metric depth, the geometry module
+    /// fed the calibration of the transformed image). On by default when
+    /// the targets' split is train or trainval.
+    #[arg(long, overrides_with = "no_augment")]
+    pub augment: bool,
+
+    /// Train on the targets as written, without augmentation.
+    #[arg(long, overrides_with = "augment")]
+    pub no_augment: bool,
+
+    /// Dataset root the labels and calibs of the augmentation are read
+    /// from (default: the root recorded in the targets' manifest).
+    #[arg(long, value_name = "DIR")]
+    pub labels: Option<PathBuf>,
+
     /// Run on the first CUDA GPU (needs a build with `--features cuda`).
     #[arg(long)]
     pub cuda: bool,
+}
+
+impl FitArgs {
+    /// Whether samples are augmented: `--augment`, `--no-augment`, or by
+    /// default for the train and trainval splits (written augmented
+    /// targets are never augmented again).
+    pub fn augments(&self, split: &str, written_augmented: bool) -> bool {
+        !self.no_augment
+            && !written_augmented
+            && (self.augment || matches!(split, "train" | "trainval"))
+    }
 }
 
 /// Picks the device.
@@ -202,8 +232,18 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     let n = set.len();
     let per_epoch = n.div_ceil(args.batch);
     let total_steps = (per_epoch * args.epochs).min(args.max_steps.unwrap_or(usize::MAX));
-    let frame_floats = 3 * set.input.0 as usize * set.input.1 as usize;
-    let cache = ImageCache::new(n, frame_floats, args.cache_mib << 20);
+    let augmenter = if args.augments(&set.manifest.split, set.manifest.augment.is_some()) {
+        let root = args.labels.clone().unwrap_or(set.manifest.root.clone());
+        Some(Augmenter::open(&set, &root, args.seed)?)
+    } else {
+        None
+    };
+    let frame_bytes = match &augmenter {
+        // Decoded RGB, warped anew every epoch.
+        Some(_) => 3 * set.largest_image_pixels(),
+        None => 4 * 3 * set.input.0 as usize * set.input.1 as usize,
+    };
+    let cache = ImageCache::new(n, frame_bytes, args.cache_mib << 20);
     let progress = indicatif::ProgressBar::new(total_steps as u64);
     progress.set_style(
         indicatif::ProgressStyle::with_template(
@@ -226,7 +266,8 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
             }
             let t0 = Instant::now();
             let gw = geo_warmup(epoch as f64 + k as f64 / per_epoch as f64, args.geo_warmup);
-            let (images, cams, targets) = set.batch(ids, &cache, &device, DType::F32)?;
+            let augment = augmenter.as_ref().map(|a| (a, epoch as u64));
+            let (images, cams, targets) = set.batch(ids, &cache, augment, &device, DType::F32)?;
             let out = net.forward(&images, &cams, gw, true)?;
             let (loss, terms) = losses(&out, &targets)?;
             if !terms.total().is_finite() {
@@ -274,8 +315,9 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
         timed.iter().sum::<f64>() / timed.len() as f64
     };
     kitti_prep::errln!(
-        "fit: {step} steps of {} images at {}x{}, total loss {:.4} -> {:.4}, {:.1} ms a step (after the first), weights in {}",
+        "fit: {step} steps of {} {} images at {}x{}, total loss {:.4} -> {:.4}, {:.1} ms a step (after the first), weights in {}",
         args.batch.min(n),
+        if augmenter.is_some() { "augmented" } else { "plain" },
         set.input.0,
         set.input.1,
         rows.first().map(|r| r.terms.total()).unwrap_or(f64::NAN),

@@ -268,6 +268,8 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
             "20",
             "--save-every",
             "80",
+            // The fixture frames are memorised as they are: no flip or crop.
+            "--no-augment",
         ]));
     eprintln!("{summary}");
     for f in [
