@@ -94,7 +94,7 @@ fn every_shared_frame_stays_consistent_under_seeded_transforms() {
 #[test]
 fn check_aug_passes_on_the_fixtures_and_names_its_counts() {
     let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/kitti");
-    let r = run(&["check-aug", fixtures.to_str().unwrap(), "--copies", "4"]);
+    let r = run(["check-aug", fixtures.to_str().unwrap(), "--copies", "4"]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     assert!(
         r.stdout.contains("check-aug: 6 frames, 24 samples"),
@@ -103,7 +103,7 @@ fn check_aug_passes_on_the_fixtures_and_names_its_counts() {
     );
     // A tolerance no float arithmetic meets: every object is reported, at
     // its label line, and the exit status says so.
-    let r = run(&[
+    let r = run([
         "check-aug",
         fixtures.to_str().unwrap(),
         "--augment",
