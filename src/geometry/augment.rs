@@ -145,7 +145,7 @@ pub fn mirror_angle(a: f64) -> f64 {
 /// The P2 of the mirrored image for the mirrored world `x -> -x` (label
 /// frame): `F P2 M` with `F` the image mirror `u -> W - u` and `M` the
 /// 3D mirror. For KITTI's `P2 = [[fu, 0, cu, a], [0, fv, cv, b], [0, 0, 1,
-/// c]]` this is `cu -> W - cu` and `a -> W c - a`: P2[0,3] is negated and,
+/// c]]` this is `cu -> W - cu` and `a -> W c - a`: `P2[0,3]` is negated and,
 /// because P2's projection centre is `c` metres off the label frame,
 /// shifted by `W c` (3.4 px m on KITTI, a third of a pixel at 10 m).
 pub fn mirror_p2(p: &[f64; 12], width: u32) -> [f64; 12] {

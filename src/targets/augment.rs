@@ -2,7 +2,7 @@
 //! convention) to a frame: the transformed labels, the calibration of the
 //! transformed image, the warped image, and the consistency check that ties
 //! them together. The targets of the sample are
-//! [`encode_sample`](super::encode::encode_sample); everything here and
+//! [`encode_sample`]; everything here and
 //! there goes through the one [`ImageTransform`]. Pure: values in, values
 //! out.
 
