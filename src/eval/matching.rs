@@ -84,6 +84,7 @@ pub fn true_positive_scores(
 
 /// Pass 2: true positives, false positives, misses and orientation
 /// similarity with the detections scoring below `threshold` left out.
+/// The counts of the assignment [`assign_at_threshold`] makes.
 pub fn count_at_threshold(
     f: &FrameView,
     min_overlap: f64,
@@ -91,11 +92,110 @@ pub fn count_at_threshold(
     with_orientation: bool,
     assigned: &mut Vec<bool>,
 ) -> Counts {
+    let mut c = Counts::default();
+    // Summed in object order, so the similarity is the same number
+    // whichever caller asks.
+    assign(
+        f,
+        min_overlap,
+        threshold,
+        assigned,
+        |g, chosen| match chosen {
+            None => {
+                if !f.gt_ignored[g] {
+                    c.fn_ += 1;
+                }
+            }
+            Some(d) => {
+                if !f.gt_ignored[g] && !f.det_ignored[d] {
+                    c.tp += 1;
+                    if with_orientation {
+                        c.similarity += (1.0 + (f.gt_alpha[g] - f.det_alpha[d]).cos()) / 2.0;
+                    }
+                }
+            }
+        },
+    );
+    // `assigned` now marks the matched detections and the unmatched ones
+    // inside a DontCare region: the rest of the active normal-size ones are
+    // false positives.
+    c.fp = (0..f.n_det())
+        .filter(|&d| !assigned[d] && !f.det_ignored[d] && f.det_score[d] >= threshold)
+        .count() as u64;
+    c
+}
+
+/// What pass 2 decided for one detection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectionOutcome {
+    /// Scoring below the threshold: not counted at all.
+    Inactive,
+    /// Taken by this object (an index into the frame view's objects).
+    Matched(usize),
+    /// Unmatched, but inside a DontCare region (and of normal size): not a
+    /// false positive.
+    InDontCare,
+    /// Unmatched: a false positive unless it is too small for the
+    /// difficulty.
+    Unmatched,
+}
+
+/// Pass 2's assignment at one threshold, for reporting it object by object.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Assignment {
+    /// Per object, the detection it takes.
+    pub gt_partner: Vec<Option<usize>>,
+    /// Per detection.
+    pub detections: Vec<DetectionOutcome>,
+}
+
+/// Pass 2's assignment with the detections scoring below `threshold` left
+/// out: the decisions [`count_at_threshold`] counts.
+pub fn assign_at_threshold(f: &FrameView, min_overlap: f64, threshold: f64) -> Assignment {
+    let mut gt_partner = vec![None; f.n_gt()];
+    let mut assigned = Vec::new();
+    assign(f, min_overlap, threshold, &mut assigned, |g, d| {
+        gt_partner[g] = d;
+    });
+    let mut detections: Vec<DetectionOutcome> = (0..f.n_det())
+        .map(|d| {
+            if f.det_score[d] < threshold {
+                DetectionOutcome::Inactive
+            } else if assigned[d] {
+                DetectionOutcome::InDontCare
+            } else {
+                DetectionOutcome::Unmatched
+            }
+        })
+        .collect();
+    for (g, d) in gt_partner.iter().enumerate() {
+        if let Some(d) = *d {
+            detections[d] = DetectionOutcome::Matched(g);
+        }
+    }
+    Assignment {
+        gt_partner,
+        detections,
+    }
+}
+
+/// The matching of pass 2, written once: each object in turn takes the
+/// most overlapping free active detection (one of normal size if any
+/// overlaps enough) and `taken(g, chosen)` is told; then the active
+/// normal-size detections left unmatched inside a DontCare region are
+/// marked too. On return `assigned[d]` is true for the matched detections
+/// and those in a DontCare region.
+fn assign(
+    f: &FrameView,
+    min_overlap: f64,
+    threshold: f64,
+    assigned: &mut Vec<bool>,
+    mut taken: impl FnMut(usize, Option<usize>),
+) {
     let nd = f.n_det();
     assigned.clear();
     assigned.resize(nd, false);
     let active = |d: usize| f.det_score[d] >= threshold;
-    let mut c = Counts::default();
     for g in 0..f.n_gt() {
         let row = &f.overlap[g * nd..(g + 1) * nd];
         let mut chosen: Option<usize> = None;
@@ -118,37 +218,21 @@ pub fn count_at_threshold(
                 chosen_is_small = true;
             }
         }
-        match chosen {
-            None => {
-                if !f.gt_ignored[g] {
-                    c.fn_ += 1;
-                }
-            }
-            Some(d) => {
-                assigned[d] = true;
-                if !f.gt_ignored[g] && !f.det_ignored[d] {
-                    c.tp += 1;
-                    if with_orientation {
-                        c.similarity += (1.0 + (f.gt_alpha[g] - f.det_alpha[d]).cos()) / 2.0;
-                    }
-                }
-            }
+        if let Some(d) = chosen {
+            assigned[d] = true;
         }
+        taken(g, chosen);
     }
-    let unmatched = |d: usize, assigned: &[bool]| !assigned[d] && !f.det_ignored[d] && active(d);
-    c.fp = (0..nd).filter(|&d| unmatched(d, assigned)).count() as u64;
     // Unmatched detections inside a DontCare region are not false positives.
     let n_regions = f.dontcare.len().checked_div(nd).unwrap_or(0);
     for r in 0..n_regions {
         let row = &f.dontcare[r * nd..(r + 1) * nd];
         for d in 0..nd {
-            if unmatched(d, assigned) && row[d] > min_overlap {
+            if !assigned[d] && !f.det_ignored[d] && active(d) && row[d] > min_overlap {
                 assigned[d] = true;
-                c.fp -= 1;
             }
         }
     }
-    c
 }
 
 #[cfg(test)]

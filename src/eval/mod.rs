@@ -8,6 +8,10 @@
 //! - [`overlap`]: 2D, bird's-eye-view and 3D overlaps.
 //! - [`matching`]: the devkit's per-frame matching.
 //! - [`curve`]: recall thresholds, interpolation, AP|R40 and AP|R11.
+//! - [`bootstrap`]: frame-level bootstrap intervals, paired differences and
+//!   the spread of several runs.
+//! - [`matches`]: the assignment object by object (`--matches`, `show
+//!   --pred`).
 //!
 //! How the work is organised for speed, without changing any result: the
 //! overlaps of every frame are computed once and shared by all difficulties
@@ -15,7 +19,9 @@
 //! detections active are counted once; and the 54 evaluations (3 classes x
 //! 3 difficulties x 3 overlap kinds x 2 IoU thresholds) run in parallel.
 
+pub mod bootstrap;
 pub mod curve;
+pub mod matches;
 pub mod matching;
 pub mod overlap;
 
@@ -488,6 +494,8 @@ fn prepare(frame: &Frame, specs: &[ClassSpec]) -> Prepared {
 /// Where one frame's entries sit in the flat arrays of a [`Slice`].
 #[derive(Debug, Clone, Copy)]
 struct Span {
+    /// The frame's index in the evaluated frames.
+    frame: usize,
     gt: (usize, usize),
     det: (usize, usize),
     overlap: usize,
@@ -506,6 +514,10 @@ struct Slice {
     overlap: [Vec<f64>; 3],
     dontcare: [Vec<f64>; 3],
     n_valid: usize,
+    /// Per entry, its index in the frame's ground truth / detections (for
+    /// reporting matches object by object).
+    gt_source: Vec<usize>,
+    det_source: Vec<usize>,
 }
 
 impl Slice {
@@ -527,7 +539,7 @@ impl Slice {
         let mut s = Slice::default();
         let mut gt_keep = Vec::new();
         let mut det_keep = Vec::new();
-        for (frame, p) in frames.iter().zip(prepared) {
+        for (f, (frame, p)) in frames.iter().zip(prepared).enumerate() {
             gt_keep.clear();
             det_keep.clear();
             let gt0 = s.gt_ignored.len();
@@ -541,6 +553,7 @@ impl Slice {
                     continue;
                 };
                 gt_keep.push(k);
+                s.gt_source.push(i);
                 s.gt_ignored.push(ignored);
                 s.gt_alpha.push(g.alpha);
                 s.n_valid += usize::from(!ignored);
@@ -565,6 +578,7 @@ impl Slice {
                     continue;
                 };
                 det_keep.push(k);
+                s.det_source.push(j);
                 s.det_ignored.push(ignored);
                 s.det_score.push(det.score);
                 s.det_alpha.push(det.alpha);
@@ -586,6 +600,7 @@ impl Slice {
                 }
             }
             s.spans.push(Span {
+                frame: f,
                 gt: (gt0, s.gt_ignored.len()),
                 det: (det0, s.det_ignored.len()),
                 overlap: overlap0,
@@ -611,14 +626,8 @@ impl Slice {
         }
     }
 
-    /// Both passes for one overlap kind and IoU threshold.
-    fn curves(
-        &self,
-        kind: OverlapKind,
-        min_overlap: f64,
-        orientation: bool,
-        options: Options,
-    ) -> [Curve; 2] {
+    /// Pass 1 over every frame: the true positives' scores.
+    fn true_positive_scores(&self, kind: OverlapKind, min_overlap: f64) -> Vec<f64> {
         let mut assigned = Vec::new();
         let mut scores = Vec::new();
         for span in &self.spans {
@@ -629,38 +638,21 @@ impl Slice {
                 &mut scores,
             );
         }
-        if options.recall_points == RecallPoints::Exact {
-            scores.sort_unstable_by(|a, b| b.total_cmp(a));
-            scores.dedup();
-            let counts = self.count_all(kind, min_overlap, &scores, orientation);
-            let curve = |s| Curve::exact(s, &scores, &counts, self.n_valid, orientation);
-            return [curve(Sampling::R40), curve(Sampling::R11)];
-        }
-        let r11 = options.r11;
-        let t40 = recall_thresholds(&mut scores, self.n_valid, Sampling::R40.points());
-        let t11 = match r11 {
-            R11Source::ElevenStepVariant => {
-                recall_thresholds(&mut scores, self.n_valid, Sampling::R11.points())
-            }
-            R11Source::R40Steps => Vec::new(),
-        };
-        // One counting pass over both threshold lists; equal thresholds
-        // leave the same detections active, so they share their counts.
-        let mut all: Vec<f64> = t40.iter().chain(&t11).copied().collect();
-        all.sort_unstable_by(|a, b| b.total_cmp(a));
-        all.dedup();
-        let counts = self.count_all(kind, min_overlap, &all, orientation);
-        let at = |t: &f64| counts[all.partition_point(|a| a > t)];
-        let curve = |sampling: Sampling, thresholds: Vec<f64>| {
-            let counts: Vec<Counts> = thresholds.iter().map(at).collect();
-            Curve::new(sampling, thresholds, counts, orientation)
-        };
-        let r40 = curve(Sampling::R40, t40);
-        let r11 = match r11 {
-            R11Source::ElevenStepVariant => curve(Sampling::R11, t11),
-            R11Source::R40Steps => r40.every_fourth_step(),
-        };
-        [r40, r11]
+        scores
+    }
+
+    /// Both passes for one overlap kind and IoU threshold.
+    fn curves(
+        &self,
+        kind: OverlapKind,
+        min_overlap: f64,
+        orientation: bool,
+        options: Options,
+    ) -> [Curve; 2] {
+        let mut scores = self.true_positive_scores(kind, min_overlap);
+        curves_from(&mut scores, self.n_valid, orientation, options, |t| {
+            self.count_all(kind, min_overlap, t, orientation)
+        })
     }
 
     /// Pass 2 at every threshold. A frame's counts only change where a
@@ -674,66 +666,146 @@ impl Slice {
         thresholds: &[f64],
         orientation: bool,
     ) -> Vec<Counts> {
-        let n = thresholds.len();
-        let mut dtp = vec![0i64; n + 1];
-        let mut dfp = vec![0i64; n + 1];
-        let mut dfn = vec![0i64; n + 1];
-        let mut dsim = vec![0f64; n + 1];
+        let mut tally = Tally::new(thresholds.len());
         let mut assigned = Vec::new();
         let mut sorted = Vec::new();
+        let mut never = Vec::new();
         let mut sub = SubView::default();
         for span in &self.spans {
             let full = self.view(span, kind);
-            // Detections that overlap no object and no DontCare region by
-            // more than the threshold are never matched: each normal-size
-            // one is a false positive from the first threshold it passes
-            // on, and they are left out of the matching below.
             sub.select(&full, min_overlap);
-            for (d, &score) in full.det_score.iter().enumerate() {
-                if !sub.keeps[d] && !full.det_ignored[d] {
-                    let from = thresholds.partition_point(|&t| t > score);
-                    dfp[from] += 1;
-                    dfp[n] -= 1;
-                }
-            }
+            sub.never_matched_scores(&full, &mut never);
             let view = sub.view(&full);
             sorted.clear();
             sorted.extend_from_slice(view.det_score);
             sorted.sort_unstable_by(|a, b| b.total_cmp(a));
-            let mut k = 0;
-            while k < n {
-                let active = sorted.iter().take_while(|&&s| s >= thresholds[k]).count();
-                // The run ends at the first threshold that lets the next
-                // detection in (thresholds are sorted highest first).
-                let end = match sorted.get(active) {
-                    Some(&next) => k + 1 + thresholds[k + 1..].partition_point(|&t| t > next),
-                    None => n,
-                };
-                let c = count_at_threshold(
+            tally.add_frame(thresholds, &never, &sorted, |k, _| {
+                count_at_threshold(
                     &view,
                     min_overlap,
                     thresholds[k],
                     orientation,
                     &mut assigned,
-                );
-                dtp[k] += c.tp as i64;
-                dtp[end] -= c.tp as i64;
-                dfp[k] += c.fp as i64;
-                dfp[end] -= c.fp as i64;
-                dfn[k] += c.fn_ as i64;
-                dfn[end] -= c.fn_ as i64;
-                dsim[k] += c.similarity;
-                dsim[end] -= c.similarity;
-                k = end;
-            }
+                )
+            });
         }
+        tally.totals()
+    }
+}
+
+/// The two curves (R40, R11) from pass 1's true-positive scores, the
+/// objects that count and pass 2 (`count`: the totals at each of a list of
+/// thresholds, highest first), sampled as `options` say.
+fn curves_from(
+    scores: &mut [f64],
+    n_valid: usize,
+    orientation: bool,
+    options: Options,
+    count: impl Fn(&[f64]) -> Vec<Counts>,
+) -> [Curve; 2] {
+    if options.recall_points == RecallPoints::Exact {
+        scores.sort_unstable_by(|a, b| b.total_cmp(a));
+        let mut thresholds = scores.to_vec();
+        thresholds.dedup();
+        let counts = count(&thresholds);
+        let curve = |s| Curve::exact(s, &thresholds, &counts, n_valid, orientation);
+        return [curve(Sampling::R40), curve(Sampling::R11)];
+    }
+    let r11 = options.r11;
+    let t40 = recall_thresholds(scores, n_valid, Sampling::R40.points());
+    let t11 = match r11 {
+        R11Source::ElevenStepVariant => recall_thresholds(scores, n_valid, Sampling::R11.points()),
+        R11Source::R40Steps => Vec::new(),
+    };
+    // One counting pass over both threshold lists; equal thresholds
+    // leave the same detections active, so they share their counts.
+    let mut all: Vec<f64> = t40.iter().chain(&t11).copied().collect();
+    all.sort_unstable_by(|a, b| b.total_cmp(a));
+    all.dedup();
+    let counts = count(&all);
+    let at = |t: &f64| counts[all.partition_point(|a| a > t)];
+    let curve = |sampling: Sampling, thresholds: Vec<f64>| {
+        let counts: Vec<Counts> = thresholds.iter().map(at).collect();
+        Curve::new(sampling, thresholds, counts, orientation)
+    };
+    let r40 = curve(Sampling::R40, t40);
+    let r11 = match r11 {
+        R11Source::ElevenStepVariant => curve(Sampling::R11, t11),
+        R11Source::R40Steps => r40.every_fourth_step(),
+    };
+    [r40, r11]
+}
+
+/// Pass 2's totals at every threshold (highest first), summed frame by
+/// frame through difference arrays.
+struct Tally {
+    dtp: Vec<i64>,
+    dfp: Vec<i64>,
+    dfn: Vec<i64>,
+    dsim: Vec<f64>,
+}
+
+impl Tally {
+    fn new(n: usize) -> Tally {
+        Tally {
+            dtp: vec![0; n + 1],
+            dfp: vec![0; n + 1],
+            dfn: vec![0; n + 1],
+            dsim: vec![0.0; n + 1],
+        }
+    }
+
+    /// Adds one frame. `never`: the scores of its normal-size detections
+    /// that overlap no object and no DontCare region by more than the
+    /// threshold, so are never matched: each is a false positive from the
+    /// first threshold it passes on. `sorted`: the scores of the others,
+    /// highest first. `counts_at(k, active)`: the frame's counts at
+    /// threshold `k`, where the first `active` of `sorted` take part; it is
+    /// asked once per run of thresholds that keep the same detections.
+    fn add_frame(
+        &mut self,
+        thresholds: &[f64],
+        never: &[f64],
+        sorted: &[f64],
+        mut counts_at: impl FnMut(usize, usize) -> Counts,
+    ) {
+        let n = thresholds.len();
+        for &score in never {
+            let from = thresholds.partition_point(|&t| t > score);
+            self.dfp[from] += 1;
+            self.dfp[n] -= 1;
+        }
+        let mut k = 0;
+        while k < n {
+            let active = sorted.iter().take_while(|&&s| s >= thresholds[k]).count();
+            // The run ends at the first threshold that lets the next
+            // detection in (thresholds are sorted highest first).
+            let end = match sorted.get(active) {
+                Some(&next) => k + 1 + thresholds[k + 1..].partition_point(|&t| t > next),
+                None => n,
+            };
+            let c = counts_at(k, active);
+            self.dtp[k] += c.tp as i64;
+            self.dtp[end] -= c.tp as i64;
+            self.dfp[k] += c.fp as i64;
+            self.dfp[end] -= c.fp as i64;
+            self.dfn[k] += c.fn_ as i64;
+            self.dfn[end] -= c.fn_ as i64;
+            self.dsim[k] += c.similarity;
+            self.dsim[end] -= c.similarity;
+            k = end;
+        }
+    }
+
+    fn totals(self) -> Vec<Counts> {
+        let n = self.dtp.len() - 1;
         let mut out = Vec::with_capacity(n);
         let (mut tp, mut fp, mut fn_, mut sim) = (0i64, 0i64, 0i64, 0f64);
         for k in 0..n {
-            tp += dtp[k];
-            fp += dfp[k];
-            fn_ += dfn[k];
-            sim += dsim[k];
+            tp += self.dtp[k];
+            fp += self.dfp[k];
+            fn_ += self.dfn[k];
+            sim += self.dsim[k];
             out.push(Counts {
                 tp: tp as u64,
                 fp: fp as u64,
@@ -775,6 +847,20 @@ impl SubView {
                     .any(|&o| o > min_overlap)
         }));
         self.all_kept = self.keeps.iter().all(|&k| k);
+    }
+
+    /// The scores of the normal-size detections [`SubView::select`] left
+    /// out: they are never matched, so each is a false positive wherever
+    /// it is active.
+    fn never_matched_scores(&self, f: &FrameView, out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(
+            f.det_score
+                .iter()
+                .enumerate()
+                .filter(|&(d, _)| !self.keeps[d] && !f.det_ignored[d])
+                .map(|(_, &s)| s),
+        );
     }
 
     /// The frame restricted to the kept detections (the frame itself when
@@ -846,10 +932,53 @@ fn evaluate_prepared(
         .iter()
         .flat_map(|f| &f.detections)
         .all(|d| d.alpha != -10.0);
+    let slices = build_slices(frames, prepared, classes, options);
+    let jobs = curve_jobs(classes);
+    let mut curves: Vec<Option<[Curve; 2]>> = jobs
+        .par_iter()
+        .map(|&(s, kind, iou)| {
+            let spec = &classes[s / 3];
+            let orientation = orientation_valid && kind == OverlapKind::Image;
+            Some(slices[s].curves(kind, spec.ious[iou], orientation, options))
+        })
+        .collect();
+    let n_detections = classes
+        .iter()
+        .map(|spec| {
+            frames
+                .iter()
+                .flat_map(|f| &f.detections)
+                .filter(|d| d.class == Some(spec.class))
+                .count()
+        })
+        .collect::<Vec<_>>();
+    assemble(
+        classes,
+        &jobs,
+        &mut curves,
+        |s| slices[s].n_valid,
+        &n_detections,
+        Evaluation {
+            frames: frames.len(),
+            options,
+            orientation_valid,
+            classes: Vec::new(),
+        },
+    )
+}
+
+/// The slices of every class and difficulty: slice `3 * c + d` is class
+/// `c` at difficulty `d`.
+fn build_slices(
+    frames: &[Frame],
+    prepared: &[Prepared],
+    classes: &[ClassSpec],
+    options: Options,
+) -> Vec<Slice> {
     let slice_keys: Vec<(usize, Difficulty)> = (0..classes.len())
         .flat_map(|c| Difficulty::ALL.map(|d| (c, d)))
         .collect();
-    let slices: Vec<Slice> = slice_keys
+    slice_keys
         .par_iter()
         .map(|&(c, d)| {
             Slice::build(
@@ -861,20 +990,27 @@ fn evaluate_prepared(
                 options.difficulty,
             )
         })
-        .collect();
-    // (slice, overlap kind, IoU index)
-    let jobs: Vec<(usize, OverlapKind, usize)> = (0..slices.len())
+        .collect()
+}
+
+/// The curves to compute: (slice, overlap kind, IoU index).
+fn curve_jobs(classes: &[ClassSpec]) -> Vec<(usize, OverlapKind, usize)> {
+    (0..classes.len() * 3)
         .flat_map(|s| OverlapKind::ALL.map(|k| (s, k)))
-        .flat_map(|(s, k)| (0..classes[slice_keys[s].0].ious.len()).map(move |i| (s, k, i)))
-        .collect();
-    let mut curves: Vec<Option<[Curve; 2]>> = jobs
-        .par_iter()
-        .map(|&(s, kind, iou)| {
-            let spec = &classes[slice_keys[s].0];
-            let orientation = orientation_valid && kind == OverlapKind::Image;
-            Some(slices[s].curves(kind, spec.ious[iou], orientation, options))
-        })
-        .collect();
+        .flat_map(|(s, k)| (0..classes[s / 3].ious.len()).map(move |i| (s, k, i)))
+        .collect()
+}
+
+/// The evaluation from the curves of every job (taken out of `curves`),
+/// the objects that count per slice and the detections per class.
+fn assemble(
+    classes: &[ClassSpec],
+    jobs: &[(usize, OverlapKind, usize)],
+    curves: &mut [Option<[Curve; 2]>],
+    n_valid: impl Fn(usize) -> usize,
+    n_detections: &[usize],
+    mut out: Evaluation,
+) -> Evaluation {
     let mut take = |s: usize, kind: OverlapKind, iou: usize| {
         let i = jobs
             .iter()
@@ -882,7 +1018,7 @@ fn evaluate_prepared(
             .expect("every job was run");
         curves[i].take().expect("each curve is taken once")
     };
-    let classes_out = classes
+    out.classes = classes
         .iter()
         .enumerate()
         .map(|(c, spec)| {
@@ -900,22 +1036,13 @@ fn evaluate_prepared(
             }
             ClassResult {
                 spec: spec.clone(),
-                n_objects: Difficulty::ALL.map(|d| slices[slice_of(d)].n_valid),
-                n_detections: frames
-                    .iter()
-                    .flat_map(|f| &f.detections)
-                    .filter(|d| d.class == Some(spec.class))
-                    .count(),
+                n_objects: Difficulty::ALL.map(|d| n_valid(slice_of(d))),
+                n_detections: n_detections[c],
                 results,
             }
         })
         .collect();
-    Evaluation {
-        frames: frames.len(),
-        options,
-        orientation_valid,
-        classes: classes_out,
-    }
+    out
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 use super::*;
 use curve::R11Source;
 
-fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
+pub(super) fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
     GroundTruth {
         class: ObjectClass::Car,
         bbox,
@@ -22,7 +22,7 @@ fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
     }
 }
 
-fn as_detection(g: &GroundTruth, score: f64) -> Detection {
+pub(super) fn as_detection(g: &GroundTruth, score: f64) -> Detection {
     Detection {
         class: Some(g.class),
         bbox: g.bbox,
@@ -32,7 +32,7 @@ fn as_detection(g: &GroundTruth, score: f64) -> Detection {
     }
 }
 
-fn specs() -> Vec<ClassSpec> {
+pub(super) fn specs() -> Vec<ClassSpec> {
     ClassSpec::EVALUATED
         .iter()
         .map(|&c| ClassSpec::of(c).unwrap())
@@ -40,10 +40,10 @@ fn specs() -> Vec<ClassSpec> {
 }
 
 /// A small deterministic generator (splitmix64), enough for test data.
-struct Rng(u64);
+pub(super) struct Rng(pub(super) u64);
 
 impl Rng {
-    fn next(&mut self) -> f64 {
+    pub(super) fn next(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -51,14 +51,14 @@ impl Rng {
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    fn range(&mut self, a: f64, b: f64) -> f64 {
+    pub(super) fn range(&mut self, a: f64, b: f64) -> f64 {
         a + (b - a) * self.next()
     }
 }
 
 /// Frames of random objects of the three classes (and some Vans,
 /// Person_sitting and DontCare), 2D boxes loosely tied to the 3D position.
-fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
+pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
     let classes = [
         ObjectClass::Car,
         ObjectClass::Car,
@@ -173,7 +173,11 @@ fn separated_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
 
 /// `n` separated random frames whose objects (DontCare aside) are detected
 /// with their own boxes, the k-th object of a frame with score `score(k)`.
-fn perfectly_detected_frames(seed: u64, n: usize, score: impl Fn(usize) -> f64) -> Vec<Frame> {
+pub(super) fn perfectly_detected_frames(
+    seed: u64,
+    n: usize,
+    score: impl Fn(usize) -> f64,
+) -> Vec<Frame> {
     separated_frames(&mut Rng(seed), n)
         .into_iter()
         .map(|f| {
