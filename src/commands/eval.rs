@@ -13,15 +13,21 @@ use serde_json::{json, Map, Value};
 use super::args::ReportFormat;
 use super::Outcome;
 use crate::errln;
+use crate::eval::bootstrap::{
+    bootstrap, per_figure, spread, Bootstrap, FigureKey, Interval, Resampler,
+};
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
+use crate::eval::matches::{object_matches, MatchSet, Role};
 use crate::eval::{
     evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, DifficultyRules,
-    Evaluation, Frame, GroundTruth, Metric, Options,
+    Evaluation, Frame, GroundTruth, Metric, Options, OverlapKind,
 };
 use crate::io::{refuse_overlap, write_stdout};
+use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
+use crate::targets::objects::ColumnType;
 
 /// Compute KITTI AP of detector results: 2D, bird's-eye view, 3D and AOS,
 /// easy / moderate / hard, AP|R40 and AP|R11, at the official IoU
@@ -41,9 +47,19 @@ pub struct EvalArgs {
 
     /// Result folder: one NNNNNN.txt per frame in the label format with a
     /// 16th field, the score (any real number). A frame without a file has
-    /// no detections.
-    #[arg(long, value_name = "RESULT_DIR")]
-    pub pred: PathBuf,
+    /// no detections; a file for a frame outside the split is an error.
+    /// Several runs (seeds, checkpoints): `--pred A --pred B` or `--pred
+    /// A,B`; each is reported, then the mean, sample standard deviation,
+    /// minimum and maximum of every figure (JSON: `{"runs": [{"name",
+    /// "result"}], "summary": {"mean", "std", "min", "max"}}`).
+    #[arg(
+        long,
+        value_name = "RESULT_DIR",
+        required = true,
+        value_delimiter = ',',
+        num_args = 1..
+    )]
+    pub pred: Vec<PathBuf>,
 
     /// Frames to evaluate: a file of frame ids, or a split name looked up as
     /// NAME.txt in an ImageSets folder next to the ground truth (in
@@ -133,6 +149,32 @@ pub struct EvalArgs {
     /// JSON lists then hold one value).
     #[arg(long, value_enum, default_value_t = DifficultyArg::Kitti)]
     pub difficulty: DifficultyArg,
+
+    /// Frame-level bootstrap with N resamples: the split's frames drawn
+    /// with replacement N times, every figure recomputed on each, its 95%
+    /// interval the 2.5th and 97.5th percentiles (linear interpolation,
+    /// numpy's default). With two result folders, also the paired
+    /// bootstrap of the difference (second minus first, the same resampled
+    /// frames for both) and the share of resamples where the second is
+    /// better. JSON: `"bootstrap": {"n", "seed", "ci95": {"lo", "hi"}}` per
+    /// run, `"paired": {"diff", "ci95", "p_second_better"}`.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub bootstrap: Option<u32>,
+
+    /// Seed of the bootstrap's resamples: the same seed gives the same
+    /// figures, to the byte, whatever the number of threads.
+    #[arg(long, value_name = "S", default_value_t = 0, requires = "bootstrap")]
+    pub seed: u64,
+
+    /// Also write one row per ground-truth object and per detection of the
+    /// evaluated classes, for 2D, BEV and 3D at each class's first IoU
+    /// threshold (the official one) and moderate difficulty, with the
+    /// devkit's assignment at the lowest score threshold of the curve (the
+    /// lowest true-positive score): frame, class, metric, role, line,
+    /// partner_line, iou, score, gt_z, det_z, depth_error and status (tp,
+    /// fp, fn, ignored, below_threshold). FILE ends in .csv or .parquet.
+    #[arg(long, value_name = "FILE")]
+    pub matches: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -267,11 +309,19 @@ pub fn class_specs(classes: &[ObjectClass]) -> anyhow::Result<Vec<ClassSpec>> {
     Ok(out)
 }
 
-/// One frame as read, with its problems.
-struct LoadedFrame {
-    frame: Frame,
+/// One frame's ground truth as read: the objects with their line numbers.
+struct LoadedTruth {
+    ground_truth: Vec<GroundTruth>,
+    lines: Vec<usize>,
     problems: Vec<Problem>,
-    result_missing: bool,
+}
+
+/// One frame's detections from one result folder, with line numbers.
+struct LoadedResults {
+    detections: Vec<Detection>,
+    lines: Vec<usize>,
+    problems: Vec<Problem>,
+    missing: bool,
 }
 
 fn read_labels(path: &Path, score: ScoreField) -> Result<Option<LabelFile>, String> {
@@ -288,33 +338,47 @@ fn error(path: &Path, id: &str, check: &'static str, msg: impl Into<String>) -> 
     p
 }
 
-fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
-    let mut problems = Vec::new();
-    let mut frame = Frame::default();
+fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
+    let mut out = LoadedTruth {
+        ground_truth: Vec::new(),
+        lines: Vec::new(),
+        problems: Vec::new(),
+    };
     let gt_path = gt_dir.join(format!("{id}.txt"));
     match read_labels(&gt_path, ScoreField::Optional) {
         Ok(Some(f)) => {
-            problems.extend(
+            out.problems.extend(
                 f.problems
                     .iter()
                     .cloned()
                     .map(|p| p.in_file(&gt_path, Some(id))),
             );
-            frame.ground_truth = f
-                .objects()
-                .filter_map(|(_, l)| GroundTruth::from_label(l))
-                .collect();
+            for (n, l) in f.objects() {
+                if let Some(g) = GroundTruth::from_label(l) {
+                    out.ground_truth.push(g);
+                    out.lines.push(n);
+                }
+            }
         }
-        Ok(None) => problems.push(error(
+        Ok(None) => out.problems.push(error(
             &gt_path,
             id,
             "missing_file",
             "label file does not exist",
         )),
-        Err(msg) => problems.push(error(&gt_path, id, "missing_file", msg)),
+        Err(msg) => out.problems.push(error(&gt_path, id, "missing_file", msg)),
     }
+    out
+}
+
+fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
+    let mut out = LoadedResults {
+        detections: Vec::new(),
+        lines: Vec::new(),
+        problems: Vec::new(),
+        missing: false,
+    };
     let pred_path = pred_dir.join(format!("{id}.txt"));
-    let mut result_missing = false;
     match read_labels(&pred_path, ScoreField::Required) {
         Ok(Some(f)) => {
             // The devkit compares class names ignoring case; any other
@@ -329,7 +393,7 @@ fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
                         .map(|&c| (n, c))
                 })
                 .collect();
-            problems.extend(
+            out.problems.extend(
                 f.problems
                     .iter()
                     .filter(|p| {
@@ -338,28 +402,125 @@ fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
                     .cloned()
                     .map(|p| p.in_file(&pred_path, Some(id))),
             );
-            frame.detections = f
-                .objects()
-                .map(|(n, l)| {
-                    let mut d = Detection::from_label(l);
-                    if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
-                        d.class = Some(*c);
-                    }
-                    d
-                })
-                .collect();
+            for (n, l) in f.objects() {
+                let mut d = Detection::from_label(l);
+                if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
+                    d.class = Some(*c);
+                }
+                out.detections.push(d);
+                out.lines.push(n);
+            }
         }
-        Ok(None) => result_missing = true,
-        Err(msg) => problems.push(error(&pred_path, id, "missing_file", msg)),
+        Ok(None) => out.missing = true,
+        Err(msg) => out
+            .problems
+            .push(error(&pred_path, id, "missing_file", msg)),
     }
-    LoadedFrame {
-        frame,
-        problems,
-        result_missing,
+    out
+}
+
+/// At most this many result files outside the split are named one by one;
+/// the rest are counted in one more line.
+const OUTSIDE_SPLIT_NAMED: usize = 10;
+
+/// The result files (`*.txt`) in `pred_dir` for frames not in the split:
+/// they are not evaluated, so a misnamed file (`1.txt` for `000001.txt`)
+/// or results against the wrong split do not pass unnoticed.
+fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<Problem>> {
+    let ids: std::collections::HashSet<&str> = split.ids.iter().map(String::as_str).collect();
+    let mut outside: Vec<PathBuf> = Vec::new();
+    let entries = std::fs::read_dir(pred_dir)
+        .with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
+    for entry in entries {
+        let path = entry
+            .with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?
+            .path();
+        let stem = path.file_stem().and_then(|s| s.to_str());
+        let is_txt = path.extension().is_some_and(|e| e == "txt");
+        if is_txt && path.is_file() && !stem.is_some_and(|s| ids.contains(s)) {
+            outside.push(path);
+        }
+    }
+    outside.sort();
+    let mut problems: Vec<Problem> = outside
+        .iter()
+        .take(OUTSIDE_SPLIT_NAMED)
+        .map(|path| {
+            let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+            let mut p = Problem::new(
+                Severity::Error,
+                "frame",
+                Some(path),
+                format!(
+                    "frame '{stem}' is not in split {}: this result file is not evaluated",
+                    split.name
+                ),
+            );
+            p.field = Some("frame".into());
+            p
+        })
+        .collect();
+    if outside.len() > OUTSIDE_SPLIT_NAMED {
+        problems.push(Problem::new(
+            Severity::Error,
+            "frame",
+            Some(pred_dir),
+            format!(
+                "{} more result files are for frames not in split {} (not evaluated)",
+                outside.len() - OUTSIDE_SPLIT_NAMED,
+                split.name
+            ),
+        ));
+    }
+    Ok(problems)
+}
+
+/// One result folder's frames and what was reported reading them.
+struct Run {
+    dir: PathBuf,
+    frames: Vec<Frame>,
+    /// Per frame, the line of each detection.
+    det_lines: Vec<Vec<usize>>,
+    /// Plain evaluation, then one per depth bin.
+    evaluations: Vec<Evaluation>,
+}
+
+/// Where `--matches` writes, by the file's extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum MatchesFormat {
+    Csv,
+    Parquet,
+}
+
+fn matches_format(path: &Path) -> anyhow::Result<MatchesFormat> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("csv") => Ok(MatchesFormat::Csv),
+        Some(e) if e.eq_ignore_ascii_case("parquet") => Ok(MatchesFormat::Parquet),
+        _ => anyhow::bail!(
+            "--matches {}: the file name must end in .csv or .parquet",
+            path.display()
+        ),
     }
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
+    let matches_format = args.matches.as_deref().map(matches_format).transpose()?;
+    let several = args.pred.len() > 1;
+    if several {
+        for (flag, given) in [
+            ("--out", args.out.is_some()),
+            ("--matches", args.matches.is_some()),
+        ] {
+            if given {
+                anyhow::bail!("{flag} writes one run's results: give a single --pred");
+            }
+        }
+        for (k, p) in args.pred.iter().enumerate() {
+            if args.pred[..k].contains(p) {
+                anyhow::bail!("--pred {}: given twice", p.display());
+            }
+        }
+    }
     let mut specs = class_specs(&args.classes)?;
     if !args.iou.is_empty() {
         let mut ious: Vec<f64> = Vec::new();
@@ -381,9 +542,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         difficulty: args.difficulty.into(),
     };
     let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
-    for (flag, dir) in [("--gt", &args.gt), ("--pred", &args.pred)] {
+    if !args.gt.is_dir() {
+        anyhow::bail!("--gt {}: not a directory", args.gt.display());
+    }
+    for dir in &args.pred {
         if !dir.is_dir() {
-            anyhow::bail!("{flag} {}: not a directory", dir.display());
+            anyhow::bail!("--pred {}: not a directory", dir.display());
         }
     }
     let data_dir = args.gt.parent().unwrap_or(Path::new(".")).to_path_buf();
@@ -400,97 +564,421 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     if split.ids.is_empty() {
         anyhow::bail!("split '{}' has no frames", split.name);
     }
+    let mut inputs = vec![args.gt.as_path()];
+    inputs.extend(args.pred.iter().map(PathBuf::as_path));
+    inputs.extend(split.file.as_deref());
     if let Some(out) = &args.out {
-        let mut inputs = vec![args.gt.as_path(), args.pred.as_path()];
-        inputs.extend(split.file.as_deref());
         refuse_overlap("--out", out, &inputs)?;
     }
+    if let Some(m) = &args.matches {
+        refuse_overlap("--matches", m, &inputs)?;
+    }
 
-    let loaded: Vec<LoadedFrame> = split
+    let truth: Vec<LoadedTruth> = split
         .ids
         .par_iter()
-        .map(|id| load(&args.gt, &args.pred, id))
+        .map(|id| load_truth(&args.gt, id))
         .collect();
-    let mut problems = Vec::new();
-    let mut missing = 0;
-    let mut frames = Vec::with_capacity(loaded.len());
-    for l in loaded {
-        problems.extend(l.problems);
-        missing += usize::from(l.result_missing);
-        frames.push(l.frame);
+    let mut errors = 0;
+    let mut report = |problems: &[Problem]| {
+        for p in problems {
+            errors += usize::from(p.severity == Severity::Error);
+            errln!("{p}");
+        }
+    };
+    for t in &truth {
+        report(&t.problems);
     }
-    let errors = problems
-        .iter()
-        .filter(|p| p.severity == Severity::Error)
-        .count();
-    for p in &problems {
-        errln!("{p}");
-    }
-    if missing > 0 {
-        errln!(
-            "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
-            frames.len(),
-            args.pred.display()
-        );
-    }
-
-    let runs: Vec<Options> = std::iter::once(options)
+    let option_sets: Vec<Options> = std::iter::once(options)
         .chain(bins.iter().map(|&b| Options {
             depth: Some(b),
             ..options
         }))
         .collect();
-    let mut evaluations = evaluate_each(&frames, &specs, &runs);
-    let by_depth = evaluations.split_off(1);
-    let evaluation = evaluations.pop().expect("the plain run");
-    if !evaluation.orientation_valid {
-        errln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
+    let mut runs: Vec<Run> = Vec::with_capacity(args.pred.len());
+    for dir in &args.pred {
+        let loaded: Vec<LoadedResults> = split
+            .ids
+            .par_iter()
+            .map(|id| load_results(dir, id))
+            .collect();
+        let mut missing = 0;
+        let mut frames = Vec::with_capacity(loaded.len());
+        let mut det_lines = Vec::with_capacity(loaded.len());
+        for (l, t) in loaded.into_iter().zip(&truth) {
+            report(&l.problems);
+            missing += usize::from(l.missing);
+            frames.push(Frame {
+                ground_truth: t.ground_truth.clone(),
+                detections: l.detections,
+            });
+            det_lines.push(l.lines);
+        }
+        report(&results_outside_split(dir, &split)?);
+        if missing > 0 {
+            errln!(
+                "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
+                frames.len(),
+                dir.display()
+            );
+        }
+        let evaluations = evaluate_each(&frames, &specs, &option_sets);
+        if !evaluations[0].orientation_valid {
+            if several {
+                errln!(
+                    "note: {}: some detections have alpha = -10 (no orientation): AOS is not computed",
+                    dir.display()
+                );
+            } else {
+                errln!(
+                    "note: some detections have alpha = -10 (no orientation): AOS is not computed"
+                );
+            }
+        }
+        runs.push(Run {
+            dir: dir.clone(),
+            frames,
+            det_lines,
+            evaluations,
+        });
     }
-    let report = match args.format {
-        ReportFormat::Json => {
-            let mut doc = to_json(&evaluation);
-            if !by_depth.is_empty() {
-                let bins: Map<String, Value> = bins
-                    .iter()
-                    .zip(&by_depth)
-                    .map(|(b, e)| (bin_key(b), to_json(e)))
-                    .collect();
-                doc.as_object_mut()
-                    .expect("an object")
-                    .insert("by_depth".into(), Value::Object(bins));
-            }
-            serde_json::to_string_pretty(&doc)? + "\n"
-        }
-        ReportFormat::Text => {
-            let mut text = to_text(&evaluation, &split.name, &args.pred, sweep);
-            for (b, e) in bins.iter().zip(&by_depth) {
-                text.push_str(&format!(
-                    "\n==== depth ({}, {}] m{} ====\n",
-                    b.lo,
-                    b.hi,
-                    if b.filter_detections {
-                        ", detections filtered too"
-                    } else {
-                        ""
-                    }
-                ));
-                text.push_str(&to_text(e, &split.name, &args.pred, sweep));
-            }
-            text
-        }
+    let boot = args.bootstrap.map(|n| {
+        let sets: Vec<Resampler> = runs
+            .iter()
+            .map(|r| Resampler::new(&r.frames, &specs, &option_sets))
+            .collect();
+        bootstrap(&sets, n as usize, args.seed)
+    });
+
+    let doc = Report {
+        runs: &runs,
+        bins: &bins,
+        boot: boot.as_ref(),
     };
-    write_stdout(&report)?;
+    let text = match args.format {
+        ReportFormat::Json => serde_json::to_string_pretty(&doc.json())? + "\n",
+        ReportFormat::Text => doc.text(&split.name, sweep),
+    };
+    write_stdout(&text)?;
     if let Some(dir) = &args.out {
-        write_curves(&evaluation, dir)?;
+        write_curves(&runs[0].evaluations[0], dir)?;
+    }
+    if let (Some(path), Some(format)) = (&args.matches, matches_format) {
+        let r = &runs[0];
+        let sets = object_matches(&r.frames, &specs, options, &MATCHED_KINDS);
+        let table = MatchesTable {
+            ids: &split.ids,
+            frames: &r.frames,
+            gt_lines: &truth.iter().map(|t| t.lines.as_slice()).collect::<Vec<_>>(),
+            det_lines: &r.det_lines,
+        };
+        let csv = table
+            .csv(&sets)
+            .map_err(|e| anyhow::anyhow!("--matches: {e}"))?;
+        match format {
+            MatchesFormat::Csv => crate::io::write_atomic(path, &csv)
+                .with_context(|| format!("{}: cannot write", path.display()))?,
+            MatchesFormat::Parquet => {
+                crate::stats::render::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path)?
+            }
+        }
     }
     if errors > 0 {
         errln!(
-            "kitti-prep eval: {errors} errors: the lines named above were left out, so these figures are not the devkit's"
+            "kitti-prep eval: {errors} errors: the lines and files named above were left out, so these figures are not the devkit's"
         );
         Ok(Outcome::DataErrors)
     } else {
         Ok(Outcome::Success)
     }
+}
+
+/// The overlap kinds of `--matches`: the 2D, bird's-eye-view and 3D
+/// metrics (AOS shares the 2D matching).
+const MATCHED_KINDS: [OverlapKind; 3] = OverlapKind::ALL;
+
+fn metric_of(kind: OverlapKind) -> Metric {
+    match kind {
+        OverlapKind::Image => Metric::TwoD,
+        OverlapKind::Bev => Metric::Bev,
+        OverlapKind::Box3d => Metric::ThreeD,
+    }
+}
+
+/// Columns of `--matches`, in order, with their types (the Parquet file is
+/// the CSV read back with these types).
+pub const MATCH_COLUMNS: [(&str, ColumnType); 12] = [
+    ("frame", ColumnType::Text),
+    ("class", ColumnType::Text),
+    ("metric", ColumnType::Text),
+    ("role", ColumnType::Text),
+    ("line", ColumnType::Int),
+    ("partner_line", ColumnType::Int),
+    ("iou", ColumnType::Float),
+    ("score", ColumnType::Float),
+    ("gt_z", ColumnType::Float),
+    ("det_z", ColumnType::Float),
+    ("depth_error", ColumnType::Float),
+    ("status", ColumnType::Text),
+];
+
+/// What the rows of `--matches` are written from.
+struct MatchesTable<'a> {
+    ids: &'a [String],
+    frames: &'a [Frame],
+    gt_lines: &'a [&'a [usize]],
+    det_lines: &'a [Vec<usize>],
+}
+
+impl MatchesTable<'_> {
+    fn csv(&self, sets: &[MatchSet]) -> Result<Vec<u8>, csv::Error> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(MATCH_COLUMNS.map(|c| c.0))?;
+        let num = |v: Option<f64>| v.map(|v| format!("{v}")).unwrap_or_default();
+        let int = |v: Option<usize>| v.map(|v| v.to_string()).unwrap_or_default();
+        for set in sets {
+            for r in &set.rows {
+                let f = &self.frames[r.frame];
+                let (line, partner_line, gt, det) = match r.role {
+                    Role::GroundTruth => (
+                        self.gt_lines[r.frame][r.index],
+                        r.partner.map(|d| self.det_lines[r.frame][d]),
+                        Some(&f.ground_truth[r.index]),
+                        r.partner.map(|d| &f.detections[d]),
+                    ),
+                    Role::Detection => (
+                        self.det_lines[r.frame][r.index],
+                        r.partner.map(|g| self.gt_lines[r.frame][g]),
+                        r.partner.map(|g| &f.ground_truth[g]),
+                        Some(&f.detections[r.index]),
+                    ),
+                };
+                let gt_z = gt.map(|g| g.box3d.z);
+                let det_z = det.map(|d| d.box3d.z);
+                w.write_record([
+                    self.ids[r.frame].clone(),
+                    set.class.name().to_string(),
+                    metric_of(set.kind).key().to_string(),
+                    r.role.key().to_string(),
+                    line.to_string(),
+                    int(partner_line),
+                    num(r.iou),
+                    num(det.map(|d| d.score)),
+                    num(gt_z),
+                    num(det_z),
+                    num(gt_z.zip(det_z).map(|(g, d)| d - g)),
+                    r.status.key().to_string(),
+                ])?;
+            }
+        }
+        w.into_inner().map_err(|e| e.into_error().into())
+    }
+}
+
+/// The report of one or more runs, with the bootstrap if asked for.
+struct Report<'a> {
+    runs: &'a [Run],
+    bins: &'a [DepthRange],
+    boot: Option<&'a Bootstrap>,
+}
+
+/// The figures of a run's evaluations one after the other (as the
+/// bootstrap holds them), and where each evaluation's start.
+fn offsets(evaluations: &[Evaluation]) -> Vec<usize> {
+    let mut at = 0;
+    evaluations
+        .iter()
+        .map(|e| {
+            let start = at;
+            at += e.figure_keys().len();
+            start
+        })
+        .collect()
+}
+
+impl Report<'_> {
+    fn shape(&self) -> &[Evaluation] {
+        &self.runs[0].evaluations
+    }
+
+    /// Every run's figures, flat.
+    fn observed(&self) -> Vec<Vec<Option<f64>>> {
+        self.runs
+            .iter()
+            .map(|r| r.evaluations.iter().flat_map(Evaluation::figures).collect())
+            .collect()
+    }
+
+    /// The usual object (classes, `by_depth`) with the `k`-th flat figure
+    /// `value(k)`.
+    fn nested(&self, value: &dyn Fn(usize) -> Option<f64>) -> Value {
+        let evaluations = self.shape();
+        let at = offsets(evaluations);
+        let of = |i: usize| {
+            let e = &evaluations[i];
+            let keys = e.figure_keys();
+            figures_json(e, |k| {
+                let pos = keys.iter().position(|x| x == k).expect("a key of e");
+                value(at[i] + pos)
+            })
+        };
+        let mut doc = of(0);
+        if !self.bins.is_empty() {
+            let bins: Map<String, Value> = self
+                .bins
+                .iter()
+                .enumerate()
+                .map(|(b, r)| (bin_key(r), of(b + 1)))
+                .collect();
+            doc.as_object_mut()
+                .expect("an object")
+                .insert("by_depth".into(), Value::Object(bins));
+        }
+        doc
+    }
+
+    fn intervals(&self, ci: &[Option<Interval>]) -> Value {
+        json!({
+            "lo": self.nested(&|k| ci[k].map(|i| i.lo)),
+            "hi": self.nested(&|k| ci[k].map(|i| i.hi)),
+        })
+    }
+
+    fn run_json(&self, r: usize) -> Value {
+        let figures: Vec<Option<f64>> = self.runs[r]
+            .evaluations
+            .iter()
+            .flat_map(Evaluation::figures)
+            .collect();
+        let mut doc = self.nested(&|k| figures[k]);
+        if let Some(b) = self.boot {
+            doc.as_object_mut().expect("an object").insert(
+                "bootstrap".into(),
+                json!({"n": b.n, "seed": b.seed, "ci95": self.intervals(&b.ci95[r])}),
+            );
+        }
+        doc
+    }
+
+    fn json(&self) -> Value {
+        if self.runs.len() == 1 {
+            return self.run_json(0);
+        }
+        let runs: Vec<Value> = (0..self.runs.len())
+            .map(|r| json!({"name": self.runs[r].dir.display().to_string(), "result": self.run_json(r)}))
+            .collect();
+        let spreads = per_figure(&self.observed(), spread);
+        let summary = json!({
+            "mean": self.nested(&|k| spreads[k].map(|s| s.mean)),
+            "std": self.nested(&|k| spreads[k].map(|s| s.std)),
+            "min": self.nested(&|k| spreads[k].map(|s| s.min)),
+            "max": self.nested(&|k| spreads[k].map(|s| s.max)),
+        });
+        let mut doc = json!({"runs": runs, "summary": summary});
+        if let Some(p) = self.boot.and_then(|b| b.paired.as_ref()) {
+            doc.as_object_mut().expect("an object").insert(
+                "paired".into(),
+                json!({
+                    "first": self.runs[0].dir.display().to_string(),
+                    "second": self.runs[1].dir.display().to_string(),
+                    "diff": self.nested(&|k| p.diff[k]),
+                    "ci95": self.intervals(&p.ci95),
+                    "p_second_better": self.nested(&|k| p.p_second_better[k]),
+                }),
+            );
+        }
+        doc
+    }
+
+    /// One table per class and IoU for every evaluation (by depth bin
+    /// after the first), cells from `cell(k)` for the `k`-th flat figure.
+    fn tables(
+        &self,
+        s: &mut String,
+        sweep: bool,
+        width: usize,
+        cell: &dyn Fn(usize) -> Option<String>,
+    ) {
+        let evaluations = self.shape();
+        let at = offsets(evaluations);
+        for (i, e) in evaluations.iter().enumerate() {
+            if i > 0 {
+                s.push_str(&bin_heading(&self.bins[i - 1]));
+            }
+            let keys = e.figure_keys();
+            class_tables(s, e, sweep, false, width, &|k| {
+                cell(at[i] + keys.iter().position(|x| x == k).expect("a key of e"))
+            });
+        }
+    }
+
+    fn text(&self, split: &str, sweep: bool) -> String {
+        let mut s = String::new();
+        for (r, run) in self.runs.iter().enumerate() {
+            if r > 0 {
+                s.push('\n');
+            }
+            s.push_str(&to_text(&run.evaluations[0], split, &run.dir, sweep));
+            for (b, e) in self.bins.iter().zip(&run.evaluations[1..]) {
+                s.push_str(&bin_heading(b));
+                s.push_str(&to_text(e, split, &run.dir, sweep));
+            }
+            if let Some(b) = self.boot {
+                s.push_str(&format!(
+                    "\n==== bootstrap of {}: 95% percentile intervals over {} resamples of the frames (seed {}) ====\n",
+                    run.dir.display(),
+                    b.n,
+                    b.seed
+                ));
+                let ci = &b.ci95[r];
+                self.tables(&mut s, sweep, 18, &|k| {
+                    ci[k].map(|i| format!("[{:.2}, {:.2}]", i.lo, i.hi))
+                });
+            }
+        }
+        if self.runs.len() > 1 {
+            let spreads = per_figure(&self.observed(), spread);
+            s.push_str(&format!(
+                "\n==== summary of {} runs: mean \u{b1} sample standard deviation ====\n",
+                self.runs.len()
+            ));
+            self.tables(&mut s, sweep, 20, &|k| {
+                spreads[k].map(|v| format!("{:.4} \u{b1} {:.4}", v.mean, v.std))
+            });
+            s.push_str(&format!(
+                "\n==== summary of {} runs: minimum \u{2013} maximum ====\n",
+                self.runs.len()
+            ));
+            self.tables(&mut s, sweep, 20, &|k| {
+                spreads[k].map(|v| format!("{:.4} \u{2013} {:.4}", v.min, v.max))
+            });
+        }
+        if let Some(p) = self.boot.and_then(|b| b.paired.as_ref()) {
+            s.push_str(&format!(
+                "\n==== paired bootstrap: {} minus {}, its 95% interval, and the share of resamples where the second is better ====\n",
+                self.runs[1].dir.display(),
+                self.runs[0].dir.display()
+            ));
+            self.tables(&mut s, sweep, 32, &|k| {
+                let (d, i, b) = (p.diff[k]?, p.ci95[k]?, p.p_second_better[k]?);
+                Some(format!("{d:+.2} [{:+.2}, {:+.2}] {b:.3}", i.lo, i.hi))
+            });
+        }
+        s
+    }
+}
+
+fn bin_heading(b: &DepthRange) -> String {
+    format!(
+        "\n==== depth ({}, {}] m{} ====\n",
+        b.lo,
+        b.hi,
+        if b.filter_detections {
+            ", detections filtered too"
+        } else {
+            ""
+        }
+    )
 }
 
 /// The IoU threshold as written in the JSON keys and the text ("0.7").
@@ -501,22 +989,39 @@ fn iou_key(iou: f64) -> String {
 /// `{"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m, h]}}}}`;
 /// AOS entries are `null` when orientation was not evaluated.
 pub fn to_json(e: &Evaluation) -> Value {
+    figures_json(e, |k| e.figure(k))
+}
+
+/// The nested object of [`to_json`] with any value per figure (a mean, an
+/// interval's end); a list is `null` when some of its values are.
+fn figures_json(e: &Evaluation, value: impl Fn(&FigureKey) -> Option<f64>) -> Value {
     let mut root = Map::new();
-    for c in &e.classes {
+    for (class, c) in e.classes.iter().enumerate() {
         let mut metrics = Map::new();
-        for m in Metric::ALL {
+        for metric in Metric::ALL {
             let mut by_iou = Map::new();
-            for (k, &iou) in c.spec.ious.iter().enumerate() {
-                let aps = |s: Sampling| -> Value {
-                    let v: Option<Vec<f64>> = levels(e).iter().map(|&d| c.ap(m, k, d, s)).collect();
+            for (iou, &threshold) in c.spec.ious.iter().enumerate() {
+                let aps = |sampling: Sampling| -> Value {
+                    let v: Option<Vec<f64>> = levels(e)
+                        .iter()
+                        .map(|&difficulty| {
+                            value(&FigureKey {
+                                class,
+                                metric,
+                                iou,
+                                sampling,
+                                difficulty,
+                            })
+                        })
+                        .collect();
                     json!(v)
                 };
                 by_iou.insert(
-                    iou_key(iou),
+                    iou_key(threshold),
                     json!({"ap40": aps(Sampling::R40), "ap11": aps(Sampling::R11)}),
                 );
             }
-            metrics.insert(m.key().to_string(), Value::Object(by_iou));
+            metrics.insert(metric.key().to_string(), Value::Object(by_iou));
         }
         root.insert(c.spec.class.name().to_string(), Value::Object(metrics));
     }
@@ -547,19 +1052,39 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path, sweep: bool) -> String 
             "AP|R11: the 11-step variant (--r11 variant-11-steps), not what the devkit and papers report"
         );
     }
-    for c in &e.classes {
+    class_tables(&mut s, e, sweep, true, 10, &|k| {
+        e.figure(k).map(|v| format!("{v:.4}"))
+    });
+    s
+}
+
+/// The tables of [`to_text`] with any cell text per figure, right-aligned
+/// in `width` columns (`-` for none); `counts`: each class's line of
+/// detections and objects first.
+fn class_tables(
+    s: &mut String,
+    e: &Evaluation,
+    sweep: bool,
+    counts: bool,
+    width: usize,
+    cell: &dyn Fn(&FigureKey) -> Option<String>,
+) {
+    use std::fmt::Write;
+    for (class, c) in e.classes.iter().enumerate() {
         let name = c.spec.class.name();
-        let _ = writeln!(
-            s,
-            "\n{name}: {} detections; objects easy {}, moderate {}, hard {}",
-            c.n_detections, c.n_objects[0], c.n_objects[1], c.n_objects[2]
-        );
-        for (k, &iou) in c.spec.ious.iter().enumerate() {
+        if counts {
+            let _ = writeln!(
+                s,
+                "\n{name}: {} detections; objects easy {}, moderate {}, hard {}",
+                c.n_detections, c.n_objects[0], c.n_objects[1], c.n_objects[2]
+            );
+        }
+        for (iou, &threshold) in c.spec.ious.iter().enumerate() {
             let title = if sweep {
-                format!("{name} AP@{}", iou_key(iou))
+                format!("{name} AP@{}", iou_key(threshold))
             } else {
-                let which = if k == 0 { "official" } else { "loose" };
-                format!("{name} AP@{} ({which})", iou_key(iou))
+                let which = if iou == 0 { "official" } else { "loose" };
+                format!("{name} AP@{} ({which})", iou_key(threshold))
             };
             let _ = write!(s, "\n{title:<34}");
             for d in levels(e) {
@@ -568,29 +1093,29 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path, sweep: bool) -> String 
                 } else {
                     d.name()
                 };
-                let _ = write!(s, "{heading:>10}");
+                let _ = write!(s, "{heading:>width$}");
             }
             s.push('\n');
-            for m in [Metric::TwoD, Metric::Aos, Metric::Bev, Metric::ThreeD] {
-                let label = format!("{}_{}", name.to_lowercase(), m.devkit_suffix());
+            for metric in [Metric::TwoD, Metric::Aos, Metric::Bev, Metric::ThreeD] {
+                let label = format!("{}_{}", name.to_lowercase(), metric.devkit_suffix());
                 for sampling in Sampling::ALL {
                     let _ = write!(s, "{label:<26} AP|{}:", sampling.name());
-                    for &d in levels(e) {
-                        match c.ap(m, k, d, sampling) {
-                            Some(v) => {
-                                let _ = write!(s, "{v:>10.4}");
-                            }
-                            None => {
-                                let _ = write!(s, "{:>10}", "-");
-                            }
-                        }
+                    for &difficulty in levels(e) {
+                        let key = FigureKey {
+                            class,
+                            metric,
+                            iou,
+                            sampling,
+                            difficulty,
+                        };
+                        let text = cell(&key).unwrap_or_else(|| "-".to_string());
+                        let _ = write!(s, "{text:>width$}");
                     }
                     s.push('\n');
                 }
             }
         }
     }
-    s
 }
 
 /// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric.

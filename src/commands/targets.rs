@@ -18,7 +18,7 @@ use crate::targets::arrays::{array_specs, encode_into, ArraySpec};
 use crate::targets::encode::{BoxSource, CenterMode, MeanSizes, ObjectTarget, TargetConfig};
 use crate::targets::manifest::{self, ArrayRecord, FailedFrame, Manifest, TargetOptions};
 use crate::targets::npy::NpyWriter;
-use crate::targets::objects::{objects_csv, ColumnType, FrameObjects, OBJECT_COLUMNS};
+use crate::targets::objects::{objects_csv, FrameObjects, OBJECT_COLUMNS};
 
 /// Build CenterNet/MonoDLE-style training targets with the paper's changes
 /// (projected 3D centres, projected 2D boxes) and geometric depth.
@@ -435,22 +435,7 @@ fn frames_objects<'a>(
 /// The object table as Parquet: the CSV read back by polars, so both files
 /// hold the same rows and columns (ids stay strings, empty fields nulls).
 fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> anyhow::Result<()> {
-    use polars::prelude::*;
-    let schema = Schema::from_iter(OBJECT_COLUMNS.map(|(name, kind)| {
-        let dtype = match kind {
-            ColumnType::Int => DataType::Int64,
-            ColumnType::Float => DataType::Float64,
-            ColumnType::Text => DataType::String,
-        };
-        Field::new(name.into(), dtype)
-    }));
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .with_schema(Some(Arc::new(schema)))
-        .into_reader_with_file_handle(std::io::Cursor::new(csv_bytes.to_vec()))
-        .finish()
-        .map_err(|e| anyhow::anyhow!("{}: objects table: {e}", path.display()))?;
-    crate::stats::render::write_parquet(&df, path)
+    crate::stats::render::write_csv_as_parquet(csv_bytes, &OBJECT_COLUMNS, path)
 }
 
 #[cfg(test)]
