@@ -447,7 +447,7 @@ fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<P
         .take(OUTSIDE_SPLIT_NAMED)
         .map(|path| {
             let stem = path.file_stem().unwrap_or_default().to_string_lossy();
-            let mut p = Problem::new(
+            Problem::new(
                 Severity::Error,
                 "frame",
                 Some(path),
@@ -455,9 +455,7 @@ fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<P
                     "frame '{stem}' is not in split {}: this result file is not evaluated",
                     split.name
                 ),
-            );
-            p.field = Some("frame".into());
-            p
+            )
         })
         .collect();
     if outside.len() > OUTSIDE_SPLIT_NAMED {

@@ -590,3 +590,439 @@ fn difficulty_modes_for_labels_without_occlusion_or_truncation() {
         }
     }
 }
+
+/// The clean result files of [`result_file_quirks_give_the_same_numbers`]:
+/// three found cars, a false positive (frame 000004, line 2) and a found
+/// pedestrian.
+fn write_clean_results(dir: &Path) {
+    std::fs::create_dir_all(dir).unwrap();
+    for id in ["000000", "000001"] {
+        write(dir, id, "");
+    }
+    write(dir, "000002", &format!("{CAR_2} 0.5\n"));
+    write(dir, "000003", &format!("{CAR_3} 0.9\n"));
+    write(dir, "000004", &format!("{CAR_4} 0.7\n{FALSE_4} 0.8\n"));
+    write(dir, "000005", &format!("{PED_5} 0.6\n"));
+}
+
+/// Another run on the same frames: the false positive scores highest and
+/// one car is missed.
+fn write_other_results(dir: &Path) {
+    std::fs::create_dir_all(dir).unwrap();
+    write(dir, "000002", &format!("{CAR_2} 0.5\n"));
+    write(dir, "000003", &format!("{CAR_3} 0.4\n"));
+    write(dir, "000004", &format!("{FALSE_4} 0.95\n"));
+    write(dir, "000005", &format!("{PED_5} 0.6\n"));
+}
+
+fn eval_args<'a>(pred: &'a [&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["--gt", FIXTURE_LABELS];
+    for p in pred {
+        args.extend(["--pred", *p]);
+    }
+    args.extend_from_slice(extra);
+    args
+}
+
+/// `--pred A --pred B` (or `--pred A,B`): each run's usual result under
+/// `runs`, then the mean, sample standard deviation, minimum and maximum of
+/// every figure, recomputed here from the runs.
+#[test]
+fn several_runs_report_each_and_their_spread() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    write_clean_results(&a);
+    write_other_results(&b);
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let json = ["--format", "json"];
+    let single_a = run(&eval_args(&[a], &json));
+    let single_b = run(&eval_args(&[b], &json));
+    let both = run(&eval_args(&[a, b], &json));
+    assert!(both.status.success(), "{}", stderr(&both));
+    let comma = format!("{a},{b}");
+    let both_comma = run(&eval_args(&[&comma], &json));
+    assert_eq!(both.stdout, both_comma.stdout);
+    let v = json_of(&both);
+    assert_eq!(v["runs"][0]["name"], a);
+    assert_eq!(v["runs"][1]["name"], b);
+    assert_eq!(v["runs"][0]["result"], json_of(&single_a));
+    assert_eq!(v["runs"][1]["result"], json_of(&single_b));
+    let (va, vb) = (
+        all_values(&json_of(&single_a)),
+        all_values(&json_of(&single_b)),
+    );
+    let stat = |name: &str| all_values(&v["summary"][name]);
+    let (mean, std, min, max) = (stat("mean"), stat("std"), stat("min"), stat("max"));
+    assert_eq!(mean.len(), va.len());
+    let mut differ = 0;
+    for k in 0..va.len() {
+        let (x, y) = (va[k].1, vb[k].1);
+        assert_eq!(mean[k].0, va[k].0);
+        assert!((mean[k].1 - (x + y) / 2.0).abs() < 1e-9, "{}", va[k].0);
+        // n - 1 = 1: the sample deviation of two values is |x - y| / sqrt 2.
+        assert!((std[k].1 - (x - y).abs() / 2f64.sqrt()).abs() < 1e-9);
+        assert_eq!((min[k].1, max[k].1), (x.min(y), x.max(y)));
+        differ += usize::from(x != y);
+    }
+    assert!(differ > 10, "{differ}");
+
+    let text = run(&eval_args(&[a, b], &["--classes", "Car"]));
+    assert!(text.status.success(), "{}", stderr(&text));
+    let t = stdout(&text);
+    assert_eq!(t.matches("kitti-prep eval: 6 frames").count(), 2, "{t}");
+    assert!(t.contains(&format!("results {a}")) && t.contains(&format!("results {b}")));
+    assert!(t.contains("==== summary of 2 runs: mean \u{b1} sample standard deviation"));
+    assert!(t.contains("==== summary of 2 runs: minimum \u{2013} maximum"));
+    // A single run's text is the plain report, nothing more.
+    let one = stdout(&run(&eval_args(&[a], &["--classes", "Car"])));
+    assert!(t.starts_with(&one), "{t}");
+    assert!(!one.contains("===="));
+
+    for (extra, message) in [
+        (vec!["--out", "curves"], "--out writes one run's results"),
+        (
+            vec!["--matches", "m.csv"],
+            "--matches writes one run's results",
+        ),
+    ] {
+        let o = run(&eval_args(&[a, b], &extra));
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(message), "{}", stderr(&o));
+    }
+    let o = run(&eval_args(&[a, a], &[]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("given twice"), "{}", stderr(&o));
+}
+
+/// `--bootstrap N --seed S`: the same seed gives the same bytes, whatever
+/// the thread count; another seed other intervals; a run paired with a copy
+/// of itself differs by exactly 0 and is never better.
+#[test]
+fn bootstrap_intervals_are_seeded_and_paired() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, copy) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("copy"),
+    );
+    write_clean_results(&a);
+    write_other_results(&b);
+    write_clean_results(&copy);
+    let (a, b, copy) = (
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        copy.to_str().unwrap(),
+    );
+    let boot = |pred: &[&str], seed: &str, threads: &str| {
+        let o = Command::new(BIN)
+            .arg("eval")
+            .args(eval_args(
+                pred,
+                &["--format", "json", "--bootstrap", "200", "--seed", seed],
+            ))
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        o.stdout
+    };
+    let first = boot(&[a, b], "5", "1");
+    assert_eq!(first, boot(&[a, b], "5", "3"));
+    assert_ne!(first, boot(&[a, b], "6", "1"));
+    let v: Value = serde_json::from_slice(&first).unwrap();
+    let run_a = &v["runs"][0]["result"];
+    assert_eq!(run_a["bootstrap"]["n"], 200);
+    assert_eq!(run_a["bootstrap"]["seed"], 5);
+    let lo = all_values(&run_a["bootstrap"]["ci95"]["lo"]);
+    let hi = all_values(&run_a["bootstrap"]["ci95"]["hi"]);
+    assert_eq!(
+        lo.len(),
+        all_values(&json_of(&run(&eval_args(&[a], &["--format", "json"])))).len()
+    );
+    assert!(lo.iter().zip(&hi).all(|(l, h)| l.1 <= h.1));
+    assert!(lo.iter().zip(&hi).any(|(l, h)| l.1 < h.1));
+    let paired = &v["paired"];
+    assert_eq!(
+        (paired["first"].as_str(), paired["second"].as_str()),
+        (Some(a), Some(b))
+    );
+    for (_, p) in all_values(&paired["p_second_better"]) {
+        // A share of the 200 resamples.
+        assert!((0.0..=1.0).contains(&p) && (p * 200.0 - (p * 200.0).round()).abs() < 1e-9);
+    }
+    // The observed difference is second minus first.
+    let figures = |r: usize| {
+        let mut result = v["runs"][r]["result"].clone();
+        result.as_object_mut().unwrap().remove("bootstrap");
+        all_values(&result)
+    };
+    let (fa, fb) = (figures(0), figures(1));
+    let diff = all_values(&paired["diff"]);
+    assert_eq!(diff.len(), fa.len());
+    for (k, (name, d)) in diff.iter().enumerate() {
+        assert_eq!((name, name), (&fa[k].0, &fb[k].0));
+        assert!((d - (fb[k].1 - fa[k].1)).abs() < 1e-9, "{name}");
+    }
+
+    let same: Value = serde_json::from_slice(&boot(&[a, copy], "5", "2")).unwrap();
+    for part in ["diff", "p_second_better"] {
+        assert!(all_values(&same["paired"][part])
+            .iter()
+            .all(|(_, x)| *x == 0.0));
+    }
+    for end in ["lo", "hi"] {
+        let ends = all_values(&same["paired"]["ci95"][end]);
+        assert!(ends.iter().all(|(_, x)| *x == 0.0), "{end}");
+    }
+    // Text: one interval table per run, then the paired table.
+    let o = run(&eval_args(
+        &[a, b],
+        &["--bootstrap", "50", "--classes", "Car"],
+    ));
+    let t = stdout(&o);
+    assert_eq!(
+        t.matches("95% percentile intervals over 50 resamples")
+            .count(),
+        2,
+        "{t}"
+    );
+    assert!(
+        t.contains(&format!("==== paired bootstrap: {b} minus {a}")),
+        "{t}"
+    );
+    let o = run(&eval_args(&[a], &["--seed", "3"]));
+    assert_eq!(o.status.code(), Some(2), "--seed needs --bootstrap");
+    let o = run(&eval_args(&[a], &["--bootstrap", "0"]));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+/// Parses a CSV into rows of fields (no quoting in these files).
+fn csv_rows(text: &str) -> Vec<Vec<String>> {
+    text.lines()
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect()
+}
+
+/// The true positives of the moderate AP|R40 curve at the official IoU at
+/// its last threshold, from the `--out` curve file.
+fn curve_tp_at_last_threshold(curves: &Path, class: &str, metric: &str, iou: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(curves.join(format!("pr_{class}_{metric}.csv"))).unwrap();
+    csv_rows(&text)
+        .into_iter()
+        .filter(|r| r[0] == iou && r[1] == "R40" && r[2] == "moderate" && !r[5].is_empty())
+        .last()
+        .map(|r| r[6].parse().unwrap())
+}
+
+/// The `tp` rows of `--matches` per class and metric are the curve's true
+/// positives at its last (lowest) threshold; the rows carry file line
+/// numbers, partners, overlaps and depths; the Parquet file holds the same
+/// rows with typed columns.
+#[test]
+fn matches_rows_are_the_curves_true_positives() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred");
+    write_clean_results(&pred);
+    let (curves, matches) = (dir.path().join("curves"), dir.path().join("m.csv"));
+    let o = run(&eval_args(
+        &[pred.to_str().unwrap()],
+        &[
+            "--out",
+            curves.to_str().unwrap(),
+            "--matches",
+            matches.to_str().unwrap(),
+        ],
+    ));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = csv_rows(&std::fs::read_to_string(&matches).unwrap());
+    assert_eq!(
+        rows[0].join(","),
+        "frame,class,metric,role,line,partner_line,iou,score,gt_z,det_z,depth_error,status"
+    );
+    let mut checked = 0;
+    for (class, iou) in [("Car", "0.7"), ("Pedestrian", "0.5"), ("Cyclist", "0.5")] {
+        for metric in ["2d", "bev", "3d"] {
+            let count = |role: &str, status: &str| {
+                rows.iter()
+                    .filter(|r| r[1] == class && r[2] == metric && r[3] == role && r[11] == status)
+                    .count() as u64
+            };
+            let tp = count("det", "tp");
+            assert_eq!(tp, count("gt", "tp"), "{class} {metric}");
+            let curve = curve_tp_at_last_threshold(&curves, &class.to_lowercase(), metric, iou);
+            assert_eq!(tp, curve.unwrap_or(0), "{class} {metric}");
+            checked += usize::from(tp > 0);
+        }
+    }
+    assert!(checked >= 4, "{checked}");
+    let find = |frame: &str, metric: &str, role: &str, line: &str| {
+        rows.iter()
+            .find(|r| {
+                r[0] == frame && r[1] == "Car" && r[2] == metric && r[3] == role && r[4] == line
+            })
+            .unwrap_or_else(|| panic!("{frame} {metric} {role} {line}"))
+            .clone()
+    };
+    // Frame 000004: the car of line 1 found by the detection of line 1
+    // (score 0.7, z 38.26 both), the detection of line 2 a false positive,
+    // the car of line 2 (21 px high) too small for moderate.
+    let det = find("000004", "2d", "det", "1");
+    assert_eq!(
+        (det[5].as_str(), det[7].as_str(), det[11].as_str()),
+        ("1", "0.7", "tp")
+    );
+    assert!(det[6].parse::<f64>().unwrap() > 0.99, "{det:?}");
+    assert_eq!(
+        (det[8].as_str(), det[9].as_str(), det[10].as_str()),
+        ("38.26", "38.26", "0")
+    );
+    let fp = find("000004", "3d", "det", "2");
+    assert_eq!(
+        (fp[5].as_str(), fp[6].as_str(), fp[11].as_str()),
+        ("", "", "fp")
+    );
+    assert_eq!(find("000004", "bev", "gt", "2")[11], "ignored");
+    // Frame 000002's label line 1 is Misc: the car is line 2.
+    assert_eq!(find("000002", "2d", "gt", "2")[11], "tp");
+
+    let parquet = dir.path().join("m.parquet");
+    let o = run(&eval_args(
+        &[pred.to_str().unwrap()],
+        &["--matches", parquet.to_str().unwrap()],
+    ));
+    assert!(o.status.success(), "{}", stderr(&o));
+    use polars::prelude::*;
+    let df = ParquetReader::new(std::fs::File::open(&parquet).unwrap())
+        .finish()
+        .unwrap();
+    assert_eq!(df.height(), rows.len() - 1);
+    let dtype = |c: &str| df.column(c).unwrap().dtype().clone();
+    assert_eq!(dtype("frame"), DataType::String);
+    assert_eq!(dtype("line"), DataType::Int64);
+    assert_eq!(dtype("partner_line"), DataType::Int64);
+    assert_eq!(dtype("iou"), DataType::Float64);
+    assert!(df.column("partner_line").unwrap().null_count() > 0);
+}
+
+/// On the shared val split with real detections, for every metric of Car.
+#[test]
+fn shared_val_matches_agree_with_the_curves() {
+    let Some(root) = shared_kitti("matches on the shared val split") else {
+        return;
+    };
+    let pred = root.join("predictions/pointgnn_car_val");
+    if !pred.is_dir() {
+        eprintln!("skipped: no {}", pred.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (curves, matches) = (dir.path().join("curves"), dir.path().join("m.csv"));
+    let o = run(&[
+        "--gt",
+        root.join("training/label_2").to_str().unwrap(),
+        "--pred",
+        pred.to_str().unwrap(),
+        "--split",
+        "val",
+        "--classes",
+        "Car",
+        "--out",
+        curves.to_str().unwrap(),
+        "--matches",
+        matches.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = csv_rows(&std::fs::read_to_string(&matches).unwrap());
+    for metric in ["2d", "bev", "3d"] {
+        let tp = rows
+            .iter()
+            .filter(|r| r[2] == metric && r[3] == "det" && r[11] == "tp")
+            .count() as u64;
+        assert!(tp > 1000, "{metric}: {tp}");
+        assert_eq!(
+            Some(tp),
+            curve_tp_at_last_threshold(&curves, "car", metric, "0.7"),
+            "{metric}"
+        );
+    }
+}
+
+/// `--matches` names a .csv or .parquet file outside the inputs, checked
+/// before anything is read or printed.
+#[test]
+fn matches_refuses_other_names_and_input_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred");
+    write_clean_results(&pred);
+    let p = pred.to_str().unwrap();
+    let inside = pred.join("m.csv");
+    for (file, message) in [
+        ("m.txt", "must end in .csv or .parquet"),
+        ("m", "must end in .csv or .parquet"),
+        (inside.to_str().unwrap(), "never writes into its inputs"),
+    ] {
+        let o = run(&eval_args(&[p], &["--matches", file]));
+        assert_eq!(o.status.code(), Some(2), "{file}: {}", stderr(&o));
+        assert!(stderr(&o).contains(message), "{file}: {}", stderr(&o));
+        assert!(o.stdout.is_empty());
+    }
+    assert!(!inside.exists());
+}
+
+/// The bad result folders of the issue: a 15-field line, a score that is
+/// not a number, an unknown class, and files for frames outside the split;
+/// each named with its file (and line), the rest evaluated, exit 1; with
+/// several runs each run's problems name that run's files.
+#[test]
+fn bad_result_folders_name_each_run_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let (good, bad) = (dir.path().join("good"), dir.path().join("bad"));
+    write_clean_results(&good);
+    for id in ["000000", "000003"] {
+        std::fs::remove_file(good.join(format!("{id}.txt"))).unwrap();
+    }
+    std::fs::create_dir_all(&bad).unwrap();
+    write(&bad, "000002", &format!("{CAR_2}\n{CAR_2} 0.5\n"));
+    write(&bad, "000004", &format!("{CAR_4} 0.7\n{FALSE_4} 0.8x\n"));
+    write(
+        &bad,
+        "000005",
+        &format!("{}\n", PED_5.replace("Pedestrian", "Walker") + " 0.6"),
+    );
+    // Frame 000003 is in train, not val; "1" is not a frame id of val.
+    write(&bad, "000003", &format!("{CAR_3} 0.9\n"));
+    write(&bad, "1", &format!("{CAR_3} 0.9\n"));
+    let o = run(&eval_args(
+        &[good.to_str().unwrap(), bad.to_str().unwrap()],
+        &["--split", "val", "--format", "json"],
+    ));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    let at = |id: &str| bad.join(format!("{id}.txt")).display().to_string();
+    for (place, fragment) in [
+        (
+            format!("{}:1:", at("000002")),
+            "16 (15 label fields and a score)",
+        ),
+        (format!("{}:2:", at("000004")), "'0.8x' is not a number"),
+        (format!("{}:1:", at("000005")), "unknown class 'Walker'"),
+        (at("000003"), "frame '000003' is not in split val"),
+        (at("1"), "frame '1' is not in split val"),
+    ] {
+        let line = err
+            .lines()
+            .find(|l| l.starts_with(&place) && l.contains(fragment))
+            .unwrap_or_else(|| panic!("{place} {fragment}:\n{err}"));
+        assert!(line.contains("error"), "{line}");
+    }
+    // The good run has no problem of its own.
+    assert!(!err.contains(good.to_str().unwrap()), "{err}");
+    // Both runs were still evaluated: the bad run's other lines count.
+    let v = json_of(&o);
+    let car = |r: usize| {
+        v["runs"][r]["result"]["Car"]["2d"]["0.7"]["ap40"][1]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(car(0) > 0.0 && car(1) > 0.0, "{} {}", car(0), car(1));
+}
