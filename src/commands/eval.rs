@@ -17,7 +17,7 @@ use crate::eval::bootstrap::{
     bootstrap, per_figure, spread, Bootstrap, FigureKey, Interval, Resampler,
 };
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
-use crate::eval::matches::{object_matches, MatchSet, Role};
+use crate::eval::matches::{object_matches, MatchSet, MatchThreshold, Role};
 use crate::eval::{
     evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, DifficultyRules,
     Evaluation, Frame, GroundTruth, Metric, Options, OverlapKind,
@@ -26,7 +26,7 @@ use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
-use crate::problem::{Problem, Severity};
+use crate::problem::{LineProblem, Problem, Severity};
 use crate::targets::objects::ColumnType;
 
 /// Compute KITTI AP of detector results: 2D, bird's-eye view, 3D and AOS,
@@ -381,35 +381,13 @@ fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
     let pred_path = pred_dir.join(format!("{id}.txt"));
     match read_labels(&pred_path, ScoreField::Required) {
         Ok(Some(f)) => {
-            // The devkit compares class names ignoring case; any other
-            // unknown type stays an error (a typo would silently score 0).
-            let case_fixed: Vec<(usize, ObjectClass)> = f
-                .objects()
-                .filter(|(_, l)| l.class.is_none())
-                .filter_map(|(n, l)| {
-                    ObjectClass::ALL
-                        .iter()
-                        .find(|c| c.name().eq_ignore_ascii_case(&l.class_name))
-                        .map(|&c| (n, c))
-                })
+            let (detections, lines, problems) = detections_of(&f);
+            out.detections = detections;
+            out.lines = lines;
+            out.problems = problems
+                .into_iter()
+                .map(|p| p.in_file(&pred_path, Some(id)))
                 .collect();
-            out.problems.extend(
-                f.problems
-                    .iter()
-                    .filter(|p| {
-                        !(p.check == "class" && case_fixed.iter().any(|(n, _)| Some(*n) == p.line))
-                    })
-                    .cloned()
-                    .map(|p| p.in_file(&pred_path, Some(id))),
-            );
-            for (n, l) in f.objects() {
-                let mut d = Detection::from_label(l);
-                if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
-                    d.class = Some(*c);
-                }
-                out.detections.push(d);
-                out.lines.push(n);
-            }
         }
         Ok(None) => out.missing = true,
         Err(msg) => out
@@ -417,6 +395,39 @@ fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
             .push(error(&pred_path, id, "missing_file", msg)),
     }
     out
+}
+
+/// A result file's detections with their line numbers, and its problems.
+/// The devkit compares class names ignoring case, so `car` is a Car; any
+/// other unknown type stays an error (a typo would silently score 0).
+pub fn detections_of(f: &LabelFile) -> (Vec<Detection>, Vec<usize>, Vec<LineProblem>) {
+    let case_fixed: Vec<(usize, ObjectClass)> = f
+        .objects()
+        .filter(|(_, l)| l.class.is_none())
+        .filter_map(|(n, l)| {
+            ObjectClass::ALL
+                .iter()
+                .find(|c| c.name().eq_ignore_ascii_case(&l.class_name))
+                .map(|&c| (n, c))
+        })
+        .collect();
+    let problems = f
+        .problems
+        .iter()
+        .filter(|p| !(p.check == "class" && case_fixed.iter().any(|(n, _)| Some(*n) == p.line)))
+        .cloned()
+        .collect();
+    let mut detections = Vec::new();
+    let mut lines = Vec::new();
+    for (n, l) in f.objects() {
+        let mut d = Detection::from_label(l);
+        if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
+            d.class = Some(*c);
+        }
+        detections.push(d);
+        lines.push(n);
+    }
+    (detections, lines, problems)
 }
 
 /// At most this many result files outside the split are named one by one;
@@ -663,7 +674,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     }
     if let (Some(path), Some(format)) = (&args.matches, matches_format) {
         let r = &runs[0];
-        let sets = object_matches(&r.frames, &specs, options, &MATCHED_KINDS);
+        let sets = object_matches(
+            &r.frames,
+            &specs,
+            options,
+            &MATCHED_KINDS,
+            MatchThreshold::CurveEnd,
+        );
         let table = MatchesTable {
             ids: &split.ids,
             frames: &r.frames,

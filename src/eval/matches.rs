@@ -64,6 +64,18 @@ impl Status {
     }
 }
 
+/// Which score threshold the assignment is made at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MatchThreshold {
+    /// The lowest of the curve (the lowest true-positive score over the
+    /// frames given): the devkit's.
+    CurveEnd,
+    /// Every detection active. For one frame drawn on its own, which
+    /// cannot know the split's lowest true-positive score (over a whole
+    /// split usually near the lowest score of all).
+    AllActive,
+}
+
 /// One row: an object of the class, or a detection of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectMatch {
@@ -88,8 +100,8 @@ pub struct MatchSet {
     pub kind: OverlapKind,
     /// The IoU threshold: the class's first (the official one by default).
     pub iou: f64,
-    /// The score threshold (`None`: no true positive, every detection
-    /// active).
+    /// The score threshold (`None`: every detection active, for
+    /// [`MatchThreshold::AllActive`] or when there is no true positive).
     pub threshold: Option<f64>,
     /// By frame, then the frame's objects, then its detections, file
     /// order.
@@ -99,13 +111,13 @@ pub struct MatchSet {
 /// Per class and overlap kind of `kinds`, at the class's first IoU
 /// threshold and moderate difficulty (with `options.depth` and
 /// `options.difficulty` as [`evaluate`] takes them): every object and
-/// detection of the class with the devkit's assignment at the lowest
-/// threshold.
+/// detection of the class with the devkit's assignment at `at`.
 pub fn object_matches(
     frames: &[Frame],
     classes: &[ClassSpec],
     options: Options,
     kinds: &[OverlapKind],
+    at: MatchThreshold,
 ) -> Vec<MatchSet> {
     let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
     let jobs: Vec<(&ClassSpec, OverlapKind)> = classes
@@ -131,17 +143,26 @@ pub fn object_matches(
                 .iter()
                 .position(|s| s.class == spec.class)
                 .expect("a listed class");
-            match_set(frames, &slices[c], spec, kind)
+            match_set(frames, &slices[c], spec, kind, at)
         })
         .collect()
 }
 
-fn match_set(frames: &[Frame], slice: &Slice, spec: &ClassSpec, kind: OverlapKind) -> MatchSet {
+fn match_set(
+    frames: &[Frame],
+    slice: &Slice,
+    spec: &ClassSpec,
+    kind: OverlapKind,
+    at: MatchThreshold,
+) -> MatchSet {
     let iou = spec.ious[0];
-    let threshold = slice
-        .true_positive_scores(kind, iou)
-        .into_iter()
-        .min_by(f64::total_cmp);
+    let threshold = match at {
+        MatchThreshold::CurveEnd => slice
+            .true_positive_scores(kind, iou)
+            .into_iter()
+            .min_by(f64::total_cmp),
+        MatchThreshold::AllActive => None,
+    };
     let mut rows = Vec::new();
     for span in &slice.spans {
         let view = slice.view(span, kind);
@@ -219,7 +240,13 @@ mod tests {
         let frames = random_frames(&mut Rng(8), 400);
         let classes = specs();
         let e = evaluate(&frames, &classes, Options::default());
-        let sets = object_matches(&frames, &classes, Options::default(), &OverlapKind::ALL);
+        let sets = object_matches(
+            &frames,
+            &classes,
+            Options::default(),
+            &OverlapKind::ALL,
+            MatchThreshold::CurveEnd,
+        );
         assert_eq!(sets.len(), 9);
         let mut checked = 0;
         for set in &sets {

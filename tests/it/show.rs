@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use crate::common::{self, fixture_dataset, fixture_ids, fixtures, run};
 use image::{Rgb, RgbImage};
 use kitti_prep::commands::show::{
-    ANNOTATED, CANVAS, CENTER, CENTER_RADIUS, FRONT, PROJECTED, SECOND, WIREFRAME,
+    ANNOTATED, CANVAS, CENTER, CENTER_RADIUS, FALSE_POSITIVE, FRONT, MISSED, MISSED_GAP, PROJECTED,
+    SECOND, TRUE_POSITIVE, WIREFRAME,
 };
 
 /// One object line, parsed here.
@@ -645,4 +646,82 @@ fn a_split_draws_its_frames_and_no_temp_files_are_left() {
     ]);
     r.expect_code(0);
     assert_eq!(common::dir_names(&out), vec!["000001.png", "000002.png"]);
+}
+
+/// `--pred`: the detections in the colours of the devkit's verdict (2D,
+/// official IoU, moderate) and the missed objects outlined. Frame 000004:
+/// its first car detected with its own box (a true positive), a detection
+/// overlapping nothing (a false positive), its second car too small for
+/// moderate (not missed); frame 000002 has no result file: its car is
+/// missed.
+#[test]
+fn detector_results_in_the_colours_of_their_verdict() {
+    let tmp = tempfile::tempdir().unwrap();
+    let pred = tmp.path().join("pred");
+    std::fs::create_dir_all(&pred).unwrap();
+    let car = objects(&fixtures(), "000004")[0].tokens.join(" ");
+    let false_box = [700.0, 180.0, 760.0, 230.0];
+    std::fs::write(
+        pred.join("000004.txt"),
+        format!(
+            "{car} 0.7\nCar -1 -1 0.0 700.00 180.00 760.00 230.00 1.50 1.60 3.90 4.00 1.70 25.00 0.00 0.8\n"
+        ),
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    let r = run([
+        "show",
+        &s(&fixtures()),
+        "000004",
+        "000002",
+        "--pred",
+        &s(&pred),
+        "--boxes",
+        "annotated",
+        "--out",
+        &s(&out),
+    ]);
+    r.expect_code(0);
+    assert!(
+        r.stdout
+            .contains("2 detections: 1 true positive, 1 false positive, 0 missed"),
+        "{}",
+        r.stdout
+    );
+    assert!(r
+        .stdout
+        .contains("0 detections: 0 true positive, 0 false positive, 1 missed"));
+    let img = read_png(&out.join("000004.png"));
+    let found = objects(&fixtures(), "000004")[0].bbox;
+    for (x, y) in box_corners_px(found) {
+        assert_eq!(pixel(&img, x, y), TRUE_POSITIVE, "({x}, {y})");
+    }
+    for (x, y) in box_corners_px(false_box) {
+        assert_eq!(pixel(&img, x, y), FALSE_POSITIVE, "({x}, {y})");
+    }
+    let small = objects(&fixtures(), "000004")[1].bbox;
+    let [x1, y1, ..] = small;
+    let g = MISSED_GAP;
+    assert_ne!(pixel(&img, x1 - g, y1 - g), MISSED);
+    let img = read_png(&out.join("000002.png"));
+    let car = objects(&fixtures(), "000002")
+        .into_iter()
+        .find(|o| o.class == "Car")
+        .unwrap();
+    let [x1b, y1b, x2b, y2b] = car.bbox;
+    for (x, y) in box_corners_px([x1b - g, y1b - g, x2b + g, y2b + g]) {
+        assert_eq!(pixel(&img, x, y), MISSED, "({x}, {y})");
+    }
+    let both = run([
+        "show",
+        &s(&fixtures()),
+        "000004",
+        "--pred",
+        &s(&pred),
+        "--labels",
+        &s(&pred),
+        "--out",
+        &s(&out),
+    ]);
+    both.expect_code(2);
 }

@@ -26,15 +26,15 @@ pub(super) fn render_bev(
         .filter(|o| o.has_box())
         .map(|o| (o, footprint(&o.label.box3d())))
         .collect();
-    let second_fp: Vec<[[f64; 2]; 4]> = second
+    let second_fp: Vec<(&SecondObject, [[f64; 2]; 4])> = second
         .iter()
         .filter(|o| o.same_as.is_none() && o.label.box3d().has_volume())
-        .map(|o| footprint(&o.label.box3d()))
+        .map(|o| (o, footprint(&o.label.box3d())))
         .collect();
     let points: Vec<[f64; 2]> = gt_fp
         .iter()
         .flat_map(|(_, f)| f.iter().copied())
-        .chain(second_fp.iter().flatten().copied())
+        .chain(second_fp.iter().flat_map(|(_, f)| f.iter().copied()))
         .collect();
     let view = BevView::fit(&points, BEV_SIZE);
     let mut img = RgbImage::from_pixel(BEV_SIZE, BEV_SIZE, BEV_BACKGROUND);
@@ -97,10 +97,15 @@ pub(super) fn render_bev(
         stroke_polyline(&mut img, &poly, true, &stroke(WIREFRAME, 2.0, dashed));
         stroke_line(&mut img, poly[0], poly[1], &stroke(FRONT, 3.0, dashed));
     }
-    for f in &second_fp {
+    for (o, f) in &second_fp {
         let poly: Vec<[f64; 2]> = f.iter().map(|p| view.to_px(p[0], p[1])).collect();
-        stroke_polyline(&mut img, &poly, true, &Stroke::solid(SECOND, SECOND_WIDTH));
-        stroke_line(&mut img, poly[0], poly[1], &Stroke::solid(SECOND, 3.0));
+        stroke_polyline(
+            &mut img,
+            &poly,
+            true,
+            &Stroke::solid(o.colour, SECOND_WIDTH),
+        );
+        stroke_line(&mut img, poly[0], poly[1], &Stroke::solid(o.colour, 3.0));
     }
     // Line numbers beside the ground-truth footprints.
     for (o, f) in &gt_fp {

@@ -81,11 +81,30 @@ pub(super) fn info_for(
         "dashed: skipped by targets (reason in orange)".into(),
     ));
     legend.push((Swatch::DontCare, "DontCare region".into()));
-    if let Some(name) = &opts.second_name {
-        legend.push((
+    match (&opts.second_name, &input.verdict) {
+        (Some(name), Some(_)) => {
+            legend.push((
+                Swatch::Line(Stroke::solid(TRUE_POSITIVE, 2.0)),
+                format!("{name}: true positive (2D, official IoU, moderate)"),
+            ));
+            legend.push((
+                Swatch::Line(Stroke::solid(FALSE_POSITIVE, 2.0)),
+                "false positive".into(),
+            ));
+            legend.push((
+                Swatch::Line(Stroke::solid(NOT_COUNTED, 2.0)),
+                "not counted (too small, in DontCare, on an ignored object, other class)".into(),
+            ));
+            legend.push((
+                Swatch::Line(Stroke::solid(MISSED, MISSED_WIDTH)),
+                "missed object (outside its box)".into(),
+            ));
+        }
+        (Some(name), None) => legend.push((
             Swatch::Line(Stroke::solid(SECOND, 2.0)),
             format!("second set: {name} (2D box only where its 3D box is the ground truth's)"),
-        ));
+        )),
+        (None, _) => {}
     }
     if opts.has(Layer::Heatmap) {
         legend.push((
@@ -115,6 +134,9 @@ pub(super) fn info_for(
                 (None, Some(slot)) => line.push((format!("  target slot {slot}"), DIM_TEXT)),
                 (None, None) => {}
             }
+            if o.missed {
+                line.push(("  missed".into(), MISSED));
+            }
             lines.push(line);
         }
         for o in second {
@@ -134,7 +156,12 @@ pub(super) fn info_for(
                     format!("second: {} {:.2} m{score}", l.class_name, l.z)
                 }
             };
-            second_lines.push(vec![(text, SECOND)]);
+            let text = match (&input.verdict, o.status) {
+                (Some(_), Some(s)) => format!("{text}  {}", s.key()),
+                (Some(_), None) => format!("{text}  not evaluated"),
+                (None, _) => text,
+            };
+            second_lines.push(vec![(text, o.colour)]);
         }
     }
     Info {

@@ -18,6 +18,7 @@ pub mod bev;
 pub mod legend;
 pub mod palette;
 pub mod scene;
+pub mod verdict;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -39,6 +40,7 @@ use crate::problem::Severity;
 use crate::targets::encode::TargetConfig;
 pub use palette::*;
 pub use scene::{render, FrameInput, FrameSummary, ShowOptions};
+use verdict::Verdict;
 
 /// Draw frames with their labels, repaired boxes and training targets, one
 /// PNG per frame.
@@ -73,8 +75,18 @@ pub struct ShowArgs {
     /// A second label set drawn beside the ground truth in magenta: a
     /// folder of FRAME.txt files, such as fix-boxes' output or a detector's
     /// results (a 16th field is shown as the score).
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", conflicts_with = "pred")]
     pub labels: Option<PathBuf>,
+
+    /// Detector results (a folder of FRAME.txt result files, the format of
+    /// `kitti-prep eval --pred`) drawn in the colours of the devkit's
+    /// assignment, as `eval --matches` reports it for metric 2d (each
+    /// class's official IoU, moderate difficulty) with every detection
+    /// active: true positives green, false positives red, detections not
+    /// counted grey, and an orange outline around each missed object.
+    /// A frame without a result file has no detections.
+    #[arg(long, value_name = "DIR")]
+    pub pred: Option<PathBuf>,
 
     /// What to draw, comma-separated.
     #[arg(
@@ -142,6 +154,7 @@ fn read_frame(
     id: &str,
     sizes: &crate::kitti::ImageSizes,
     second_dir: Option<&Path>,
+    pred_dir: Option<&Path>,
 ) -> Result<FrameInput, Vec<String>> {
     check_id(id).map_err(|e| vec![e])?;
     let (label_path, calib_path) = (ds.label_path(id), ds.calib_path(id));
@@ -191,11 +204,35 @@ fn read_frame(
             }
         }
     });
+    let results = pred_dir.map(|dir| {
+        let path = dir.join(format!("{id}.txt"));
+        let bytes = match crate::io::read_small(&path) {
+            Ok(bytes) => bytes,
+            // As in eval: a frame without a result file has no detections.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => {
+                errors.push(format!("{}: result file (--pred): {e}", path.display()));
+                Vec::new()
+            }
+        };
+        let f = parse_labels(bytes, ScoreField::Required);
+        let (_, _, problems) = crate::commands::eval::detections_of(&f);
+        for p in problems {
+            let p = p.in_file(&path, Some(id));
+            if p.severity == Severity::Error {
+                errors.push(p.to_string());
+            } else {
+                errln!("{p}");
+            }
+        }
+        f
+    });
     let (Some(labels), Some(calib), Some((size, source)), true) =
         (frame.labels, frame.calib, frame.size, errors.is_empty())
     else {
         return Err(errors);
     };
+    let verdict = results.as_ref().map(|r| Verdict::of(&labels, r));
     let (image, canvas) = if source == ImageSizeSource::Png {
         let path = ds.image_path(id);
         let bytes = std::fs::read(&path).map_err(|e| vec![format!("{}: {e}", path.display())])?;
@@ -222,7 +259,8 @@ fn read_frame(
         canvas,
         labels,
         calib,
-        second: second.flatten(),
+        second: second.flatten().or(results),
+        verdict,
     })
 }
 
@@ -281,9 +319,11 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     // A frame listed twice is drawn once.
     let mut seen = std::collections::HashSet::new();
     ids.retain(|id| seen.insert(id.clone()));
-    if let Some(dir) = &args.labels {
-        if !dir.is_dir() {
-            anyhow::bail!("--labels {}: not a directory", dir.display());
+    for (flag, dir) in [("--labels", &args.labels), ("--pred", &args.pred)] {
+        if let Some(dir) = dir {
+            if !dir.is_dir() {
+                anyhow::bail!("{flag} {}: not a directory", dir.display());
+            }
         }
     }
     let mut inputs = vec![
@@ -293,6 +333,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     ];
     inputs.extend(split_file);
     inputs.extend(args.labels.clone());
+    inputs.extend(args.pred.clone());
     inputs.extend(args.sizes.image_sizes.clone());
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     refuse_overlap("--out", &args.out, &inputs)?;
@@ -306,7 +347,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
         layers: args.boxes.clone(),
         bev: args.bev,
         targets: TargetConfig::default(),
-        second_name: args.labels.as_ref().map(|d| {
+        second_name: args.labels.as_ref().or(args.pred.as_ref()).map(|d| {
             d.file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_else(|| d.display().to_string())
@@ -316,7 +357,13 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     let results: Vec<Result<Drawn, Vec<String>>> = ids
         .par_iter()
         .map(|id| {
-            let input = read_frame(&ds, id, &sizes, args.labels.as_deref())?;
+            let input = read_frame(
+                &ds,
+                id,
+                &sizes,
+                args.labels.as_deref(),
+                args.pred.as_deref(),
+            )?;
             let canvas = input.canvas.map(|src| (input.image.dimensions(), src));
             let (img, summary) = render(&input, &opts);
             let path = args.out.join(format!("{id}.png"));

@@ -13,6 +13,11 @@ pub const WIREFRAME: Colour = Rgb([60, 255, 60]);
 pub const FRONT: Colour = Rgb([255, 60, 60]);
 pub const CENTER: Colour = Rgb([255, 255, 255]);
 pub const SECOND: Colour = Rgb([255, 0, 255]);
+// `--pred`: the devkit's verdict on each detection, and the missed objects.
+pub const TRUE_POSITIVE: Colour = Rgb([40, 230, 120]);
+pub const FALSE_POSITIVE: Colour = Rgb([255, 40, 40]);
+pub const NOT_COUNTED: Colour = Rgb([160, 160, 170]);
+pub const MISSED: Colour = Rgb([255, 130, 0]);
 pub const SKIP_TEXT: Colour = Rgb([255, 150, 40]);
 pub const OUTLINE: Colour = Rgb([0, 0, 0]);
 pub const TEXT: Colour = Rgb([235, 235, 235]);
@@ -32,6 +37,10 @@ pub const ANNOTATED_WIDTH: f64 = 2.0;
 pub const PROJECTED_WIDTH: f64 = 3.0;
 pub const WIREFRAME_WIDTH: f64 = 2.0;
 pub const SECOND_WIDTH: f64 = 1.5;
+/// The outline around a missed object's annotated box: its width and how
+/// far outside the box it runs, so both stay visible.
+pub const MISSED_WIDTH: f64 = 2.0;
+pub const MISSED_GAP: f64 = 3.0;
 /// Dash and gap of skipped objects, pixels.
 pub const DASH: (f64, f64) = (8.0, 5.0);
 /// Radius of the centre dot; its black outline adds 1.5 px.

@@ -9,6 +9,7 @@ use image::RgbImage;
 use super::bev::render_bev;
 use super::legend::{draw_info, info_for};
 use super::palette::*;
+use super::verdict::Verdict;
 use super::Layer;
 use crate::draw::place::LabelPlacer;
 use crate::draw::raster::{
@@ -16,6 +17,7 @@ use crate::draw::raster::{
     Stroke,
 };
 use crate::draw::text::{draw_label, label_size};
+use crate::eval::matches::Status;
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 use crate::geometry::wireframe::{project_wireframe, EdgeKind};
 use crate::geometry::{Camera, Rect};
@@ -52,6 +54,9 @@ pub struct FrameInput {
     pub labels: LabelFile,
     pub calib: Calib,
     pub second: Option<LabelFile>,
+    /// With `--pred` (then `second` holds the results): the devkit's
+    /// verdict on them.
+    pub verdict: Option<Verdict>,
 }
 
 /// What a frame's picture shows, for the summary line.
@@ -62,6 +67,8 @@ pub struct FrameSummary {
     pub skipped: BTreeMap<&'static str, usize>,
     pub dontcare: usize,
     pub second: Option<usize>,
+    /// With `--pred`: true positives, false positives, missed objects.
+    pub verdict: Option<(usize, usize, usize)>,
 }
 
 impl std::fmt::Display for FrameSummary {
@@ -83,8 +90,14 @@ impl std::fmt::Display for FrameSummary {
             write!(f, " ({})", parts.join(", "))?;
         }
         write!(f, "; {} DontCare", self.dontcare)?;
-        if let Some(n) = self.second {
-            write!(f, "; second set {}", plural(n, "object", "objects"))?;
+        match (self.second, self.verdict) {
+            (Some(n), Some((tp, fp, missed))) => write!(
+                f,
+                "; {}: {tp} true positive, {fp} false positive, {missed} missed",
+                plural(n, "detection", "detections")
+            )?,
+            (Some(n), None) => write!(f, "; second set {}", plural(n, "object", "objects"))?,
+            _ => {}
         }
         Ok(())
     }
@@ -98,6 +111,8 @@ pub(super) struct GtObject<'a> {
     /// The projected 2D box (fix-boxes' rounding), `None` when kept as
     /// annotated.
     pub(super) projected: Option<Rect>,
+    /// With `--pred`: no detection took it (a false negative).
+    pub(super) missed: bool,
 }
 
 impl GtObject<'_> {
@@ -112,6 +127,11 @@ impl GtObject<'_> {
 /// One object of the second label set as drawn.
 pub(super) struct SecondObject<'a> {
     pub(super) label: &'a Label,
+    /// Its colour: [`SECOND`], or with `--pred` its verdict's.
+    pub(super) colour: Colour,
+    /// With `--pred`: the devkit's verdict (`None`: a class it does not
+    /// evaluate).
+    pub(super) status: Option<Status>,
     /// The first ground-truth object (its index in the frame's ground
     /// truth, not its line) with the same class and 3D box (a repaired
     /// folder from fix-boxes changes only 2D boxes): then only the 2D box
@@ -269,6 +289,17 @@ pub(super) fn max_heatmap(
         .collect()
 }
 
+/// The colour of a detection's verdict: true positives green, false
+/// positives red, the rest (ignored, below the lowest threshold, a class
+/// the devkit does not evaluate) grey.
+pub(super) fn verdict_colour(s: Option<Status>) -> Colour {
+    match s {
+        Some(Status::Tp) => TRUE_POSITIVE,
+        Some(Status::Fp) => FALSE_POSITIVE,
+        _ => NOT_COUNTED,
+    }
+}
+
 pub(super) fn depth_text(z: f64) -> String {
     format!("{z:.1} m")
 }
@@ -302,6 +333,10 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
             label,
             target,
             projected,
+            missed: input
+                .verdict
+                .as_ref()
+                .is_some_and(|v| v.missed.contains(line)),
         });
     }
     summary.dontcare = dontcare.len();
@@ -312,14 +347,29 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         .map(|f| {
             f.objects()
                 .filter(|(_, l)| !l.is_dontcare())
-                .map(|(_, label)| SecondObject {
-                    label,
-                    same_as: same.find(label),
+                .map(|(line, label)| {
+                    let status = input
+                        .verdict
+                        .as_ref()
+                        .and_then(|v| v.detections.get(&line).copied());
+                    SecondObject {
+                        label,
+                        colour: match (&input.verdict, status) {
+                            (None, _) => SECOND,
+                            (Some(_), s) => verdict_colour(s),
+                        },
+                        status,
+                        same_as: same.find(label),
+                    }
                 })
                 .collect()
         })
         .unwrap_or_default();
     summary.second = input.second.as_ref().map(|_| second.len());
+    summary.verdict = input
+        .verdict
+        .as_ref()
+        .map(|v| (v.count(Status::Tp), v.count(Status::Fp), v.missed.len()));
 
     let mut img = input.image.clone();
     if opts.has(Layer::Heatmap) {
@@ -356,7 +406,7 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         for o in second.iter().filter(|o| o.same_as.is_none()) {
             let l = o.label;
             if l.box3d().has_volume() {
-                draw_wireframe(&mut img, l, &cam, SECOND, SECOND, SECOND_WIDTH, false);
+                draw_wireframe(&mut img, l, &cam, o.colour, o.colour, SECOND_WIDTH, false);
             }
         }
         for o in gt.iter().filter(|o| o.has_box()) {
@@ -415,23 +465,32 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
                 b.y1,
                 b.x2,
                 b.y2,
-                &Stroke::solid(SECOND, width),
+                &Stroke::solid(o.colour, width),
             );
         }
+    }
+    // Missed objects: an outline just outside the annotated box.
+    for o in gt.iter().filter(|o| o.missed) {
+        let (b, g) = (o.label.bbox, MISSED_GAP);
+        stroke_rect(
+            &mut img,
+            b.x1 - g,
+            b.y1 - g,
+            b.x2 + g,
+            b.y2 + g,
+            &Stroke::solid(MISSED, MISSED_WIDTH),
+        );
     }
     if opts.has(Layer::Center) {
         for o in &gt {
             draw_center(&mut img, o.target.center_3d, CENTER, o.skipped().is_some());
         }
-        for l in second
-            .iter()
-            .filter(|o| o.same_as.is_none())
-            .map(|o| o.label)
-        {
+        for o in second.iter().filter(|o| o.same_as.is_none()) {
+            let l = o.label;
             if l.z > DEFAULT_NEAR_PLANE {
                 let [u, v] = cam.project(&l.box3d().centre());
                 fill_disc(&mut img, u, v, CENTER_RADIUS, OUTLINE);
-                fill_disc(&mut img, u, v, CENTER_RADIUS - 1.5, SECOND);
+                fill_disc(&mut img, u, v, CENTER_RADIUS - 1.5, o.colour);
             }
         }
     }
@@ -466,6 +525,9 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         if let Some(r) = &reason {
             spans.push((r.as_str(), SKIP_TEXT));
         }
+        if o.missed {
+            spans.push((" missed", MISSED));
+        }
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
         let r = placer.place(wh, &anchor(o), false, 3.0);
         draw_label(
@@ -473,18 +535,15 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
         );
         placer.add_label(r);
     }
-    for l in second
-        .iter()
-        .filter(|o| o.same_as.is_none())
-        .map(|o| o.label)
-    {
+    for o in second.iter().filter(|o| o.same_as.is_none()) {
+        let l = o.label;
         // Short (the score of a detection), and left out where it would
         // cover another label: class and depth are in the object list.
         let text = match l.score {
             Some(s) => format!("{s:.2}"),
             None => format!("{} {}", l.class_name, depth_text(l.z)),
         };
-        let spans = [(text.as_str(), SECOND)];
+        let spans = [(text.as_str(), o.colour)];
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
         let r = placer.place(wh, &l.bbox, true, 3.0);
         if placer.overlaps_label(&r) {
@@ -542,6 +601,7 @@ mod tests {
             labels,
             calib,
             second: None,
+            verdict: None,
         };
         let px =
             |img: &RgbImage, x: f64, y: f64| *img.get_pixel(x.round() as u32, y.round() as u32);
@@ -692,6 +752,7 @@ mod tests {
             labels,
             calib,
             second: Some(second),
+            verdict: None,
         };
         let opts = ShowOptions {
             layers: vec![Layer::Annotated],
