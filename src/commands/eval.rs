@@ -19,14 +19,14 @@ use crate::eval::bootstrap::{
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
 use crate::eval::matches::{object_matches, MatchSet, MatchThreshold, Role};
 use crate::eval::{
-    evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, DifficultyRules,
-    Evaluation, Frame, GroundTruth, Metric, Options, OverlapKind,
+    detections_of, evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty,
+    DifficultyRules, Evaluation, Frame, GroundTruth, Metric, Options, OverlapKind,
 };
 use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
-use crate::problem::{LineProblem, Problem, Severity};
+use crate::problem::{Problem, Severity};
 use crate::targets::objects::ColumnType;
 
 /// Compute KITTI AP of detector results: 2D, bird's-eye view, 3D and AOS,
@@ -397,39 +397,6 @@ fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
     out
 }
 
-/// A result file's detections with their line numbers, and its problems.
-/// The devkit compares class names ignoring case, so `car` is a Car; any
-/// other unknown type stays an error (a typo would silently score 0).
-pub fn detections_of(f: &LabelFile) -> (Vec<Detection>, Vec<usize>, Vec<LineProblem>) {
-    let case_fixed: Vec<(usize, ObjectClass)> = f
-        .objects()
-        .filter(|(_, l)| l.class.is_none())
-        .filter_map(|(n, l)| {
-            ObjectClass::ALL
-                .iter()
-                .find(|c| c.name().eq_ignore_ascii_case(&l.class_name))
-                .map(|&c| (n, c))
-        })
-        .collect();
-    let problems = f
-        .problems
-        .iter()
-        .filter(|p| !(p.check == "class" && case_fixed.iter().any(|(n, _)| Some(*n) == p.line)))
-        .cloned()
-        .collect();
-    let mut detections = Vec::new();
-    let mut lines = Vec::new();
-    for (n, l) in f.objects() {
-        let mut d = Detection::from_label(l);
-        if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
-            d.class = Some(*c);
-        }
-        detections.push(d);
-        lines.push(n);
-    }
-    (detections, lines, problems)
-}
-
 /// At most this many result files outside the split are named one by one;
 /// the rest are counted in one more line.
 const OUTSIDE_SPLIT_NAMED: usize = 10;
@@ -606,50 +573,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         .collect();
     let mut runs: Vec<Run> = Vec::with_capacity(args.pred.len());
     for dir in &args.pred {
-        let loaded: Vec<LoadedResults> = split
-            .ids
-            .par_iter()
-            .map(|id| load_results(dir, id))
-            .collect();
-        let mut missing = 0;
-        let mut frames = Vec::with_capacity(loaded.len());
-        let mut det_lines = Vec::with_capacity(loaded.len());
-        for (l, t) in loaded.into_iter().zip(&truth) {
-            report(&l.problems);
-            missing += usize::from(l.missing);
-            frames.push(Frame {
-                ground_truth: t.ground_truth.clone(),
-                detections: l.detections,
-            });
-            det_lines.push(l.lines);
-        }
-        report(&results_outside_split(dir, &split)?);
-        if missing > 0 {
-            errln!(
-                "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
-                frames.len(),
-                dir.display()
-            );
-        }
-        let evaluations = evaluate_each(&frames, &specs, &option_sets);
-        if !evaluations[0].orientation_valid {
-            if several {
-                errln!(
-                    "note: {}: some detections have alpha = -10 (no orientation): AOS is not computed",
-                    dir.display()
-                );
-            } else {
-                errln!(
-                    "note: some detections have alpha = -10 (no orientation): AOS is not computed"
-                );
-            }
-        }
-        runs.push(Run {
-            dir: dir.clone(),
-            frames,
-            det_lines,
-            evaluations,
-        });
+        let (run, problems) = load_run(dir, &split, &truth, &specs, &option_sets, several)?;
+        report(&problems);
+        runs.push(run);
     }
     let boot = args.bootstrap.map(|n| {
         let sets: Vec<Resampler> = runs
@@ -673,30 +599,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         write_curves(&runs[0].evaluations[0], dir)?;
     }
     if let (Some(path), Some(format)) = (&args.matches, matches_format) {
-        let r = &runs[0];
-        let sets = object_matches(
-            &r.frames,
-            &specs,
-            options,
-            &MATCHED_KINDS,
-            MatchThreshold::CurveEnd,
-        );
-        let table = MatchesTable {
-            ids: &split.ids,
-            frames: &r.frames,
-            gt_lines: &truth.iter().map(|t| t.lines.as_slice()).collect::<Vec<_>>(),
-            det_lines: &r.det_lines,
-        };
-        let csv = table
-            .csv(&sets)
-            .map_err(|e| anyhow::anyhow!("--matches: {e}"))?;
-        match format {
-            MatchesFormat::Csv => crate::io::write_atomic(path, &csv)
-                .with_context(|| format!("{}: cannot write", path.display()))?,
-            MatchesFormat::Parquet => {
-                crate::stats::render::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path)?
-            }
-        }
+        write_matches(path, format, &split.ids, &truth, &runs[0], &specs, options)?;
     }
     if errors > 0 {
         errln!(
@@ -705,6 +608,98 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         Ok(Outcome::DataErrors)
     } else {
         Ok(Outcome::Success)
+    }
+}
+
+/// Reads one result folder for the split's frames and evaluates it: the
+/// run, and the problems found (its lines, its files outside the split).
+fn load_run(
+    dir: &Path,
+    split: &Split,
+    truth: &[LoadedTruth],
+    specs: &[ClassSpec],
+    option_sets: &[Options],
+    several: bool,
+) -> anyhow::Result<(Run, Vec<Problem>)> {
+    let loaded: Vec<LoadedResults> = split
+        .ids
+        .par_iter()
+        .map(|id| load_results(dir, id))
+        .collect();
+    let mut problems = Vec::new();
+    let mut missing = 0;
+    let mut frames = Vec::with_capacity(loaded.len());
+    let mut det_lines = Vec::with_capacity(loaded.len());
+    for (l, t) in loaded.into_iter().zip(truth) {
+        problems.extend(l.problems);
+        missing += usize::from(l.missing);
+        frames.push(Frame {
+            ground_truth: t.ground_truth.clone(),
+            detections: l.detections,
+        });
+        det_lines.push(l.lines);
+    }
+    problems.extend(results_outside_split(dir, split)?);
+    if missing > 0 {
+        errln!(
+            "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
+            frames.len(),
+            dir.display()
+        );
+    }
+    let evaluations = evaluate_each(&frames, specs, option_sets);
+    if !evaluations[0].orientation_valid {
+        if several {
+            errln!(
+                "note: {}: some detections have alpha = -10 (no orientation): AOS is not computed",
+                dir.display()
+            );
+        } else {
+            errln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
+        }
+    }
+    let run = Run {
+        dir: dir.to_path_buf(),
+        frames,
+        det_lines,
+        evaluations,
+    };
+    Ok((run, problems))
+}
+
+/// `--matches`: the rows of every class and metric of one run, CSV or
+/// Parquet, written atomically.
+fn write_matches(
+    path: &Path,
+    format: MatchesFormat,
+    ids: &[String],
+    truth: &[LoadedTruth],
+    run: &Run,
+    specs: &[ClassSpec],
+    options: Options,
+) -> anyhow::Result<()> {
+    let sets = object_matches(
+        &run.frames,
+        specs,
+        options,
+        &MATCHED_KINDS,
+        MatchThreshold::CurveEnd,
+    );
+    let table = MatchesTable {
+        ids,
+        frames: &run.frames,
+        gt_lines: &truth.iter().map(|t| t.lines.as_slice()).collect::<Vec<_>>(),
+        det_lines: &run.det_lines,
+    };
+    let csv = table
+        .csv(&sets)
+        .map_err(|e| anyhow::anyhow!("--matches: {e}"))?;
+    match format {
+        MatchesFormat::Csv => crate::io::write_atomic(path, &csv)
+            .with_context(|| format!("{}: cannot write", path.display())),
+        MatchesFormat::Parquet => {
+            crate::stats::render::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path)
+        }
     }
 }
 

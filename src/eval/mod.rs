@@ -10,7 +10,7 @@
 //! - [`curve`]: recall thresholds, interpolation, AP|R40 and AP|R11.
 //! - [`bootstrap`]: frame-level bootstrap intervals, paired differences and
 //!   the spread of several runs.
-//! - [`matches`]: the assignment object by object (`--matches`, `show
+//! - [`matches`](mod@matches): the assignment object by object (`--matches`, `show
 //!   --pred`).
 //!
 //! How the work is organised for speed, without changing any result: the
@@ -29,7 +29,8 @@ use rayon::prelude::*;
 
 use crate::geometry::{Box3d, Rect};
 pub use crate::kitti::difficulty::Difficulty;
-use crate::kitti::{Label, ObjectClass};
+use crate::kitti::{Label, LabelFile, ObjectClass};
+use crate::problem::LineProblem;
 use curve::{
     first_reaching, interpolate, recall_thresholds, Counts, R11Source, RecallPoints, Sampling,
 };
@@ -86,6 +87,39 @@ impl Detection {
             score: l.score.unwrap_or(0.0),
         }
     }
+}
+
+/// A result file's detections with their line numbers, and its problems.
+/// The devkit compares class names ignoring case, so `car` is a Car; any
+/// other unknown type stays an error (a typo would silently score 0).
+pub fn detections_of(f: &LabelFile) -> (Vec<Detection>, Vec<usize>, Vec<LineProblem>) {
+    let case_fixed: Vec<(usize, ObjectClass)> = f
+        .objects()
+        .filter(|(_, l)| l.class.is_none())
+        .filter_map(|(n, l)| {
+            ObjectClass::ALL
+                .iter()
+                .find(|c| c.name().eq_ignore_ascii_case(&l.class_name))
+                .map(|&c| (n, c))
+        })
+        .collect();
+    let problems = f
+        .problems
+        .iter()
+        .filter(|p| !(p.check == "class" && case_fixed.iter().any(|(n, _)| Some(*n) == p.line)))
+        .cloned()
+        .collect();
+    let mut detections = Vec::new();
+    let mut lines = Vec::new();
+    for (n, l) in f.objects() {
+        let mut d = Detection::from_label(l);
+        if let Some((_, c)) = case_fixed.iter().find(|(m, _)| *m == n) {
+            d.class = Some(*c);
+        }
+        detections.push(d);
+        lines.push(n);
+    }
+    (detections, lines, problems)
 }
 
 /// One frame: its ground truth and detections, in file order (the matching

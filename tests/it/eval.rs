@@ -809,8 +809,7 @@ fn curve_tp_at_last_threshold(curves: &Path, class: &str, metric: &str, iou: &st
     let text = std::fs::read_to_string(curves.join(format!("pr_{class}_{metric}.csv"))).unwrap();
     csv_rows(&text)
         .into_iter()
-        .filter(|r| r[0] == iou && r[1] == "R40" && r[2] == "moderate" && !r[5].is_empty())
-        .last()
+        .rfind(|r| r[0] == iou && r[1] == "R40" && r[2] == "moderate" && !r[5].is_empty())
         .map(|r| r[6].parse().unwrap())
 }
 

@@ -216,7 +216,7 @@ fn read_frame(
             }
         };
         let f = parse_labels(bytes, ScoreField::Required);
-        let (_, _, problems) = crate::commands::eval::detections_of(&f);
+        let (_, _, problems) = crate::eval::detections_of(&f);
         for p in problems {
             let p = p.in_file(&path, Some(id));
             if p.severity == Severity::Error {

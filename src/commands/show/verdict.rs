@@ -7,9 +7,8 @@
 
 use std::collections::HashMap;
 
-use crate::commands::eval::detections_of;
 use crate::eval::matches::{object_matches, MatchThreshold, Role, Status};
-use crate::eval::{ClassSpec, Frame, GroundTruth, Options, OverlapKind};
+use crate::eval::{detections_of, ClassSpec, Frame, GroundTruth, Options, OverlapKind};
 use crate::kitti::LabelFile;
 
 /// The assignment of one frame, by label line.
