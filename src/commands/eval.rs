@@ -410,12 +410,14 @@ fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<P
     let entries = std::fs::read_dir(pred_dir)
         .with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
     for entry in entries {
-        let path = entry
-            .with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?
-            .path();
+        let entry = entry.with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
+        let path = entry.path();
         let stem = path.file_stem().and_then(|s| s.to_str());
         let is_txt = path.extension().is_some_and(|e| e == "txt");
-        if is_txt && path.is_file() && !stem.is_some_and(|s| ids.contains(s)) {
+        // The listing's own file type: no stat per file (a split has
+        // thousands), and a link to a result file still counts.
+        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+        if is_txt && !is_dir && !stem.is_some_and(|s| ids.contains(s)) {
             outside.push(path);
         }
     }
