@@ -9,6 +9,7 @@ use image::RgbImage;
 use super::bev::render_bev;
 use super::legend::{draw_info, info_for};
 use super::palette::*;
+use super::verdict::Verdict;
 use super::Layer;
 use crate::draw::place::LabelPlacer;
 use crate::draw::raster::{
@@ -16,6 +17,7 @@ use crate::draw::raster::{
     Stroke,
 };
 use crate::draw::text::{draw_label, label_size};
+use crate::eval::matches::Status;
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 use crate::geometry::wireframe::{project_wireframe, EdgeKind};
 use crate::geometry::{Camera, Rect};
@@ -56,6 +58,9 @@ pub struct FrameInput {
     pub labels: LabelFile,
     pub calib: Calib,
     pub second: Option<LabelFile>,
+    /// With `--pred` (then `second` holds the results): the devkit's
+    /// verdict on them.
+    pub verdict: Option<Verdict>,
 }
 
 /// At most this many objects of each label set are drawn in a frame (the
@@ -76,6 +81,8 @@ pub struct FrameSummary {
     /// The objects drawn when [`MAX_DRAWN_OBJECTS`] cut a label set (of
     /// the ground truth, of the second set), `None` when all were drawn.
     pub drawn: Option<(usize, Option<usize>)>,
+    /// With `--pred`: true positives, false positives, missed objects.
+    pub verdict: Option<(usize, usize, usize)>,
 }
 
 impl std::fmt::Display for FrameSummary {
@@ -97,8 +104,14 @@ impl std::fmt::Display for FrameSummary {
             write!(f, " ({})", parts.join(", "))?;
         }
         write!(f, "; {} DontCare", self.dontcare)?;
-        if let Some(n) = self.second {
-            write!(f, "; second set {}", plural(n, "object", "objects"))?;
+        match (self.second, self.verdict) {
+            (Some(n), Some((tp, fp, missed))) => write!(
+                f,
+                "; {}: {tp} true positive, {fp} false positive, {missed} missed",
+                plural(n, "detection", "detections")
+            )?,
+            (Some(n), None) => write!(f, "; second set {}", plural(n, "object", "objects"))?,
+            _ => {}
         }
         if let Some((gt, second)) = self.drawn {
             write!(f, "; crowded frame: drew the first {gt}")?;
@@ -119,6 +132,8 @@ pub(super) struct GtObject<'a> {
     /// The projected 2D box (fix-boxes' rounding), `None` when kept as
     /// annotated.
     pub(super) projected: Option<Rect>,
+    /// With `--pred`: no detection took it (a false negative).
+    pub(super) missed: bool,
 }
 
 impl GtObject<'_> {
@@ -133,6 +148,11 @@ impl GtObject<'_> {
 /// One object of the second label set as drawn.
 pub(super) struct SecondObject<'a> {
     pub(super) label: &'a Label,
+    /// Its colour: [`SECOND`], or with `--pred` its verdict's.
+    pub(super) colour: Colour,
+    /// With `--pred`: the devkit's verdict (`None`: a class it does not
+    /// evaluate).
+    pub(super) status: Option<Status>,
     /// The first ground-truth object (its index in the frame's ground
     /// truth, not its line) with the same class and 3D box (a repaired
     /// folder from fix-boxes changes only 2D boxes): then only the 2D box
@@ -290,6 +310,17 @@ pub(super) fn max_heatmap(
         .collect()
 }
 
+/// The colour of a detection's verdict: true positives green, false
+/// positives red, the rest (ignored, below the lowest threshold, a class
+/// the devkit does not evaluate) grey.
+pub(super) fn verdict_colour(s: Option<Status>) -> Colour {
+    match s {
+        Some(Status::Tp) => TRUE_POSITIVE,
+        Some(Status::Fp) => FALSE_POSITIVE,
+        _ => NOT_COUNTED,
+    }
+}
+
 pub(super) fn depth_text(z: f64) -> String {
     format!("{z:.1} m")
 }
@@ -371,6 +402,10 @@ fn render_frame(
             label,
             target,
             projected,
+            missed: input
+                .verdict
+                .as_ref()
+                .is_some_and(|v| v.missed.contains(line)),
         });
     }
     summary.dontcare = dontcare.len();
@@ -387,9 +422,20 @@ fn render_frame(
             f.objects()
                 .filter(|(_, l)| !l.is_dontcare())
                 .take(MAX_DRAWN_OBJECTS)
-                .map(|(_, label)| SecondObject {
-                    label,
-                    same_as: same.find(label),
+                .map(|(line, label)| {
+                    let status = input
+                        .verdict
+                        .as_ref()
+                        .and_then(|v| v.detections.get(&line).copied());
+                    SecondObject {
+                        label,
+                        colour: match (&input.verdict, status) {
+                            (None, _) => SECOND,
+                            (Some(_), s) => verdict_colour(s),
+                        },
+                        status,
+                        same_as: same.find(label),
+                    }
                 })
                 .collect()
         })
@@ -402,6 +448,10 @@ fn render_frame(
     {
         summary.drawn = Some((gt.len(), summary.second.map(|_| second.len())));
     }
+    summary.verdict = input
+        .verdict
+        .as_ref()
+        .map(|v| (v.count(Status::Tp), v.count(Status::Fp), v.missed.len()));
 
     let mut img = input.image.clone();
     if opts.has(Layer::Heatmap) {
@@ -438,7 +488,7 @@ fn render_frame(
         for o in second.iter().filter(|o| o.same_as.is_none()) {
             let l = o.label;
             if l.box3d().has_volume() {
-                draw_wireframe(&mut img, l, &cam, SECOND, SECOND, SECOND_WIDTH, false);
+                draw_wireframe(&mut img, l, &cam, o.colour, o.colour, SECOND_WIDTH, false);
             }
         }
         for o in gt.iter().filter(|o| o.has_box()) {
@@ -497,23 +547,32 @@ fn render_frame(
                 b.y1,
                 b.x2,
                 b.y2,
-                &Stroke::solid(SECOND, width),
+                &Stroke::solid(o.colour, width),
             );
         }
+    }
+    // Missed objects: an outline just outside the annotated box.
+    for o in gt.iter().filter(|o| o.missed) {
+        let (b, g) = (o.label.bbox, MISSED_GAP);
+        stroke_rect(
+            &mut img,
+            b.x1 - g,
+            b.y1 - g,
+            b.x2 + g,
+            b.y2 + g,
+            &Stroke::solid(MISSED, MISSED_WIDTH),
+        );
     }
     if opts.has(Layer::Center) {
         for o in &gt {
             draw_center(&mut img, o.target.center_3d, CENTER, o.skipped().is_some());
         }
-        for l in second
-            .iter()
-            .filter(|o| o.same_as.is_none())
-            .map(|o| o.label)
-        {
+        for o in second.iter().filter(|o| o.same_as.is_none()) {
+            let l = o.label;
             if l.z > DEFAULT_NEAR_PLANE {
                 let [u, v] = cam.project(&l.box3d().centre());
                 fill_disc(&mut img, u, v, CENTER_RADIUS, OUTLINE);
-                fill_disc(&mut img, u, v, CENTER_RADIUS - 1.5, SECOND);
+                fill_disc(&mut img, u, v, CENTER_RADIUS - 1.5, o.colour);
             }
         }
     }
@@ -548,6 +607,9 @@ fn render_frame(
         if let Some(r) = &reason {
             spans.push((r.as_str(), SKIP_TEXT));
         }
+        if o.missed {
+            spans.push((" missed", MISSED));
+        }
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
         let r = placer.place(wh, &anchor(o), false, 3.0);
         draw_label(
@@ -555,18 +617,15 @@ fn render_frame(
         );
         placer.add_label(r);
     }
-    for l in second
-        .iter()
-        .filter(|o| o.same_as.is_none())
-        .map(|o| o.label)
-    {
+    for o in second.iter().filter(|o| o.same_as.is_none()) {
+        let l = o.label;
         // Short (the score of a detection), and left out where it would
         // cover another label: class and depth are in the object list.
         let text = match l.score {
             Some(s) => format!("{s:.2}"),
             None => format!("{} {}", l.class_name, depth_text(l.z)),
         };
-        let spans = [(text.as_str(), SECOND)];
+        let spans = [(text.as_str(), o.colour)];
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
         let r = placer.place(wh, &l.bbox, true, 3.0);
         if placer.overlaps_label(&r) {
@@ -624,6 +683,7 @@ mod tests {
             labels,
             calib,
             second: None,
+            verdict: None,
         };
         let px =
             |img: &RgbImage, x: f64, y: f64| *img.get_pixel(x.round() as u32, y.round() as u32);
@@ -875,6 +935,7 @@ mod tests {
             labels,
             calib,
             second: Some(second),
+            verdict: None,
         };
         let opts = ShowOptions {
             layers: vec![Layer::Annotated],
