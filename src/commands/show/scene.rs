@@ -361,6 +361,8 @@ pub fn render(input: &FrameInput, opts: &ShowOptions) -> (RgbImage, FrameSummary
             .second
             .as_ref()
             .map(|f| transform_label_file(f, &t, mirror)),
+        // Keyed by line numbers, which the transform keeps.
+        verdict: input.verdict.clone(),
     };
     render_frame(&sample_input, opts, Some(targets))
 }
@@ -748,6 +750,7 @@ mod tests {
             labels,
             calib,
             second: None,
+            verdict: None,
         };
         let px =
             |img: &RgbImage, x: f64, y: f64| *img.get_pixel(x.round() as u32, y.round() as u32);
@@ -876,11 +879,13 @@ mod tests {
             ),
             calib: calib.clone(),
             second: None,
+            verdict: None,
         };
         let opts = ShowOptions {
             layers: vec![Layer::Annotated, Layer::ThreeD, Layer::Center],
             bev: false,
             targets: TargetConfig::default(),
+            sample: None,
             second_name: None,
         };
         let (all, summary) = render(&input(lines.len()), &opts);
