@@ -288,7 +288,7 @@ fn error(path: &Path, id: &str, check: &'static str, msg: impl Into<String>) -> 
     p
 }
 
-fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
+fn load(gt_dir: &Path, preds: Predictions, id: &str) -> LoadedFrame {
     let mut problems = Vec::new();
     let mut frame = Frame::default();
     let gt_path = gt_dir.join(format!("{id}.txt"));
@@ -313,6 +313,17 @@ fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
         )),
         Err(msg) => problems.push(error(&gt_path, id, "missing_file", msg)),
     }
+    let pred_dir = match preds {
+        Predictions::Dir(dir) => dir,
+        Predictions::Given(by_frame) => {
+            frame.detections = by_frame.get(id).cloned().unwrap_or_default();
+            return LoadedFrame {
+                frame,
+                problems,
+                result_missing: false,
+            };
+        }
+    };
     let pred_path = pred_dir.join(format!("{id}.txt"));
     let mut result_missing = false;
     match read_labels(&pred_path, ScoreField::Required) {
@@ -359,7 +370,64 @@ fn load(gt_dir: &Path, pred_dir: &Path, id: &str) -> LoadedFrame {
     }
 }
 
-pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
+/// Where the detections of an evaluation come from.
+#[derive(Debug, Clone, Copy)]
+pub enum Predictions<'a> {
+    /// A result folder (`--pred`): one `NNNNNN.txt` per frame, a missing
+    /// file meaning no detections.
+    Dir(&'a Path),
+    /// Detections given per frame id (the Python package's
+    /// `evaluate_arrays`); a frame absent from the map has no detections.
+    Given(&'a std::collections::HashMap<String, Vec<Detection>>),
+}
+
+/// Everything an `eval` run computes before it prints: the evaluation, one
+/// per `--depth-bins` bin, and the problems of the files read.
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    pub split: crate::kitti::Split,
+    pub bins: Vec<DepthRange>,
+    pub evaluation: Evaluation,
+    /// One evaluation per bin of `bins`.
+    pub by_depth: Vec<Evaluation>,
+    /// Every problem of the label and result files, in frame order.
+    pub problems: Vec<Problem>,
+    /// Frames without a result file (counted as without detections).
+    pub missing: usize,
+}
+
+impl EvalReport {
+    /// The errors among [`EvalReport::problems`].
+    pub fn errors(&self) -> usize {
+        self.problems
+            .iter()
+            .filter(|p| p.severity == Severity::Error)
+            .count()
+    }
+
+    /// The document of `--format json`: [`to_json`] of the evaluation, with
+    /// `"by_depth"` when there are bins.
+    pub fn json(&self) -> Value {
+        let mut doc = to_json(&self.evaluation);
+        if !self.by_depth.is_empty() {
+            let bins: Map<String, Value> = self
+                .bins
+                .iter()
+                .zip(&self.by_depth)
+                .map(|(b, e)| (bin_key(b), to_json(e)))
+                .collect();
+            doc.as_object_mut()
+                .expect("an object")
+                .insert("by_depth".into(), Value::Object(bins));
+        }
+        doc
+    }
+}
+
+/// Reads the ground truth of `args.gt` (and the results of `preds`) over the
+/// split and evaluates them as `eval` does; prints nothing and writes
+/// nothing (`--format` and `--out` are left to the caller).
+pub fn evaluate_split(args: &EvalArgs, preds: Predictions) -> anyhow::Result<EvalReport> {
     let mut specs = class_specs(&args.classes)?;
     if !args.iou.is_empty() {
         let mut ious: Vec<f64> = Vec::new();
@@ -373,7 +441,6 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         }
         specs = specs.into_iter().map(|s| s.with_ious(&ious)).collect();
     }
-    let sweep = !args.iou.is_empty();
     let options = Options {
         r11: args.r11.into(),
         recall_points: args.recall_points.into(),
@@ -381,7 +448,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         difficulty: args.difficulty.into(),
     };
     let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
-    for (flag, dir) in [("--gt", &args.gt), ("--pred", &args.pred)] {
+    let mut dirs = vec![("--gt", args.gt.as_path())];
+    if let Predictions::Dir(pred) = preds {
+        dirs.push(("--pred", pred));
+    }
+    for (flag, dir) in dirs {
         if !dir.is_dir() {
             anyhow::bail!("{flag} {}: not a directory", dir.display());
         }
@@ -401,7 +472,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         anyhow::bail!("split '{}' has no frames", split.name);
     }
     if let Some(out) = &args.out {
-        let mut inputs = vec![args.gt.as_path(), args.pred.as_path()];
+        let mut inputs = vec![args.gt.as_path()];
+        if let Predictions::Dir(pred) = preds {
+            inputs.push(pred);
+        }
         inputs.extend(split.file.as_deref());
         refuse_overlap("--out", out, &inputs)?;
     }
@@ -409,7 +483,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let loaded: Vec<LoadedFrame> = split
         .ids
         .par_iter()
-        .map(|id| load(&args.gt, &args.pred, id))
+        .map(|id| load(&args.gt, preds, id))
         .collect();
     let mut problems = Vec::new();
     let mut missing = 0;
@@ -419,21 +493,6 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         missing += usize::from(l.result_missing);
         frames.push(l.frame);
     }
-    let errors = problems
-        .iter()
-        .filter(|p| p.severity == Severity::Error)
-        .count();
-    for p in &problems {
-        errln!("{p}");
-    }
-    if missing > 0 {
-        errln!(
-            "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
-            frames.len(),
-            args.pred.display()
-        );
-    }
-
     let runs: Vec<Options> = std::iter::once(options)
         .chain(bins.iter().map(|&b| Options {
             depth: Some(b),
@@ -443,27 +502,40 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let mut evaluations = evaluate_each(&frames, &specs, &runs);
     let by_depth = evaluations.split_off(1);
     let evaluation = evaluations.pop().expect("the plain run");
+    Ok(EvalReport {
+        split,
+        bins,
+        evaluation,
+        by_depth,
+        problems,
+        missing,
+    })
+}
+
+pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
+    let report = evaluate_split(args, Predictions::Dir(&args.pred))?;
+    let errors = report.errors();
+    for p in &report.problems {
+        errln!("{p}");
+    }
+    if report.missing > 0 {
+        errln!(
+            "note: {} of {} frames have no result file in {}: counted as frames without detections",
+            report.missing,
+            report.evaluation.frames,
+            args.pred.display()
+        );
+    }
+    let sweep = !args.iou.is_empty();
+    let (evaluation, split) = (&report.evaluation, &report.split);
     if !evaluation.orientation_valid {
         errln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
     }
-    let report = match args.format {
-        ReportFormat::Json => {
-            let mut doc = to_json(&evaluation);
-            if !by_depth.is_empty() {
-                let bins: Map<String, Value> = bins
-                    .iter()
-                    .zip(&by_depth)
-                    .map(|(b, e)| (bin_key(b), to_json(e)))
-                    .collect();
-                doc.as_object_mut()
-                    .expect("an object")
-                    .insert("by_depth".into(), Value::Object(bins));
-            }
-            serde_json::to_string_pretty(&doc)? + "\n"
-        }
+    let text = match args.format {
+        ReportFormat::Json => serde_json::to_string_pretty(&report.json())? + "\n",
         ReportFormat::Text => {
-            let mut text = to_text(&evaluation, &split.name, &args.pred, sweep);
-            for (b, e) in bins.iter().zip(&by_depth) {
+            let mut text = to_text(evaluation, &split.name, &args.pred, sweep);
+            for (b, e) in report.bins.iter().zip(&report.by_depth) {
                 text.push_str(&format!(
                     "\n==== depth ({}, {}] m{} ====\n",
                     b.lo,
@@ -479,9 +551,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
             text
         }
     };
-    write_stdout(&report)?;
+    write_stdout(&text)?;
     if let Some(dir) = &args.out {
-        write_curves(&evaluation, dir)?;
+        write_curves(evaluation, dir)?;
     }
     if errors > 0 {
         errln!(
@@ -594,7 +666,7 @@ pub fn to_text(e: &Evaluation, split: &str, pred: &Path, sweep: bool) -> String 
 }
 
 /// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric.
-fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
+pub fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let jobs: Vec<(&ClassResult, Metric)> = e
         .classes

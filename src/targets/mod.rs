@@ -1,13 +1,15 @@
 //! Training targets for CenterNet / MonoDLE-style monocular 3D detectors,
 //! with the seed paper's changes and geometric quantities.
 //!
-//! `encode` is pure (label + camera in, targets out), `arrays` declares
+//! `encode` is pure (label + camera in, targets out), `image` builds the
+//! normalised network input from a PNG by the same map, `arrays` declares
 //! every output array once and fills a frame's slabs, `objects` writes the
 //! object table, `manifest` is the typed `manifest.json`, and `npy` writes
 //! arrays as `.npy` files through memory maps.
 
 pub mod arrays;
 pub mod encode;
+pub mod image;
 pub mod manifest;
 pub mod npy;
 pub mod objects;

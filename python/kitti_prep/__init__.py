@@ -1,0 +1,628 @@
+"""kitti-prep inside PyTorch training loops.
+
+The Python face of the kitti-prep Rust library: the same label and calib
+parsers with the same messages, the fix-boxes repair, the targets of
+``kitti-prep targets`` frame by frame as a map-style dataset, and the KITTI
+evaluation of ``kitti-prep eval``. Every rule and formula runs in the Rust
+library; this module only checks arguments and names arrays.
+
+- :func:`read_label`, :func:`read_calib`: KITTI files as numpy arrays.
+- :func:`projected_boxes`: the 2D boxes of the projected 3D boxes
+  (``kitti-prep fix-boxes``).
+- :class:`Dataset`: ``(image, targets, info)`` items with MonoDLE's keys,
+  shapes and dtypes, for ``torch.utils.data.DataLoader``.
+- :func:`evaluate`, :func:`evaluate_arrays`: the nested dict of
+  ``kitti-prep eval --format json``.
+
+Errors in the data raise ``ValueError`` whose message names the file, line
+and field as the CLI prints them (``label_2/000042.txt:3: error[range]:
+field truncated: ...``); a missing file raises ``FileNotFoundError``.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import sys
+import warnings
+from typing import (
+    Any,
+    Dict,
+    Iterable,
+    Mapping,
+    Optional,
+    Sequence,
+    Tuple,
+    Union,
+)
+
+import numpy as np
+
+from . import _native
+
+__version__: str = _native.__version__
+
+__all__ = [
+    "read_label",
+    "read_calib",
+    "projected_boxes",
+    "evaluate",
+    "evaluate_arrays",
+    "Dataset",
+    "LABEL_FIELDS",
+    "MONODLE_KEYS",
+]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: The numeric fields of a label dict, in the order of the label file.
+LABEL_FIELDS: Tuple[str, ...] = (
+    "truncated",
+    "occluded",
+    "alpha",
+    "bbox",
+    "dimensions",
+    "location",
+    "rotation_y",
+)
+
+#: The keys of MonoDLE's ``targets`` dict that :class:`Dataset` returns.
+MONODLE_KEYS: Tuple[str, ...] = (
+    "heatmap",
+    "offset_2d",
+    "size_2d",
+    "depth",
+    "offset_3d",
+    "size_3d",
+    "src_size_3d",
+    "heading_bin",
+    "heading_res",
+    "cls_ids",
+    "indices",
+    "mask_2d",
+    "mask_3d",
+)
+
+_EVAL_FLAGS, _TARGET_FLAGS = (frozenset(f) for f in _native.cli_flags())
+# Sizes written WIDTHxHEIGHT on the command line.
+_SIZE_FLAGS = frozenset({"resolution", "image-size"})
+
+
+def _warn(messages: Iterable[str]) -> None:
+    for m in messages:
+        warnings.warn(m, stacklevel=3)
+
+
+def _fspath(path: PathLike) -> str:
+    return os.fspath(path)
+
+
+def _flag_value(flag: str, value: Any) -> str:
+    if flag in _SIZE_FLAGS and not isinstance(value, str):
+        w, h = value
+        return f"{int(w)}x{int(h)}"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return ",".join(str(v) for v in value)
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    return str(value)
+
+
+def _flags(options: Mapping[str, Any], known: frozenset, what: str) -> list:
+    """Keyword options as command-line flags (``depth_bins=[0, 30]`` ->
+    ``--depth-bins 0,30``; ``True`` -> the bare flag; ``None``/``False``
+    -> nothing)."""
+    argv: list = []
+    for key, value in options.items():
+        flag = key.replace("_", "-")
+        if flag not in known or flag in ("format", "out") and what == "Dataset":
+            raise TypeError(
+                f"{what}() got an unexpected keyword argument {key!r}; "
+                f"options: {', '.join(sorted(k.replace('-', '_') for k in known))}"
+            )
+        if value is None or value is False:
+            continue
+        if value is True:
+            argv.append(f"--{flag}")
+        else:
+            argv += [f"--{flag}", _flag_value(flag, value)]
+    return argv
+
+
+def _need_file(path: str, what: str) -> None:
+    if not os.path.exists(path):
+        raise FileNotFoundError(errno.ENOENT, f"{what} does not exist", path)
+
+
+def _need_dir(path: str, what: str) -> None:
+    _need_file(path, what)
+    if not os.path.isdir(path):
+        raise NotADirectoryError(errno.ENOTDIR, f"{what} is not a directory", path)
+
+
+def read_label(
+    path: PathLike,
+    *,
+    results: bool = False,
+    image_size: Optional[Tuple[int, int]] = None,
+) -> Dict[str, Any]:
+    """Read a KITTI label file (``label_2/NNNNNN.txt``) or result file.
+
+    Parsed by the parser of every kitti-prep command, with its checks:
+    a line that cannot be read raises ``ValueError`` naming the file, line
+    and field, exactly as ``kitti-prep validate`` prints it. Warnings
+    (e.g. a 16th field in a label file) go to :mod:`warnings`.
+
+    Args:
+        path: the file.
+        results: a detector's result file (the 16th field, the score, is
+            required) rather than ground truth.
+        image_size: ``(width, height)`` of the frame's image; when given,
+            the per-object errors of ``validate`` (values out of range,
+            inverted or out-of-image boxes, objects behind the camera) raise
+            too, as the objects ``targets`` and ``fix-boxes`` refuse.
+
+    Returns:
+        One row per object line (DontCare included), in file order:
+        ``type`` (list of str), ``truncated`` (N,) float64, ``occluded`` (N,)
+        int64, ``alpha`` (N,), ``bbox`` (N, 4) x1 y1 x2 y2, ``dimensions``
+        (N, 3) h w l in metres, ``location`` (N, 3) x y z (camera frame,
+        bottom centre), ``rotation_y`` (N,), ``score`` (N,) (NaN without
+        one) and ``line`` (N,) int64, the 1-based line numbers.
+
+    Raises:
+        FileNotFoundError: the file does not exist.
+        ValueError: a line has an error (the message names file, line and
+            field).
+    """
+    d, warns = _native.read_label(
+        _fspath(path),
+        results,
+        None if image_size is None else (int(image_size[0]), int(image_size[1])),
+    )
+    _warn(warns)
+    return d
+
+
+def read_calib(path: PathLike) -> Dict[str, np.ndarray]:
+    """Read a KITTI object calibration file (``calib/NNNNNN.txt``).
+
+    Returns:
+        The matrices present, float64, by their KITTI names: ``P0`` .. ``P3``
+        (3, 4), ``R0_rect`` (3, 3), ``Tr_velo_to_cam`` and ``Tr_imu_to_velo``
+        (3, 4). ``P2`` is always there (a file without it raises).
+
+    Raises:
+        FileNotFoundError: the file does not exist.
+        ValueError: a line has an error, or there is no usable P2 (the
+            message names file, line and key).
+    """
+    d, warns = _native.read_calib(_fspath(path))
+    _warn(warns)
+    return d
+
+
+def _label_matrix(labels: Mapping[str, Any], with_score: bool) -> Tuple[list, np.ndarray]:
+    """(types, an N x 14 float64 matrix in file order [, score])."""
+    missing = [k for k in ("type",) + LABEL_FIELDS if k not in labels]
+    if with_score and "score" not in labels:
+        missing.append("score")
+    if missing:
+        raise ValueError(f"labels lack the fields {', '.join(missing)} (see read_label)")
+    types = [str(t) for t in labels["type"]]
+    n = len(types)
+    fields = LABEL_FIELDS + (("score",) if with_score else ())
+    if n == 0:
+        return types, np.zeros((0, 14 + int(with_score)))
+    cols = []
+    for k in fields:
+        width = {"bbox": 4, "dimensions": 3, "location": 3}.get(k, 1)
+        v = np.asarray(labels[k], dtype=np.float64)
+        if v.size != n * width:
+            raise ValueError(
+                f"labels field {k}: shape {v.shape}, expected "
+                f"({n}{', ' + str(width) if width > 1 else ''}) for {n} objects"
+            )
+        cols.append(v.reshape(n, width))
+    return types, np.ascontiguousarray(np.concatenate(cols, axis=1))
+
+
+def projected_boxes(
+    labels: Mapping[str, Any],
+    calib: Union[Mapping[str, Any], np.ndarray],
+    image_size: Tuple[int, int],
+    clip: str = "hull",
+    *,
+    near: float = 0.1,
+    projection: str = "homogeneous",
+) -> Dict[str, Any]:
+    """The fix-boxes repair as arrays: the 2D box of each projected 3D box.
+
+    The same code as ``kitti-prep fix-boxes``: the 3D box is cut at the
+    near plane, projected with P2 and fitted into the image by ``clip``,
+    then rounded to the two decimals KITTI writes. DontCare lines, lines
+    with an error of ``validate`` and boxes with nothing in the image keep
+    their annotated box, with the reason in ``status``.
+
+    Args:
+        labels: a dict as :func:`read_label` returns (``type``, ``truncated``,
+            ``occluded``, ``alpha``, ``bbox``, ``dimensions``, ``location``,
+            ``rotation_y``; ``line`` optional).
+        calib: a :func:`read_calib` dict or P2 itself (3, 4).
+        image_size: ``(width, height)`` of the image.
+        clip: ``"hull"`` (the projected outline clipped to the image),
+            ``"clamp"`` (corner bounds clamped) or ``"none"``.
+        near: the near plane in metres.
+        projection: ``"homogeneous"`` (divide by ``Z + P2[2,3]``) or
+            ``"depth"`` (by Z, as MonoDLE).
+
+    Returns:
+        ``boxes`` (N, 4) float64: the box fix-boxes writes (the annotated one
+        where kept); ``fitted`` (N,) bool; ``status`` list of str (fix-boxes'
+        report names: ``inside``, ``clipped``, ``kept_behind_camera``,
+        ``kept_invalid_label``, ..., and ``dontcare``); ``near_clipped`` (N,)
+        bool.
+    """
+    types, m = _label_matrix(labels, with_score=False)
+    p2 = calib["P2"] if isinstance(calib, Mapping) else calib
+    p2 = np.asarray(p2, dtype=np.float64)
+    if p2.shape != (3, 4):
+        raise ValueError(f"P2 has shape {p2.shape}, expected (3, 4)")
+    lines = [int(v) for v in labels.get("line", range(1, len(types) + 1))]
+    return _native.projected_boxes(
+        types,
+        m,
+        lines,
+        p2.reshape(-1).tolist(),
+        (int(image_size[0]), int(image_size[1])),
+        clip,
+        float(near),
+        projection,
+    )
+
+
+_ON_ERROR = ("raise", "warn")
+
+
+def _eval_argv(
+    gt_dir: PathLike,
+    pred: str,
+    split: Optional[PathLike],
+    classes: Union[str, Sequence[str]],
+    options: Mapping[str, Any],
+    what: str,
+) -> list:
+    if "format" in options:
+        raise TypeError(f"{what}() always returns the JSON report as a dict; drop format=")
+    gt = _fspath(gt_dir)
+    _need_dir(gt, "ground-truth label folder")
+    argv = ["--gt", gt, "--pred", pred]
+    if split is not None:
+        argv += ["--split", _fspath(split)]
+    if isinstance(classes, str):
+        classes = [classes]
+    argv += ["--classes", ",".join(classes), "--format", "json"]
+    return argv + _flags(options, _EVAL_FLAGS - {"gt", "pred", "split", "classes", "format"}, what)
+
+
+def _eval_result(out: Tuple[str, list, list, int], on_error: str) -> Dict[str, Any]:
+    doc, errors, warns, _missing = out
+    if errors:
+        msg = "\n".join(errors[:20]) + (f"\n... and {len(errors) - 20} more" if len(errors) > 20 else "")
+        if on_error == "raise":
+            raise ValueError(msg)
+        warnings.warn(
+            f"{len(errors)} errors (the lines were left out, as kitti-prep eval does):\n{msg}",
+            stacklevel=3,
+        )
+    _warn(warns)
+    return json.loads(doc)
+
+
+def evaluate(
+    gt_dir: PathLike,
+    pred_dir: PathLike,
+    split: Optional[PathLike] = None,
+    classes: Union[str, Sequence[str]] = ("Car", "Pedestrian", "Cyclist"),
+    *,
+    on_error: str = "raise",
+    **options: Any,
+) -> Dict[str, Any]:
+    """KITTI AP of a result folder: ``kitti-prep eval --format json`` as a dict.
+
+    The same evaluator, options and document as the CLI (the official
+    devkit's semantics; AP|R40 and AP|R11; 2D, BEV, 3D, AOS; easy,
+    moderate, hard)::
+
+        {"Car": {"3d": {"0.7": {"ap40": [easy, moderate, hard],
+                                "ap11": [...]}, "0.5": {...}},
+                 "bev": ..., "2d": ..., "aos": ...}, ...}
+
+    AOS lists are ``None`` when detections carry no orientation.
+
+    Args:
+        gt_dir: the ground-truth label folder (``training/label_2``).
+        pred_dir: one ``NNNNNN.txt`` result file per frame (a missing file
+            means no detections).
+        split: a split name looked up in an ``ImageSets`` folder beside the
+            labels (``"val"``) or a file of frame ids; default every label
+            file.
+        classes: the classes to evaluate (Car, Pedestrian, Cyclist).
+        on_error: ``"raise"`` (default): an unreadable result or label line
+            raises ``ValueError`` naming the file and line; ``"warn"``: the
+            lines are left out with a warning, as the CLI does.
+        **options: every other flag of ``kitti-prep eval``, underscores for
+            dashes: ``r11="r40-steps"|"variant-11-steps"``,
+            ``recall_points="devkit"|"exact"``, ``depth_bins=[0, 15, 30]``
+            (adds ``"by_depth"``), ``depth_filter="gt"|"both"``,
+            ``iou=[0.3, 0.5, 0.7]``, ``difficulty="kitti"|"height"|"none"``,
+            ``out=DIR`` (also writes the precision-recall curves).
+
+    Raises:
+        FileNotFoundError: a folder does not exist.
+        ValueError: a bad option value, an unknown split, or (with
+            ``on_error="raise"``) a bad line in a file.
+        TypeError: an option that ``kitti-prep eval`` does not have.
+    """
+    if on_error not in _ON_ERROR:
+        raise ValueError(f"on_error must be 'raise' or 'warn', not {on_error!r}")
+    pred = _fspath(pred_dir)
+    _need_dir(pred, "result folder")
+    argv = _eval_argv(gt_dir, pred, split, classes, options, "evaluate")
+    return _eval_result(_native.evaluate(argv), on_error)
+
+
+def evaluate_arrays(
+    gt_dir: PathLike,
+    predictions: Mapping[str, Mapping[str, Any]],
+    split: Optional[PathLike] = None,
+    classes: Union[str, Sequence[str]] = ("Car", "Pedestrian", "Cyclist"),
+    *,
+    on_error: str = "raise",
+    **options: Any,
+) -> Dict[str, Any]:
+    """As :func:`evaluate`, with the detections given as arrays per frame.
+
+    For a training loop that need not write result files. ``predictions``
+    maps a frame id (``"000042"``) to a dict laid out as :func:`read_label`
+    returns it, with the score: ``type`` (N class names), ``truncated``,
+    ``occluded`` (ignored for detections, any value), ``alpha`` (N,),
+    ``bbox`` (N, 4) image pixels, ``dimensions`` (N, 3) h w l, ``location``
+    (N, 3) x y z, ``rotation_y`` (N,), ``score`` (N,). Rows are matched in
+    the order given, as lines of a result file. A frame of the split that
+    is absent has no detections.
+
+    Args: as :func:`evaluate`; ``truncated`` and ``occluded`` may be left
+    out of each frame's dict.
+    """
+    if on_error not in _ON_ERROR:
+        raise ValueError(f"on_error must be 'raise' or 'warn', not {on_error!r}")
+    given = {}
+    for fid, det in predictions.items():
+        det = dict(det)
+        n = len(det.get("type", ()))
+        det.setdefault("truncated", np.zeros(n))
+        det.setdefault("occluded", np.zeros(n))
+        try:
+            given[str(fid)] = _label_matrix(det, with_score=True)
+        except ValueError as e:
+            raise ValueError(f"predictions of frame {fid}: {e}") from None
+    argv = _eval_argv(gt_dir, _fspath(gt_dir), split, classes, options, "evaluate_arrays")
+    return _eval_result(_native.evaluate_arrays(argv, given), on_error)
+
+
+# Arrays of the `kitti-prep targets` table that MonoDLE names otherwise.
+_RENAMED = {"mask": "mask_2d", "size_3d_residual": "size_3d", "size_3d": "src_size_3d"}
+# MonoDLE's (max_objects, 1) arrays.
+_COLUMNS = frozenset({"depth", "heading_bin", "heading_res", "depth_eq1"})
+# Per-frame arrays, returned in `info`.
+_FRAME_ARRAYS = frozenset({"calib", "affine", "image_size", "num_objects"})
+
+
+def _torch_worker_seed() -> Optional[int]:
+    """The seed torch gave this DataLoader worker, or None outside one (or
+    without torch). torch is never imported here: a DataLoader worker has
+    it loaded already."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return None
+    info = torch.utils.data.get_worker_info()
+    return None if info is None else int(info.seed)
+
+
+class Dataset:
+    """The targets of ``kitti-prep targets``, one frame per item, with the
+    network input image: a map-style dataset for
+    ``torch.utils.data.DataLoader`` with MonoDLE's keys, shapes and dtypes.
+
+    ``ds[i]`` returns ``(image, targets, info)``:
+
+    - ``image``: float32 ``(3, H, W)`` (``resolution`` is ``(W, H)``), the PNG
+      warped by MonoDLE's affine (isotropic scale by the width, centred),
+      bilinear, black outside, normalised with ImageNet's mean and std; or
+      ``None`` with ``load_images=False``.
+    - ``targets`` at output resolution ``(W/4, H/4)``, ``M = 50`` slots:
+      ``heatmap`` (C, H/4, W/4) float32; ``offset_2d``, ``size_2d``,
+      ``offset_3d`` (M, 2) float32 in output cells; ``depth`` (M, 1) the
+      label's z; ``size_3d`` (M, 3) h w l minus the class mean size;
+      ``src_size_3d`` (M, 3) h w l; ``heading_bin`` (M, 1) int64,
+      ``heading_res`` (M, 1) float32; ``cls_ids``, ``indices`` (M,) int64;
+      ``mask_2d``, ``mask_3d`` (M,) uint8; the paper's ``depth_eq1`` (M, 1);
+      the other per-object arrays of ``kitti-prep targets`` under their
+      names (``box_2d``, ``rotation_y``, ``alpha``, ``dz_max``, ``tan_beta``,
+      ``box_h``, ``depth_v1``, ``depth_v2``, ``depth_exact``, ``geo_case``),
+      and with ``maps=True`` the dense maps (``depth_map``, ``dz_map``,
+      ``xyz_map``, ``object_map``, ``map_mask``).
+    - ``info``: ``img_id`` (int), ``frame`` (str id), ``img_size`` int64
+      (W, H) of the original image, ``bbox_downsample_ratio`` float64
+      ``img_size / (W/4, H/4)`` as MonoDLE defines it, ``calib`` the P2 of
+      the sample's image (3, 4) float32, ``affine`` (2, 3) image pixel to
+      input pixel, ``num_objects``.
+
+    Every array comes from the library's array table, the code that writes
+    ``kitti-prep targets``' ``.npy`` files: an item equals frame ``i`` of
+    ``kitti-prep targets ROOT --split SPLIT`` with the same options.
+
+    Args:
+        root: the dataset root (a folder holding ``training/`` and
+            ``ImageSets/``, or one with ``label_2/``, ``calib/``, ``image_2/``).
+        split: a split name (``ImageSets/NAME.txt``) or a file of ids.
+        resolution: the network input ``(width, height)``, a multiple of 4.
+        augment: ``False``; ``True`` (MonoDLE's random flip and crop) and a
+            dict of fixed parameters are not available in this version and
+            raise ``NotImplementedError``.
+        seed: the augmentation seed outside DataLoader workers (inside one,
+            the worker's torch seed is used).
+        classes: heatmap channels in order.
+        boxes: ``"projected"`` (the 2D box of the projected 3D box, as
+            fix-boxes) or ``"annotated"``.
+        depth: ``"monodle"`` or ``"geometric"``: the depth convention under
+            augmentation; without augmentation both are the label's z.
+        maps: also the dense maps.
+        load_images: decode and warp the PNGs; with ``False`` targets are
+            built from the PNG header or ``image_sizes`` and ``image`` is None.
+        image_sizes: a table of per-frame sizes, as the CLI's
+            ``--image-sizes`` (e.g. ``image_sizes_derived.tsv``), for frames
+            without a PNG.
+        **target_options: every other flag of ``kitti-prep targets``,
+            underscores for dashes: ``stride``, ``center="3d"|"2d"``,
+            ``max_objects``, ``depth_range=(2, 65)``,
+            ``mean_size="monodle"|"gupnet"``, ``merge_classes``,
+            ``keep_unknown_difficulty``, ``clip``, ``near``,
+            ``image_size=(W, H)``.
+
+    Raises:
+        FileNotFoundError: the root or the size table does not exist;
+            from ``ds[i]``: the frame's label, calib or (with images) PNG.
+        ValueError: a bad option or split; from ``ds[i]``: a frame whose
+            label or calib has errors (named by file, line and field).
+
+    Items are built in Rust with the GIL released. A Dataset pickles by its
+    arguments, so ``DataLoader(num_workers=N)`` works with any start method.
+    """
+
+    def __init__(
+        self,
+        root: PathLike,
+        split: PathLike,
+        resolution: Tuple[int, int] = (1280, 384),
+        augment: Union[bool, Mapping[str, Any]] = False,
+        seed: int = 0,
+        classes: Sequence[str] = ("Pedestrian", "Car", "Cyclist"),
+        boxes: str = "projected",
+        depth: str = "monodle",
+        maps: bool = False,
+        load_images: bool = True,
+        image_sizes: Optional[PathLike] = None,
+        **target_options: Any,
+    ) -> None:
+        self._args: Dict[str, Any] = dict(
+            root=root,
+            split=split,
+            resolution=tuple(resolution),
+            augment=augment,
+            seed=seed,
+            classes=tuple(classes),
+            boxes=boxes,
+            depth=depth,
+            maps=maps,
+            load_images=load_images,
+            image_sizes=image_sizes,
+            **target_options,
+        )
+        if depth not in ("monodle", "geometric"):
+            raise ValueError(f"depth must be 'monodle' or 'geometric', not {depth!r}")
+        if augment is not False:
+            if not (augment is True or isinstance(augment, Mapping)):
+                raise TypeError(
+                    f"augment must be False, True or a dict of parameters, not {augment!r}"
+                )
+            raise NotImplementedError(
+                "Dataset(augment=...) needs the library's augmentation transform "
+                "(issue 12), which this build of kitti_prep does not have yet; "
+                "use augment=False"
+            )
+        root_s = _fspath(root)
+        _need_dir(root_s, "dataset root")
+        if image_sizes is not None:
+            _need_file(_fspath(image_sizes), "image size table")
+        for key in ("out", "split", "resolution", "classes", "boxes", "maps", "image_sizes"):
+            if key in target_options:
+                raise TypeError(f"Dataset() got an unexpected keyword argument {key!r}")
+        argv = [root_s, "--split", _fspath(split), "--out", os.curdir]
+        argv += _flags(
+            dict(
+                resolution=self._args["resolution"],
+                classes=self._args["classes"],
+                boxes=boxes,
+                maps=maps,
+                image_sizes=image_sizes,
+            ),
+            _TARGET_FLAGS,
+            "Dataset",
+        )
+        argv += _flags(target_options, _TARGET_FLAGS, "Dataset")
+        self._native = _native.NativeDataset(argv, bool(load_images))
+        self.root = root_s
+        self.split = _fspath(split)
+        self.resolution: Tuple[int, int] = self._args["resolution"]
+        self.load_images = bool(load_images)
+        self.seed = int(seed)
+        #: Frame ids in item order.
+        self.ids: Tuple[str, ...] = tuple(self._native.ids)
+        #: Heatmap channel names in order.
+        self.classes: Tuple[str, ...] = tuple(self._native.classes)
+        #: (width, height) of the heatmap.
+        self.output_size: Tuple[int, int] = tuple(self._native.output_size)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __repr__(self) -> str:
+        return (
+            f"kitti_prep.Dataset({self.root!r}, split={self.split!r}, {len(self)} frames, "
+            f"resolution={self.resolution}, classes={self.classes})"
+        )
+
+    def __getstate__(self) -> Dict[str, Any]:
+        return dict(self._args)
+
+    def __setstate__(self, state: Dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
+
+    def __getitem__(self, index: int) -> Tuple[Optional[np.ndarray], Dict[str, np.ndarray], Dict[str, Any]]:
+        """Item ``index``: ``(image, targets, info)`` (see the class)."""
+        try:
+            i = int(index)
+        except TypeError:
+            raise TypeError(f"Dataset indices are integers, not {type(index).__name__}") from None
+        n = len(self.ids)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(f"index {index} out of range for {n} frames")
+        image, arrays, fid = self._native.get(i)
+        targets: Dict[str, np.ndarray] = {}
+        frame: Dict[str, np.ndarray] = {}
+        for name, dtype, shape, buf in arrays:
+            a = buf.view(np.dtype(dtype).newbyteorder("<")).reshape(shape)
+            if name in _FRAME_ARRAYS:
+                frame[name] = a
+                continue
+            if name in _COLUMNS:
+                a = a.reshape(-1, 1)
+            targets[_RENAMED.get(name, name)] = a
+        # Without augmentation every object with a slot has its 3D targets.
+        targets["mask_3d"] = targets["mask_2d"].copy()
+        img_size = frame["image_size"].astype(np.int64)
+        info: Dict[str, Any] = {
+            "img_id": int(fid) if fid.isdigit() else fid,
+            "frame": fid,
+            "img_size": img_size,
+            "bbox_downsample_ratio": img_size / np.asarray(self.output_size, dtype=np.float64),
+            "calib": frame["calib"],
+            "affine": frame["affine"],
+            "num_objects": int(frame["num_objects"]),
+        }
+        return image, targets, info

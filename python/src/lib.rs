@@ -1,0 +1,592 @@
+//! `kitti_prep._native`: the Rust half of the Python package `kitti_prep`.
+//!
+//! Thin on purpose: every rule and formula is the library's, reached the way
+//! the CLI reaches it (the same parsers, `fix_box`, `encode_into` and its
+//! array table, `evaluate_split`), and options are parsed by the CLI's own
+//! clap definitions, so a flag means the same thing here and on the command
+//! line. The Python layer (`kitti_prep/__init__.py`) checks arguments, names
+//! the arrays as MonoDLE does and carries the documentation.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use clap::{CommandFactory, Parser, ValueEnum};
+use numpy::prelude::*;
+use numpy::{PyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyFileNotFoundError, PyIndexError, PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use kitti_prep::commands::args::{ClipArg, DivisorArg};
+use kitti_prep::commands::eval::{evaluate_split, write_curves, EvalArgs, Predictions};
+use kitti_prep::commands::frame::load_frame;
+use kitti_prep::commands::targets::TargetsArgs;
+use kitti_prep::eval::Detection;
+use kitti_prep::geometry::projection::Camera;
+use kitti_prep::geometry::Rect;
+use kitti_prep::kitti::calib::parse_calib;
+use kitti_prep::kitti::checks::object_errors;
+use kitti_prep::kitti::label::{parse_labels, ScoreField};
+use kitti_prep::kitti::repair::{fix_box, BoxFix, FixStatus};
+use kitti_prep::kitti::{Dataset, ImageSizes, Label, ObjectClass};
+use kitti_prep::problem::{Problem, Severity};
+use kitti_prep::targets::arrays::{array_specs, encode_into, ArraySpec};
+use kitti_prep::targets::encode::{AffineResize, TargetConfig};
+use kitti_prep::targets::image::{read_rgb, warp_normalise};
+
+/// Columns of a label matrix, in file order without the type: what the
+/// Python layer stacks from a `read_label` dict (a 15th column, the score,
+/// for detections).
+const LABEL_COLUMNS: usize = 14;
+
+/// At most this many problems are spelled out in one exception.
+const SHOWN_PROBLEMS: usize = 20;
+
+fn value_error(e: anyhow::Error) -> PyErr {
+    PyValueError::new_err(format!("{e:#}"))
+}
+
+fn not_found(path: &Path, what: &str) -> PyErr {
+    PyFileNotFoundError::new_err((
+        2i32,
+        format!("{what} does not exist"),
+        path.display().to_string(),
+    ))
+}
+
+fn read_file(path: &Path, what: &str) -> PyResult<Vec<u8>> {
+    std::fs::read(path).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            not_found(path, what)
+        } else {
+            PyOSError::new_err(format!("{}: cannot read {what}: {e}", path.display()))
+        }
+    })
+}
+
+/// One message for a list of problems: the first [`SHOWN_PROBLEMS`] as the
+/// CLI prints them (`file:line: error[check]: field F: message`).
+fn joined(problems: &[&Problem]) -> String {
+    let mut lines: Vec<String> = problems
+        .iter()
+        .take(SHOWN_PROBLEMS)
+        .map(|p| p.to_string())
+        .collect();
+    if problems.len() > SHOWN_PROBLEMS {
+        lines.push(format!("... and {} more", problems.len() - SHOWN_PROBLEMS));
+    }
+    lines.join("\n")
+}
+
+/// `ValueError` when any problem is an error; the warnings otherwise.
+fn raise_errors(problems: &[Problem]) -> PyResult<Vec<String>> {
+    let errors: Vec<&Problem> = problems
+        .iter()
+        .filter(|p| p.severity == Severity::Error)
+        .collect();
+    if !errors.is_empty() {
+        return Err(PyValueError::new_err(joined(&errors)));
+    }
+    Ok(problems.iter().map(|p| p.to_string()).collect())
+}
+
+fn array2<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> PyResult<Bound<'py, PyAny>> {
+    let rows = v.len() / cols;
+    Ok(PyArray1::from_vec(py, v).reshape([rows, cols])?.into_any())
+}
+
+/// The objects of a label file as named arrays (one row per object line).
+fn labels_dict<'py>(py: Python<'py>, objects: &[(usize, &Label)]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let col =
+        |f: &dyn Fn(&Label) -> f64| -> Vec<f64> { objects.iter().map(|(_, l)| f(l)).collect() };
+    let flat = |f: &dyn Fn(&Label) -> Vec<f64>| -> Vec<f64> {
+        objects.iter().flat_map(|(_, l)| f(l)).collect()
+    };
+    let types: Vec<String> = objects.iter().map(|(_, l)| l.class_name.clone()).collect();
+    d.set_item("type", types)?;
+    d.set_item("truncated", PyArray1::from_vec(py, col(&|l| l.truncated)))?;
+    let occluded: Vec<i64> = objects.iter().map(|(_, l)| l.occluded as i64).collect();
+    d.set_item("occluded", PyArray1::from_vec(py, occluded))?;
+    d.set_item("alpha", PyArray1::from_vec(py, col(&|l| l.alpha)))?;
+    let bbox = flat(&|l| vec![l.bbox.x1, l.bbox.y1, l.bbox.x2, l.bbox.y2]);
+    d.set_item("bbox", array2(py, bbox, 4)?)?;
+    d.set_item("dimensions", array2(py, flat(&|l| vec![l.h, l.w, l.l]), 3)?)?;
+    d.set_item("location", array2(py, flat(&|l| vec![l.x, l.y, l.z]), 3)?)?;
+    d.set_item("rotation_y", PyArray1::from_vec(py, col(&|l| l.ry)))?;
+    let score = col(&|l| l.score.unwrap_or(f64::NAN));
+    d.set_item("score", PyArray1::from_vec(py, score))?;
+    let lines: Vec<i64> = objects.iter().map(|(n, _)| *n as i64).collect();
+    d.set_item("line", PyArray1::from_vec(py, lines))?;
+    Ok(d)
+}
+
+/// Reads a label (or result) file with the parser of every command; with
+/// `image_size`, also the per-object errors of `validate` that make
+/// `targets` and `fix-boxes` skip an object. Errors raise `ValueError`;
+/// warnings are returned.
+#[pyfunction]
+#[pyo3(signature = (path, results=false, image_size=None))]
+fn read_label<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    results: bool,
+    image_size: Option<(u32, u32)>,
+) -> PyResult<(Bound<'py, PyDict>, Vec<String>)> {
+    let what = if results { "result file" } else { "label file" };
+    let bytes = read_file(&path, what)?;
+    let score = if results {
+        ScoreField::Required
+    } else {
+        ScoreField::Optional
+    };
+    let f = parse_labels(bytes, score);
+    let mut problems: Vec<Problem> = f
+        .problems
+        .iter()
+        .cloned()
+        .map(|p| p.in_file(&path, None))
+        .collect();
+    if let Some(size) = image_size {
+        for (line, l) in f.objects().filter(|(_, l)| !l.is_dontcare()) {
+            problems.extend(
+                object_errors(l, line, size)
+                    .into_iter()
+                    .map(|p| p.in_file(&path, None)),
+            );
+        }
+    }
+    let warnings = raise_errors(&problems)?;
+    let objects: Vec<(usize, &Label)> = f.objects().collect();
+    Ok((labels_dict(py, &objects)?, warnings))
+}
+
+/// Reads a calibration file: every matrix present, by its KITTI name
+/// (`P0`..`P3` 3x4, `R0_rect` 3x3, `Tr_velo_to_cam`, `Tr_imu_to_velo` 3x4).
+#[pyfunction]
+fn read_calib(py: Python<'_>, path: PathBuf) -> PyResult<(Bound<'_, PyDict>, Vec<String>)> {
+    let bytes = read_file(&path, "calib file")?;
+    let (calib, problems) = parse_calib(&bytes);
+    let problems: Vec<Problem> = problems
+        .into_iter()
+        .map(|p| p.in_file(&path, None))
+        .collect();
+    let warnings = raise_errors(&problems)?;
+    let Some(calib) = calib else {
+        return Err(PyValueError::new_err(format!(
+            "{}: error[calib_key]: field P2: no usable P2",
+            path.display()
+        )));
+    };
+    let d = PyDict::new(py);
+    for (k, p) in calib.p.iter().enumerate() {
+        if let Some(p) = p {
+            d.set_item(format!("P{k}"), array2(py, p.to_vec(), 4)?)?;
+        }
+    }
+    if let Some(r) = calib.r0_rect {
+        d.set_item("R0_rect", array2(py, r.to_vec(), 3)?)?;
+    }
+    if let Some(t) = calib.tr_velo_to_cam {
+        d.set_item("Tr_velo_to_cam", array2(py, t.to_vec(), 4)?)?;
+    }
+    if let Some(t) = calib.tr_imu_to_velo {
+        d.set_item("Tr_imu_to_velo", array2(py, t.to_vec(), 4)?)?;
+    }
+    Ok((d, warnings))
+}
+
+/// Labels from the Python layer's matrix (`LABEL_COLUMNS` columns in file
+/// order, a score column after them when `with_score`).
+fn labels_from(
+    types: &[String],
+    values: &PyReadonlyArray2<f64>,
+    with_score: bool,
+) -> PyResult<Vec<Label>> {
+    let cols = LABEL_COLUMNS + usize::from(with_score);
+    let shape = values.shape();
+    if shape[1] != cols || shape[0] != types.len() {
+        return Err(PyValueError::new_err(format!(
+            "label matrix of shape {shape:?} for {} types: expected ({}, {cols})",
+            types.len(),
+            types.len()
+        )));
+    }
+    let v = values.as_slice()?;
+    Ok(types
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let r = &v[i * cols..(i + 1) * cols];
+            Label {
+                class_name: name.clone(),
+                class: ObjectClass::from_name(name),
+                truncated: r[0],
+                occluded: r[1] as i32,
+                alpha: r[2],
+                bbox: Rect::new(r[3], r[4], r[5], r[6]),
+                h: r[7],
+                w: r[8],
+                l: r[9],
+                x: r[10],
+                y: r[11],
+                z: r[12],
+                ry: r[13],
+                score: with_score.then(|| r[14]),
+            }
+        })
+        .collect())
+}
+
+fn camera(p2: &[f64], projection: &str) -> PyResult<Camera> {
+    let p2: [f64; 12] = p2
+        .try_into()
+        .map_err(|_| PyValueError::new_err("P2 must hold 12 values (3x4)"))?;
+    let divisor = DivisorArg::from_str(projection, true).map_err(PyValueError::new_err)?;
+    Ok(Camera::from_row_major(&p2, divisor.into()))
+}
+
+/// The fix-boxes repair of every object: `fix_box`, with fix-boxes' rule
+/// that DontCare lines and lines with an error of `validate` keep their
+/// annotated box.
+#[pyfunction]
+#[pyo3(signature = (types, values, lines, p2, image_size, clip, near, projection))]
+#[allow(clippy::too_many_arguments)]
+fn projected_boxes<'py>(
+    py: Python<'py>,
+    types: Vec<String>,
+    values: PyReadonlyArray2<'py, f64>,
+    lines: Vec<usize>,
+    p2: Vec<f64>,
+    image_size: (u32, u32),
+    clip: &str,
+    near: f64,
+    projection: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let labels = labels_from(&types, &values, false)?;
+    let cam = camera(&p2, projection)?;
+    let clip = ClipArg::from_str(clip, true).map_err(PyValueError::new_err)?;
+    let (mut boxes, mut fitted, mut status, mut near_clipped) = (vec![], vec![], vec![], vec![]);
+    for (k, l) in labels.iter().enumerate() {
+        let line = lines.get(k).copied().unwrap_or(k + 1);
+        let fix = if l.is_dontcare() {
+            None
+        } else if !object_errors(l, line, image_size).is_empty() {
+            Some(BoxFix {
+                rect: None,
+                status: FixStatus::KeptInvalidLabel,
+                near_clipped: false,
+            })
+        } else {
+            Some(fix_box(l, &cam, image_size, clip.into(), near))
+        };
+        let r = fix.and_then(|f| f.rect).unwrap_or(l.bbox);
+        boxes.extend([r.x1, r.y1, r.x2, r.y2]);
+        fitted.push(fix.is_some_and(|f| f.rect.is_some()));
+        status.push(fix.map_or("dontcare", |f| f.status.as_str()));
+        near_clipped.push(fix.is_some_and(|f| f.near_clipped));
+    }
+    let d = PyDict::new(py);
+    d.set_item("boxes", array2(py, boxes, 4)?)?;
+    d.set_item("fitted", PyArray1::from_vec(py, fitted))?;
+    d.set_item("status", status)?;
+    d.set_item("near_clipped", PyArray1::from_vec(py, near_clipped))?;
+    Ok(d)
+}
+
+/// `kitti-prep eval`'s flags, parsed by its own clap definition.
+#[derive(Debug, Parser)]
+#[command(name = "kitti-prep eval", no_binary_name = true)]
+struct EvalCli {
+    #[command(flatten)]
+    args: EvalArgs,
+}
+
+/// `kitti-prep targets`' flags, parsed by its own clap definition.
+#[derive(Debug, Parser)]
+#[command(name = "kitti-prep targets", no_binary_name = true)]
+struct TargetsCli {
+    #[command(flatten)]
+    args: TargetsArgs,
+}
+
+fn parse_flags<T: Parser>(argv: &[String]) -> PyResult<T> {
+    T::try_parse_from(argv).map_err(|e| PyValueError::new_err(e.render().to_string()))
+}
+
+/// The long names of a command's flags (`depth-bins`, ...).
+fn long_flags(cmd: clap::Command) -> Vec<String> {
+    cmd.get_arguments()
+        .filter_map(|a| a.get_long().map(str::to_owned))
+        .collect()
+}
+
+/// The flags of `kitti-prep eval` and `kitti-prep targets`, for the Python
+/// layer's keyword checks.
+#[pyfunction]
+fn cli_flags() -> (Vec<String>, Vec<String>) {
+    (
+        long_flags(EvalCli::command()),
+        long_flags(TargetsCli::command()),
+    )
+}
+
+type EvalOutput = (String, Vec<String>, Vec<String>, usize);
+
+fn run_eval(py: Python<'_>, args: &EvalArgs, preds: Predictions) -> PyResult<EvalOutput> {
+    py.detach(|| -> anyhow::Result<EvalOutput> {
+        let report = evaluate_split(args, preds)?;
+        if let Some(dir) = &args.out {
+            write_curves(&report.evaluation, dir)?;
+        }
+        let (errors, warnings): (Vec<&Problem>, Vec<&Problem>) = report
+            .problems
+            .iter()
+            .partition(|p| p.severity == Severity::Error);
+        Ok((
+            serde_json::to_string(&report.json())?,
+            errors.iter().map(|p| p.to_string()).collect(),
+            warnings.iter().map(|p| p.to_string()).collect(),
+            report.missing,
+        ))
+    })
+    .map_err(value_error)
+}
+
+/// `kitti-prep eval ARGV --format json`: (the JSON document, the errors
+/// and the warnings of the files read, frames without a result file).
+#[pyfunction]
+fn evaluate(py: Python<'_>, argv: Vec<String>) -> PyResult<EvalOutput> {
+    let cli: EvalCli = parse_flags(&argv)?;
+    run_eval(py, &cli.args, Predictions::Dir(&cli.args.pred))
+}
+
+/// As [`evaluate`], with the detections given per frame id: (types, an
+/// `N x 15` label matrix whose last column is the score).
+#[pyfunction]
+fn evaluate_arrays<'py>(
+    py: Python<'py>,
+    argv: Vec<String>,
+    predictions: HashMap<String, (Vec<String>, PyReadonlyArray2<'py, f64>)>,
+) -> PyResult<EvalOutput> {
+    let cli: EvalCli = parse_flags(&argv)?;
+    let mut given = HashMap::with_capacity(predictions.len());
+    for (id, (types, values)) in &predictions {
+        let labels = labels_from(types, values, true)
+            .map_err(|e| PyValueError::new_err(format!("predictions of frame {id}: {e}")))?;
+        let mut dets = Vec::with_capacity(labels.len());
+        for (row, l) in labels.iter().enumerate() {
+            let mut d = Detection::from_label(l);
+            // As eval reads result files: class names compared ignoring
+            // case, as the devkit does; any other type is an error.
+            d.class = ObjectClass::ALL
+                .iter()
+                .copied()
+                .find(|c| c.name().eq_ignore_ascii_case(&l.class_name));
+            if d.class.is_none() {
+                return Err(PyValueError::new_err(format!(
+                    "predictions of frame {id}, row {row}: field type: '{}' is not a KITTI class",
+                    l.class_name
+                )));
+            }
+            dets.push(d);
+        }
+        given.insert(id.clone(), dets);
+    }
+    run_eval(py, &cli.args, Predictions::Given(&given))
+}
+
+/// Why a sample could not be built.
+enum SampleError {
+    NotFound(PathBuf, &'static str),
+    Invalid(String),
+}
+
+/// One sample: the normalised image (when loaded) and one little-endian
+/// slab per array of the table.
+struct Sample {
+    image: Option<Vec<f32>>,
+    slabs: Vec<Vec<u8>>,
+}
+
+/// The targets of `kitti-prep targets` frame by frame, with the network
+/// input image: the native half of `kitti_prep.Dataset`.
+#[pyclass(frozen, module = "kitti_prep._native")]
+struct NativeDataset {
+    ds: Dataset,
+    ids: Vec<String>,
+    sizes: ImageSizes,
+    cfg: TargetConfig,
+    specs: Vec<&'static ArraySpec>,
+    load_images: bool,
+}
+
+impl NativeDataset {
+    fn build(&self, id: &str) -> Result<Sample, SampleError> {
+        let frame = load_frame(&self.ds, id, &self.sizes);
+        let parts = frame.parts().map_err(|problems| {
+            if let Some(p) = problems.iter().find(|p| p.check == "missing_file") {
+                let what = if p.message.starts_with("calib") {
+                    "calib file"
+                } else {
+                    "label file"
+                };
+                return SampleError::NotFound(p.file.clone().unwrap_or_default(), what);
+            }
+            SampleError::Invalid(joined(&problems.iter().collect::<Vec<_>>()))
+        })?;
+        let cam = parts
+            .calib
+            .camera(kitti_prep::geometry::projection::Divisor::Homogeneous)
+            .expect("usable frames have P2");
+        let mut slabs: Vec<Vec<u8>> = self
+            .specs
+            .iter()
+            .map(|s| vec![0u8; s.frame_shape(&self.cfg).iter().product::<usize>() * s.dtype.size()])
+            .collect();
+        let mut refs: Vec<&mut [u8]> = slabs.iter_mut().map(|s| s.as_mut_slice()).collect();
+        encode_into(
+            parts.labels,
+            parts.calib,
+            parts.size,
+            &self.cfg,
+            &cam,
+            &self.specs,
+            &mut refs,
+        );
+        let image = if self.load_images {
+            let path = self.ds.image_path(id);
+            if !self.ds.pngs.contains(id) {
+                return Err(SampleError::NotFound(path, "image"));
+            }
+            let (w, h, rgb) =
+                read_rgb(&path).map_err(|e| SampleError::Invalid(format!("{e:#}")))?;
+            let affine = AffineResize::new((w, h), self.cfg.input);
+            Some(warp_normalise(w, h, &rgb, self.cfg.input, |x, y| {
+                affine.invert(x, y)
+            }))
+        } else {
+            None
+        };
+        Ok(Sample { image, slabs })
+    }
+}
+
+type ArrayEntry<'py> = (
+    &'static str,
+    &'static str,
+    Vec<usize>,
+    Bound<'py, PyArray1<u8>>,
+);
+
+#[pymethods]
+impl NativeDataset {
+    /// `argv`: the flags of `kitti-prep targets` (ROOT --split S --out X
+    /// ...), parsed by its clap definition.
+    #[new]
+    fn new(argv: Vec<String>, load_images: bool) -> PyResult<Self> {
+        let cli: TargetsCli = parse_flags(&argv)?;
+        let args = cli.args;
+        let cfg = TargetConfig::try_from(&args).map_err(value_error)?;
+        if !args.root.exists() {
+            return Err(not_found(&args.root, "dataset root"));
+        }
+        let ds = Dataset::open(&args.root).map_err(value_error)?;
+        let split = ds.split(Some(&args.split)).map_err(value_error)?;
+        if let Some(t) = &args.sizes.image_sizes {
+            if !t.exists() {
+                return Err(not_found(t, "image size table"));
+            }
+        }
+        let sizes = args.sizes.load().map_err(value_error)?;
+        Ok(NativeDataset {
+            ds,
+            ids: split.ids,
+            sizes,
+            cfg,
+            specs: array_specs(args.maps).collect(),
+            load_images,
+        })
+    }
+
+    fn __len__(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// Frame ids in item order.
+    #[getter]
+    fn ids(&self) -> Vec<String> {
+        self.ids.clone()
+    }
+
+    /// Heatmap channel names in order.
+    #[getter]
+    fn classes(&self) -> Vec<&'static str> {
+        self.cfg.classes.iter().map(|c| c.name()).collect()
+    }
+
+    /// (width, height) of the heatmap.
+    #[getter]
+    fn output_size(&self) -> (usize, usize) {
+        self.cfg.output_size()
+    }
+
+    /// Item `i`: (image `[3, H, W]` float32 or None, the arrays of the
+    /// table as (name, dtype, shape, bytes), the frame id). The sample is
+    /// built with the GIL released.
+    fn get<'py>(
+        &self,
+        py: Python<'py>,
+        i: usize,
+    ) -> PyResult<(Option<Bound<'py, PyAny>>, Vec<ArrayEntry<'py>>, String)> {
+        let id = self
+            .ids
+            .get(i)
+            .ok_or_else(|| {
+                PyIndexError::new_err(format!(
+                    "index {i} out of range for {} frames",
+                    self.ids.len()
+                ))
+            })?
+            .clone();
+        let sample = py.detach(|| self.build(&id)).map_err(|e| match e {
+            SampleError::NotFound(path, what) => not_found(&path, what),
+            SampleError::Invalid(msg) => PyValueError::new_err(msg),
+        })?;
+        let image = match sample.image {
+            Some(v) => {
+                let (w, h) = (self.cfg.input.0 as usize, self.cfg.input.1 as usize);
+                Some(PyArray1::from_vec(py, v).reshape([3, h, w])?.into_any())
+            }
+            None => None,
+        };
+        let arrays = self
+            .specs
+            .iter()
+            .zip(sample.slabs)
+            .map(|(s, bytes)| {
+                (
+                    s.name,
+                    s.dtype.name(),
+                    s.frame_shape(&self.cfg),
+                    PyArray1::from_vec(py, bytes),
+                )
+            })
+            .collect();
+        Ok((image, arrays, id))
+    }
+}
+
+#[pymodule]
+#[pyo3(name = "_native")]
+fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(read_label, m)?)?;
+    m.add_function(wrap_pyfunction!(read_calib, m)?)?;
+    m.add_function(wrap_pyfunction!(projected_boxes, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(cli_flags, m)?)?;
+    m.add_class::<NativeDataset>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

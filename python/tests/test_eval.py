@@ -1,0 +1,99 @@
+"""evaluate and evaluate_arrays against ``kitti-prep eval --format json``."""
+
+from __future__ import annotations
+
+import pytest
+
+import kitti_prep
+from conftest import FIXTURES, cli_json
+
+OPTIONS = [
+    {},
+    {"depth_bins": [0, 20, 40, 80], "depth_filter": "both"},
+    {"iou": [0.3, 0.7], "recall_points": "exact"},
+    {"r11": "variant-11-steps", "difficulty": "height"},
+]
+
+
+def flags(options):
+    out = []
+    for k, v in options.items():
+        v = ",".join(map(str, v)) if isinstance(v, list) else str(v)
+        out += ["--" + k.replace("_", "-"), v]
+    return out
+
+
+@pytest.fixture(scope="module")
+def val(shared):
+    pred = shared / "predictions" / "pointgnn_car_val"
+    if not pred.is_dir():
+        pytest.fail(f"{pred} is missing from the shared data")
+    return shared / "training" / "label_2", pred
+
+
+@pytest.mark.parametrize("options", OPTIONS, ids=lambda o: ",".join(o) or "defaults")
+def test_evaluate_equals_the_cli_json(cli, val, options):
+    gt, pred = val
+    want = cli_json(cli, "eval", "--gt", gt, "--pred", pred, "--split", "val", "--classes", "Car",
+                    "--format", "json", *flags(options))
+    got = kitti_prep.evaluate(gt, pred, split="val", classes="Car", **options)
+    assert got == want
+    if "depth_bins" in options:
+        assert list(got["by_depth"]) == ["0-20", "20-40", "40-80"]
+
+
+def test_evaluate_arrays_equals_evaluate(val, tmp_path):
+    gt, pred = val
+    split = (gt.parent.parent / "ImageSets" / "val.txt").read_text().split()[:400]
+    predictions = {}
+    for fid in split:
+        path = pred / f"{fid}.txt"
+        if path.exists():
+            predictions[fid] = kitti_prep.read_label(path, results=True)
+    ids = tmp_path / "first400.txt"
+    ids.write_text("\n".join(split) + "\n")
+    want = kitti_prep.evaluate(gt, pred, split=ids, classes="Car")
+    got = kitti_prep.evaluate_arrays(gt, predictions, split=ids, classes="Car")
+    assert got == want
+    assert got["Car"]["3d"]["0.7"]["ap40"][1] > 10
+
+
+def test_evaluate_arrays_on_the_fixture_labels_as_predictions(tmp_path):
+    gt = FIXTURES / "training" / "label_2"
+    preds = {}
+    for path in sorted(gt.glob("*.txt")):
+        d = kitti_prep.read_label(path)
+        keep = [i for i, t in enumerate(d["type"]) if t != "DontCare"]
+        preds[path.stem] = {
+            "type": [d["type"][i] for i in keep],
+            "alpha": d["alpha"][keep], "bbox": d["bbox"][keep],
+            "dimensions": d["dimensions"][keep], "location": d["location"][keep],
+            "rotation_y": d["rotation_y"][keep], "score": d["location"][keep, 2] * 0 + 1,
+        }
+    got = kitti_prep.evaluate_arrays(gt, preds, recall_points="exact")
+    assert got["Car"]["3d"]["0.7"]["ap40"][0] == pytest.approx(100.0)
+    with pytest.raises(ValueError, match="frame 000000.*type"):
+        kitti_prep.evaluate_arrays(gt, {"000000": dict(preds["000000"], type=["Auto"])})
+    with pytest.raises(ValueError, match="frame 000000.*bbox"):
+        kitti_prep.evaluate_arrays(gt, {"000000": dict(preds["000000"], bbox=[[1, 2, 3]])})
+
+
+def test_bad_input_raises_with_the_file_named(tmp_path):
+    gt = FIXTURES / "training" / "label_2"
+    with pytest.raises(FileNotFoundError) as e:
+        kitti_prep.evaluate(gt, tmp_path / "missing")
+    assert e.value.filename == str(tmp_path / "missing")
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    (pred / "000000.txt").write_text("Car 0 0 0 1 2 3 4 1.5 1.6 3.9 1 1.7 20 0\n")
+    with pytest.raises(ValueError) as e:
+        kitti_prep.evaluate(gt, pred)
+    assert f"{pred / '000000.txt'}:1:" in str(e.value) and "score" in str(e.value)
+    with pytest.warns(UserWarning, match="left out"):
+        kitti_prep.evaluate(gt, pred, on_error="warn")
+    with pytest.raises(TypeError, match="unexpected keyword argument 'ious'"):
+        kitti_prep.evaluate(gt, pred, ious=[0.5])
+    with pytest.raises(ValueError, match="--iou"):
+        kitti_prep.evaluate(gt, pred, iou=[1.5])
+    with pytest.raises(ValueError, match="Van"):
+        kitti_prep.evaluate(gt, pred, classes=["Van"])
