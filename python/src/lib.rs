@@ -22,6 +22,7 @@ use kitti_prep::commands::eval::{evaluate_split, write_curves, EvalArgs, Predict
 use kitti_prep::commands::frame::load_frame;
 use kitti_prep::commands::targets::TargetsArgs;
 use kitti_prep::eval::Detection;
+use kitti_prep::geometry::augment::{AugmentSampler, DepthConvention};
 use kitti_prep::geometry::projection::Camera;
 use kitti_prep::geometry::Rect;
 use kitti_prep::kitti::calib::parse_calib;
@@ -30,8 +31,9 @@ use kitti_prep::kitti::label::{parse_labels, ScoreField};
 use kitti_prep::kitti::repair::{fix_box, BoxFix, FixStatus};
 use kitti_prep::kitti::{Dataset, ImageSizes, Label, ObjectClass};
 use kitti_prep::problem::{Problem, Severity};
-use kitti_prep::targets::arrays::{array_specs, encode_into, ArraySpec};
-use kitti_prep::targets::encode::{AffineResize, TargetConfig};
+use kitti_prep::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
+use kitti_prep::targets::augment::seeded_samples;
+use kitti_prep::targets::encode::{Augment, SampleSpec, TargetConfig};
 use kitti_prep::targets::image::{read_rgb, warp_normalise};
 
 /// Columns of a label matrix, in file order without the type: what the
@@ -419,10 +421,49 @@ struct NativeDataset {
     cfg: TargetConfig,
     specs: Vec<&'static ArraySpec>,
     load_images: bool,
+    convention: DepthConvention,
+}
+
+/// How an item is augmented.
+#[derive(Debug, Clone, Copy)]
+enum Augmentation {
+    /// The plain resize of `kitti-prep targets`.
+    None,
+    /// Copy `copy` of `kitti-prep targets --augment N --seed seed` (the
+    /// library's seeded MonoDLE sampler, keyed by the frame id).
+    Seeded { seed: u64, copy: u64 },
+    /// These parameters.
+    Params {
+        flip: bool,
+        scale: f64,
+        shift: (f64, f64),
+    },
 }
 
 impl NativeDataset {
-    fn build(&self, id: &str) -> Result<Sample, SampleError> {
+    fn sample(&self, id: &str, size: (u32, u32), how: Augmentation) -> SampleSpec {
+        let output = self.cfg.input;
+        let augment = match how {
+            Augmentation::None => Augment::none(output),
+            Augmentation::Seeded { seed, copy } => {
+                let all =
+                    seeded_samples(&AugmentSampler::default(), seed, id, size, output, copy + 1);
+                all[copy as usize]
+            }
+            Augmentation::Params { flip, scale, shift } => Augment {
+                flip,
+                scale,
+                shift,
+                output,
+            },
+        };
+        SampleSpec {
+            augment,
+            convention: self.convention,
+        }
+    }
+
+    fn build(&self, id: &str, how: Augmentation) -> Result<Sample, SampleError> {
         let frame = load_frame(&self.ds, id, &self.sizes);
         let parts = frame.parts().map_err(|problems| {
             if let Some(p) = problems.iter().find(|p| p.check == "missing_file") {
@@ -439,21 +480,20 @@ impl NativeDataset {
             .calib
             .camera(kitti_prep::geometry::projection::Divisor::Homogeneous)
             .expect("usable frames have P2");
+        let sample = self.sample(id, parts.size, how);
         let mut slabs: Vec<Vec<u8>> = self
             .specs
             .iter()
             .map(|s| vec![0u8; s.frame_shape(&self.cfg).iter().product::<usize>() * s.dtype.size()])
             .collect();
         let mut refs: Vec<&mut [u8]> = slabs.iter_mut().map(|s| s.as_mut_slice()).collect();
-        encode_into(
-            parts.labels,
-            parts.calib,
-            parts.size,
-            &self.cfg,
-            &cam,
-            &self.specs,
-            &mut refs,
-        );
+        let input = FrameInput {
+            labels: parts.labels,
+            calib: parts.calib,
+            size: parts.size,
+            cam: &cam,
+        };
+        encode_into(input, &sample, &self.cfg, &self.specs, &mut refs);
         let image = if self.load_images {
             let path = self.ds.image_path(id);
             if !self.ds.pngs.contains(id) {
@@ -461,10 +501,7 @@ impl NativeDataset {
             }
             let (w, h, rgb) =
                 read_rgb(&path).map_err(|e| SampleError::Invalid(format!("{e:#}")))?;
-            let affine = AffineResize::new((w, h), self.cfg.input);
-            Some(warp_normalise(w, h, &rgb, self.cfg.input, |x, y| {
-                affine.invert(x, y)
-            }))
+            Some(warp_normalise(w, h, &rgb, &sample.transform((w, h))))
         } else {
             None
         };
@@ -484,7 +521,16 @@ impl NativeDataset {
     /// `argv`: the flags of `kitti-prep targets` (ROOT --split S --out X
     /// ...), parsed by its clap definition.
     #[new]
-    fn new(argv: Vec<String>, load_images: bool) -> PyResult<Self> {
+    fn new(argv: Vec<String>, load_images: bool, convention: &str) -> PyResult<Self> {
+        let convention = match convention {
+            "monodle" => DepthConvention::Monodle,
+            "geometric" => DepthConvention::Geometric,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "depth convention '{other}': monodle or geometric"
+                )))
+            }
+        };
         let cli: TargetsCli = parse_flags(&argv)?;
         let args = cli.args;
         let cfg = TargetConfig::try_from(&args).map_err(value_error)?;
@@ -504,8 +550,9 @@ impl NativeDataset {
             ids: split.ids,
             sizes,
             cfg,
-            specs: array_specs(args.maps).collect(),
+            specs: array_specs(args.maps, true).collect(),
             load_images,
+            convention,
         })
     }
 
@@ -533,11 +580,17 @@ impl NativeDataset {
 
     /// Item `i`: (image `[3, H, W]` float32 or None, the arrays of the
     /// table as (name, dtype, shape, bytes), the frame id). The sample is
-    /// built with the GIL released.
+    /// built with the GIL released. Augmentation: `params` (flip, scale,
+    /// shift); else with `seed`, copy `copy` of `targets --augment --seed
+    /// seed`; else none.
+    #[pyo3(signature = (i, seed=None, copy=0, params=None))]
     fn get<'py>(
         &self,
         py: Python<'py>,
         i: usize,
+        seed: Option<u64>,
+        copy: u64,
+        params: Option<(bool, f64, (f64, f64))>,
     ) -> PyResult<(Option<Bound<'py, PyAny>>, Vec<ArrayEntry<'py>>, String)> {
         let id = self
             .ids
@@ -549,7 +602,20 @@ impl NativeDataset {
                 ))
             })?
             .clone();
-        let sample = py.detach(|| self.build(&id)).map_err(|e| match e {
+        let how = match (params, seed) {
+            (Some((flip, scale, shift)), _) => {
+                if !(scale.is_finite() && scale > 0.0 && shift.0.is_finite() && shift.1.is_finite())
+                {
+                    return Err(PyValueError::new_err(format!(
+                        "augment: scale must be positive and finite, shift finite (got scale {scale}, shift {shift:?})"
+                    )));
+                }
+                Augmentation::Params { flip, scale, shift }
+            }
+            (None, Some(seed)) => Augmentation::Seeded { seed, copy },
+            (None, None) => Augmentation::None,
+        };
+        let sample = py.detach(|| self.build(&id, how)).map_err(|e| match e {
             SampleError::NotFound(path, what) => not_found(&path, what),
             SampleError::Invalid(msg) => PyValueError::new_err(msg),
         })?;

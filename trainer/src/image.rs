@@ -1,9 +1,10 @@
-//! Network input images: the PNG decoded, resized by the same affine map as
-//! the targets (MonoDLE's: isotropic scale by the width, image centre to
-//! input centre), bilinear, black outside the image, then MonoDLE's
-//! normalisation (ImageNet mean and std on [0, 1] RGB), channel-major.
+//! Network input images: the PNG decoded, warped by the library's one image
+//! transform (MonoDLE's resize, with the sample's flip and crop when it is
+//! augmented; bilinear, black outside the image), then MonoDLE's
+//! normalisation: the library's [`kitti_prep::targets::image`].
 
-pub use kitti_prep::targets::image::{read_rgb, MEAN, STD};
+use kitti_prep::targets::encode::ImageTransform;
+pub use kitti_prep::targets::image::{read_rgb, warp_normalise, MEAN, STD};
 
 /// `[[s, 0, tx], [0, s, ty]]`: image pixel to network-input pixel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,8 +26,7 @@ impl Affine {
 
     /// The resize `kitti-prep targets` uses for an image of `src` pixels.
     pub fn for_sizes(src: (u32, u32), dst: (u32, u32)) -> Affine {
-        let a = kitti_prep::targets::encode::AffineResize::new(src, dst);
-        let m = a.matrix();
+        let m = ImageTransform::resize(src, dst).matrix();
         Affine {
             s: m[0][0],
             tx: m[0][2],
@@ -43,19 +43,6 @@ impl Affine {
     }
 }
 
-/// Warps an RGB image into a `dst` canvas by the affine map and normalises
-/// it: `[3, H, W]` channel-major f32 (the library's
-/// [`kitti_prep::targets::image::warp_normalise`] through `affine`'s inverse).
-pub fn warp_normalise(
-    width: u32,
-    height: u32,
-    rgb: &[u8],
-    affine: &Affine,
-    dst: (u32, u32),
-) -> Vec<f32> {
-    kitti_prep::targets::image::warp_normalise(width, height, rgb, dst, |x, y| affine.invert(x, y))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -66,7 +53,7 @@ mod tests {
         let rgb = [255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255];
         let a = Affine::for_sizes((2, 2), (2, 2));
         assert_eq!((a.s, a.tx, a.ty), (1.0, 0.0, 0.0));
-        let out = warp_normalise(2, 2, &rgb, &a, (2, 2));
+        let out = warp_normalise(2, 2, &rgb, &ImageTransform::resize((2, 2), (2, 2)));
         let red_of_first = out[0];
         assert!((red_of_first - (1.0 - MEAN[0]) / STD[0]).abs() < 1e-6);
         // Green plane, second pixel is 255.
@@ -82,7 +69,7 @@ mod tests {
         let rgb: Vec<u8> = vals.iter().flat_map(|v| [*v, *v, *v]).collect();
         let a = Affine::for_sizes((4, 2), (2, 2));
         assert_eq!(a.s, 0.5);
-        let out = warp_normalise(4, 2, &rgb, &a, (2, 2));
+        let out = warp_normalise(4, 2, &rgb, &ImageTransform::resize((4, 2), (2, 2)));
         let grey = |i: usize| out[i] * STD[0] + MEAN[0];
         // Output (0, y): centre maps to u = 1.0, halfway between 0 and 100;
         // rows 0 and 1 straddle the image vertically (v = -0.5..2.5 range).
