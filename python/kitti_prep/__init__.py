@@ -417,7 +417,7 @@ _RENAMED = {"mask": "mask_2d", "size_3d_residual": "size_3d", "size_3d": "src_si
 # MonoDLE's (max_objects, 1) arrays.
 _COLUMNS = frozenset({"depth", "heading_bin", "heading_res", "depth_eq1"})
 # Per-frame arrays, returned in `info`.
-_FRAME_ARRAYS = frozenset({"calib", "affine", "image_size", "num_objects"})
+_FRAME_ARRAYS = frozenset({"calib", "affine", "augment", "image_size", "num_objects"})
 
 
 def _torch_worker_seed() -> Optional[int]:
@@ -448,7 +448,8 @@ class Dataset:
       label's z; ``size_3d`` (M, 3) h w l minus the class mean size;
       ``src_size_3d`` (M, 3) h w l; ``heading_bin`` (M, 1) int64,
       ``heading_res`` (M, 1) float32; ``cls_ids``, ``indices`` (M,) int64;
-      ``mask_2d``, ``mask_3d`` (M,) uint8; the paper's ``depth_eq1`` (M, 1);
+      ``mask_2d``, ``mask_3d`` (M,) uint8 (``mask_3d`` 0 on crops under
+      ``depth="monodle"``); the paper's ``depth_eq1`` (M, 1);
       the other per-object arrays of ``kitti-prep targets`` under their
       names (``box_2d``, ``rotation_y``, ``alpha``, ``dz_max``, ``tan_beta``,
       ``box_h``, ``depth_v1``, ``depth_v2``, ``depth_exact``, ``geo_case``),
@@ -456,9 +457,10 @@ class Dataset:
       ``xyz_map``, ``object_map``, ``map_mask``).
     - ``info``: ``img_id`` (int), ``frame`` (str id), ``img_size`` int64
       (W, H) of the original image, ``bbox_downsample_ratio`` float64
-      ``img_size / (W/4, H/4)`` as MonoDLE defines it, ``calib`` the P2 of
-      the sample's image (3, 4) float32, ``affine`` (2, 3) image pixel to
-      input pixel, ``num_objects``.
+      ``img_size / (W/4, H/4)`` as MonoDLE defines it, ``calib`` (3, 4)
+      float32 and ``affine`` (2, 3): the sample's calibration (``affine @
+      calib`` projects the sample's 3D labels onto the network input),
+      ``augment`` (flip, scale, shift x, shift y), ``num_objects``.
 
     Every array comes from the library's array table, the code that writes
     ``kitti-prep targets``' ``.npy`` files: an item equals frame ``i`` of
@@ -469,16 +471,26 @@ class Dataset:
             ``ImageSets/``, or one with ``label_2/``, ``calib/``, ``image_2/``).
         split: a split name (``ImageSets/NAME.txt``) or a file of ids.
         resolution: the network input ``(width, height)``, a multiple of 4.
-        augment: ``False``; ``True`` (MonoDLE's random flip and crop) and a
-            dict of fixed parameters are not available in this version and
-            raise ``NotImplementedError``.
-        seed: the augmentation seed outside DataLoader workers (inside one,
-            the worker's torch seed is used).
+        augment: ``False``; ``True``: every item a fresh draw of MonoDLE's
+            sampler (flip with probability 0.5; crop with probability 0.5,
+            ``scale = clip(N(0,1) * 0.4 + 1, 0.6, 1.4)``, centre shifted by
+            ``size * clip(N(0,1) * 0.1, -0.2, 0.2)``), from the library's
+            transform (issue 12); or a dict ``{"flip": bool, "scale": float,
+            "shift": (dx, dy)}`` applied to every item (``scale`` the crop
+            size over the image size, ``shift`` the crop centre minus the
+            image centre in pixels of the original image).
+        seed: the augmentation seed outside DataLoader workers; inside one,
+            the worker's torch seed (``get_worker_info().seed``) seeds it, so
+            a run with the same ``torch.manual_seed`` (or DataLoader
+            ``generator``) draws the same samples.
         classes: heatmap channels in order.
         boxes: ``"projected"`` (the 2D box of the projected 3D box, as
             fix-boxes) or ``"annotated"``.
-        depth: ``"monodle"`` or ``"geometric"``: the depth convention under
-            augmentation; without augmentation both are the label's z.
+        depth: the depth convention of augmented samples (docs/targets.md):
+            ``"monodle"`` (depth target ``z * scale``, ``mask_3d`` 0 on crops,
+            the calibration unchanged) or ``"geometric"`` (metric z, the
+            sample's calibration carries the flip and scale); without
+            augmentation both give the same targets.
         maps: also the dense maps.
         load_images: decode and warp the PNGs; with ``False`` targets are
             built from the PNG header or ``image_sizes`` and ``image`` is None.
@@ -533,21 +545,14 @@ class Dataset:
         )
         if depth not in ("monodle", "geometric"):
             raise ValueError(f"depth must be 'monodle' or 'geometric', not {depth!r}")
-        if augment is not False:
-            if not (augment is True or isinstance(augment, Mapping)):
-                raise TypeError(
-                    f"augment must be False, True or a dict of parameters, not {augment!r}"
-                )
-            raise NotImplementedError(
-                "Dataset(augment=...) needs the library's augmentation transform "
-                "(issue 12), which this build of kitti_prep does not have yet; "
-                "use augment=False"
-            )
+        self._params = None if augment is True or augment is False else _augment_params(augment)
+        self.augment = augment
         root_s = _fspath(root)
         _need_dir(root_s, "dataset root")
         if image_sizes is not None:
             _need_file(_fspath(image_sizes), "image size table")
-        for key in ("out", "split", "resolution", "classes", "boxes", "maps", "image_sizes"):
+        for key in ("out", "split", "resolution", "classes", "boxes", "maps", "image_sizes",
+                    "augment", "seed", "depth_convention"):
             if key in target_options:
                 raise TypeError(f"Dataset() got an unexpected keyword argument {key!r}")
         argv = [root_s, "--split", _fspath(split), "--out", os.curdir]
@@ -563,7 +568,9 @@ class Dataset:
             "Dataset",
         )
         argv += _flags(target_options, _TARGET_FLAGS, "Dataset")
-        self._native = _native.NativeDataset(argv, bool(load_images))
+        self._native = _native.NativeDataset(argv, bool(load_images), depth)
+        self._rng: Optional[np.random.Generator] = None
+        self._rng_key: Optional[int] = None
         self.root = root_s
         self.split = _fspath(split)
         self.resolution: Tuple[int, int] = self._args["resolution"]
@@ -586,13 +593,47 @@ class Dataset:
         )
 
     def __getstate__(self) -> Dict[str, Any]:
+        # The arguments only: a worker rebuilds the native half and seeds
+        # its own generator (see _draw_seed).
         return dict(self._args)
+
+    def _draw_seed(self) -> int:
+        """The seed of one random sample: drawn from a generator seeded by
+        the DataLoader worker's torch seed (``seed`` outside a worker), made
+        anew when this process's seed is not the one it was made with (a
+        forked worker starts with its parent's state)."""
+        key = _torch_worker_seed()
+        key = self.seed if key is None else key
+        if self._rng is None or self._rng_key != key:
+            self._rng = np.random.default_rng(key)
+            self._rng_key = key
+        return int(self._rng.integers(0, 2**63))
 
     def __setstate__(self, state: Dict[str, Any]) -> None:
         self.__init__(**state)  # type: ignore[misc]
 
     def __getitem__(self, index: int) -> Tuple[Optional[np.ndarray], Dict[str, np.ndarray], Dict[str, Any]]:
-        """Item ``index``: ``(image, targets, info)`` (see the class)."""
+        """Item ``index``: ``(image, targets, info)`` (see the class), with
+        the dataset's augmentation: none, the fixed parameters, or (with
+        ``augment=True``) a fresh draw of MonoDLE's sampler."""
+        if self.augment is True:
+            return self.sample(index, seed=self._draw_seed())
+        return self.sample(index, augment=self._params)
+
+    def sample(
+        self,
+        index: int,
+        augment: Optional[Mapping[str, Any]] = None,
+        *,
+        seed: Optional[int] = None,
+        copy: int = 0,
+    ) -> Tuple[Optional[np.ndarray], Dict[str, np.ndarray], Dict[str, Any]]:
+        """Item ``index`` as one given sample, whatever the dataset's
+        ``augment``: ``augment={"flip": bool, "scale": float, "shift": (dx,
+        dy)}`` (missing keys: no flip, scale 1, no shift); or, with ``seed``,
+        copy ``copy`` of ``kitti-prep targets --augment N --seed SEED`` (the
+        library's seeded MonoDLE sampler, keyed by the frame id); or, with
+        neither, no augmentation."""
         try:
             i = int(index)
         except TypeError:
@@ -602,7 +643,12 @@ class Dataset:
             i += n
         if not 0 <= i < n:
             raise IndexError(f"index {index} out of range for {n} frames")
-        image, arrays, fid = self._native.get(i)
+        params = None if augment is None else _augment_params(augment)
+        if seed is not None and not 0 <= int(seed) < 2**64:
+            raise ValueError(f"seed must be in [0, 2**64), not {seed}")
+        image, arrays, fid = self._native.get(
+            i, None if seed is None else int(seed), int(copy), params
+        )
         targets: Dict[str, np.ndarray] = {}
         frame: Dict[str, np.ndarray] = {}
         for name, dtype, shape, buf in arrays:
@@ -613,8 +659,6 @@ class Dataset:
             if name in _COLUMNS:
                 a = a.reshape(-1, 1)
             targets[_RENAMED.get(name, name)] = a
-        # Without augmentation every object with a slot has its 3D targets.
-        targets["mask_3d"] = targets["mask_2d"].copy()
         img_size = frame["image_size"].astype(np.int64)
         info: Dict[str, Any] = {
             "img_id": int(fid) if fid.isdigit() else fid,
@@ -623,6 +667,22 @@ class Dataset:
             "bbox_downsample_ratio": img_size / np.asarray(self.output_size, dtype=np.float64),
             "calib": frame["calib"],
             "affine": frame["affine"],
+            "augment": frame["augment"],
             "num_objects": int(frame["num_objects"]),
         }
         return image, targets, info
+
+
+def _augment_params(augment: Any) -> Tuple[bool, float, Tuple[float, float]]:
+    """(flip, scale, shift) of an ``augment`` dict, checked."""
+    if not isinstance(augment, Mapping):
+        raise TypeError(f"augment must be False, True or a dict of parameters, not {augment!r}")
+    unknown = set(augment) - {"flip", "scale", "shift"}
+    if unknown:
+        raise ValueError(f"augment: unknown keys {sorted(unknown)} (flip, scale, shift)")
+    shift = augment.get("shift", (0.0, 0.0))
+    try:
+        dx, dy = (float(v) for v in shift)
+    except (TypeError, ValueError):
+        raise ValueError(f"augment: shift must be (dx, dy), not {shift!r}") from None
+    return bool(augment.get("flip", False)), float(augment.get("scale", 1.0)), (dx, dy)

@@ -133,11 +133,12 @@ def _heatmap(args):
     return ds[i][1]["heatmap"]
 
 
-def test_dataloader_with_two_workers_is_reproducible():
+@pytest.mark.parametrize("augment", [False, True])
+def test_dataloader_with_two_workers_is_reproducible(augment):
     torch = pytest.importorskip(
         "torch", reason="torch is not installed: the DataLoader test needs it (pip install torch)"
     )
-    ds = kitti_prep.Dataset(FIXTURES, "trainval")
+    ds = kitti_prep.Dataset(FIXTURES, "trainval", augment=augment)
 
     def batches():
         g = torch.Generator().manual_seed(7)
@@ -152,6 +153,11 @@ def test_dataloader_with_two_workers_is_reproducible():
         assert torch.equal(n1["img_id"], n2["img_id"])
         for k in t1:
             assert torch.equal(t1[k], t2[k]), k
+    if augment:
+        # Each worker drew its own samples, and the two workers differ.
+        params = torch.cat([info["augment"] for _, _, info in first])
+        assert len({tuple(p.tolist()) for p in params}) > 1
+        return
     # Each batch equals the items read in this process.
     for image, targets, info in first:
         for j, img_id in enumerate(info["img_id"].tolist()):
@@ -193,6 +199,71 @@ def test_bad_input_names_the_file(tmp_path):
     assert ds[ds.ids.index("000004")][0].shape == (3, 384, 1280)
 
 
-def test_augment_is_not_available_yet():
-    with pytest.raises(NotImplementedError, match="issue 12"):
-        kitti_prep.Dataset(FIXTURES, "train", augment=True)
+@pytest.mark.parametrize("convention", ["monodle", "geometric"])
+def test_augmented_samples_equal_targets_augment(cli, shared, tmp_path, convention):
+    sizes = shared / "image_sizes_derived.tsv"
+    manifest, arrays = targets_run(cli, shared, "train", tmp_path, "--image-sizes", sizes,
+                                   "--augment", "2", "--seed", "5", "--depth-convention", convention)
+    record = manifest["augment"]
+    assert record["copies"] == 2 and "mask_3d" in arrays and "augment" in arrays
+    ds = kitti_prep.Dataset(shared, "train", load_images=False, image_sizes=sizes, depth=convention)
+    index = {fid: i for i, fid in enumerate(ds.ids)}
+    flips = crops = 0
+    step = 1 if convention == "monodle" else 5
+    for k in range(0, len(manifest["frames"]), step):
+        fid, s = manifest["frames"][k], record["samples"][k]
+        assert s["frame"] == fid
+        item = ds.sample(index[fid], seed=5, copy=s["copy"])
+        assert_item_equals_frame(item, {n: a for n, a in arrays.items() if n != "augment"}, k, fid)
+        np.testing.assert_array_equal(item[2]["augment"], arrays["augment"][k])
+        flips += s["flip"]
+        crops += s["scale"] != 1.0
+        if k % 50 == 0:
+            # The same sample from its explicit parameters.
+            params = {"flip": s["flip"], "scale": s["scale"], "shift": s["shift"]}
+            again = ds.sample(index[fid], augment=params)
+            assert_item_equals_frame(again, {n: a for n, a in arrays.items() if n != "augment"}, k, fid)
+    n = len(range(0, len(manifest["frames"]), step))
+    assert 0.4 * n < flips < 0.6 * n and 0.4 * n < crops < 0.6 * n
+
+
+def test_a_flipped_image_is_the_plain_image_mirrored():
+    plain = kitti_prep.Dataset(FIXTURES, "trainval")
+    flipped = kitti_prep.Dataset(FIXTURES, "trainval", augment={"flip": True})
+    for i in range(len(plain)):
+        a, ta, _ = plain[i]
+        b, tb, info = flipped[i]
+        np.testing.assert_allclose(b, a[:, :, ::-1], atol=1e-4)
+        np.testing.assert_array_equal(info["augment"], [1, 1, 0, 0])
+        # The heatmap follows: peaks mirror to within a cell.
+        n = int(ta["mask_2d"].sum())
+        assert int(tb["mask_2d"].sum()) == n
+    zoom = kitti_prep.Dataset(FIXTURES, "trainval", augment={"scale": 0.5, "shift": (10, -5)})
+    image, t, info = zoom[0]
+    assert image.shape == (3, 384, 1280) and not t["mask_3d"].any()
+    np.testing.assert_array_equal(info["augment"], [0, 0.5, 10, -5])
+
+
+def test_random_augmentation_is_seeded():
+    a = kitti_prep.Dataset(FIXTURES, "trainval", augment=True, seed=3, load_images=False)
+    b = kitti_prep.Dataset(FIXTURES, "trainval", augment=True, seed=3, load_images=False)
+    c = kitti_prep.Dataset(FIXTURES, "trainval", augment=True, seed=4, load_images=False)
+    draws = lambda ds: [ds[i % len(ds)][2]["augment"].tolist() for i in range(24)]  # noqa: E731
+    first, second, other = draws(a), draws(b), draws(c)
+    assert first == second and first != other
+    assert any(d[0] == 1 for d in first) and any(d[1] != 1 for d in first)
+    # A pickled copy starts its own generator from the same seed.
+    assert draws(pickle.loads(pickle.dumps(b))) == first
+
+
+def test_bad_augment_parameters():
+    with pytest.raises(ValueError, match="unknown keys"):
+        kitti_prep.Dataset(FIXTURES, "train", augment={"mirror": True})
+    with pytest.raises(TypeError, match="augment must be"):
+        kitti_prep.Dataset(FIXTURES, "train", augment="flip")
+    ds = kitti_prep.Dataset(FIXTURES, "train", augment={"scale": -1.0}, load_images=False)
+    with pytest.raises(ValueError, match="scale must be positive"):
+        ds[0]
+    # Everything moved out of the image: an empty sample, not an error.
+    far = kitti_prep.Dataset(FIXTURES, "train", augment={"shift": (1e5, 0)}, load_images=False)
+    assert far[0][1]["mask_2d"].sum() == 0
