@@ -617,8 +617,8 @@ class Dataset:
         the dataset's augmentation: none, the fixed parameters, or (with
         ``augment=True``) a fresh draw of MonoDLE's sampler."""
         if self.augment is True:
-            return self.sample(index, seed=self._draw_seed())
-        return self.sample(index, augment=self._params)
+            return self._item(index, None, self._draw_seed(), 0)
+        return self._item(index, self._params, None, 0)
 
     def sample(
         self,
@@ -634,6 +634,10 @@ class Dataset:
         copy ``copy`` of ``kitti-prep targets --augment N --seed SEED`` (the
         library's seeded MonoDLE sampler, keyed by the frame id); or, with
         neither, no augmentation."""
+        params = None if augment is None else _augment_params(augment)
+        return self._item(index, params, seed, copy)
+
+    def _item(self, index: Any, params: Optional[tuple], seed: Optional[int], copy: int):
         try:
             i = int(index)
         except TypeError:
@@ -643,7 +647,6 @@ class Dataset:
             i += n
         if not 0 <= i < n:
             raise IndexError(f"index {index} out of range for {n} frames")
-        params = None if augment is None else _augment_params(augment)
         if seed is not None and not 0 <= int(seed) < 2**64:
             raise ValueError(f"seed must be in [0, 2**64), not {seed}")
         image, arrays, fid = self._native.get(

@@ -244,7 +244,11 @@ fn camera(p2: &[f64], projection: &str) -> PyResult<Camera> {
     let p2: [f64; 12] = p2
         .try_into()
         .map_err(|_| PyValueError::new_err("P2 must hold 12 values (3x4)"))?;
-    let divisor = DivisorArg::from_str(projection, true).map_err(PyValueError::new_err)?;
+    let divisor = DivisorArg::from_str(projection, true).map_err(|e| {
+        PyValueError::new_err(format!(
+            "projection '{projection}': {e} (homogeneous or depth)"
+        ))
+    })?;
     Ok(Camera::from_row_major(&p2, divisor.into()))
 }
 
@@ -267,7 +271,8 @@ fn projected_boxes<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let labels = labels_from(&types, &values, false)?;
     let cam = camera(&p2, projection)?;
-    let clip = ClipArg::from_str(clip, true).map_err(PyValueError::new_err)?;
+    let clip = ClipArg::from_str(clip, true)
+        .map_err(|e| PyValueError::new_err(format!("clip '{clip}': {e} (hull, clamp or none)")))?;
     let (mut boxes, mut fitted, mut status, mut near_clipped) = (vec![], vec![], vec![], vec![]);
     for (k, l) in labels.iter().enumerate() {
         let line = lines.get(k).copied().unwrap_or(k + 1);

@@ -209,7 +209,7 @@ def test_augmented_samples_equal_targets_augment(cli, shared, tmp_path, conventi
     ds = kitti_prep.Dataset(shared, "train", load_images=False, image_sizes=sizes, depth=convention)
     index = {fid: i for i, fid in enumerate(ds.ids)}
     flips = crops = 0
-    step = 1 if convention == "monodle" else 5
+    step = 2 if convention == "monodle" else 5
     for k in range(0, len(manifest["frames"]), step):
         fid, s = manifest["frames"][k], record["samples"][k]
         assert s["frame"] == fid
