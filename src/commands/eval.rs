@@ -461,6 +461,8 @@ struct Run {
     det_lines: Vec<Vec<usize>>,
     /// Plain evaluation, then one per depth bin.
     evaluations: Vec<Evaluation>,
+    /// Frames without a result file (counted as without detections).
+    missing: usize,
 }
 
 /// Where `--matches` writes, by the file's extension.
@@ -499,49 +501,15 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
             }
         }
     }
-    let mut specs = class_specs(&args.classes)?;
-    if !args.iou.is_empty() {
-        let mut ious: Vec<f64> = Vec::new();
-        for &iou in &args.iou {
-            if !(iou > 0.0 && iou <= 1.0) {
-                anyhow::bail!("--iou: {iou} is not an overlap in (0, 1]");
-            }
-            if !ious.contains(&iou) {
-                ious.push(iou);
-            }
-        }
-        specs = specs.into_iter().map(|s| s.with_ious(&ious)).collect();
-    }
-    let sweep = !args.iou.is_empty();
-    let options = Options {
-        r11: args.r11.into(),
-        recall_points: args.recall_points.into(),
-        depth: None,
-        difficulty: args.difficulty.into(),
-    };
-    let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
-    if !args.gt.is_dir() {
-        anyhow::bail!("--gt {}: not a directory", args.gt.display());
-    }
-    for dir in &args.pred {
-        if !dir.is_dir() {
-            anyhow::bail!("--pred {}: not a directory", dir.display());
-        }
-    }
-    let data_dir = args.gt.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let ds = Dataset {
-        label_dir: args.gt.clone(),
-        calib_dir: data_dir.join("calib"),
-        image_dir: data_dir.join("image_2"),
-        imagesets_dir: imagesets_for(&args.gt),
-        data_dir,
-        // Evaluation never reads images.
-        pngs: Default::default(),
-    };
-    let split = ds.split(args.split.as_deref())?;
-    if split.ids.is_empty() {
-        anyhow::bail!("split '{}' has no frames", split.name);
-    }
+    let pred_dirs: Vec<&Path> = args.pred.iter().map(PathBuf::as_path).collect();
+    let Setup {
+        specs,
+        options,
+        option_sets,
+        bins,
+        split,
+        sweep,
+    } = setup(args, &pred_dirs)?;
     let mut inputs = vec![args.gt.as_path()];
     inputs.extend(args.pred.iter().map(PathBuf::as_path));
     inputs.extend(split.file.as_deref());
@@ -567,15 +535,27 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     for t in &truth {
         report(&t.problems);
     }
-    let option_sets: Vec<Options> = std::iter::once(options)
-        .chain(bins.iter().map(|&b| Options {
-            depth: Some(b),
-            ..options
-        }))
-        .collect();
     let mut runs: Vec<Run> = Vec::with_capacity(args.pred.len());
     for dir in &args.pred {
-        let (run, problems) = load_run(dir, &split, &truth, &specs, &option_sets, several)?;
+        let (run, problems) = load_run(dir, &split, &truth, &specs, &option_sets)?;
+        if run.missing > 0 {
+            errln!(
+                "note: {} of {} frames have no result file in {}: counted as frames without detections",
+                run.missing,
+                run.frames.len(),
+                dir.display()
+            );
+        }
+        if !run.evaluations[0].orientation_valid {
+            let which = if several {
+                format!("{}: ", dir.display())
+            } else {
+                String::new()
+            };
+            errln!(
+                "note: {which}some detections have alpha = -10 (no orientation): AOS is not computed"
+            );
+        }
         report(&problems);
         runs.push(run);
     }
@@ -613,6 +593,187 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     }
 }
 
+/// What every evaluation of one `eval` command line shares: the classes
+/// with their thresholds, the options (plain, then one per depth bin) and
+/// the split, checked.
+struct Setup {
+    specs: Vec<ClassSpec>,
+    options: Options,
+    /// `options`, then one per bin of `bins`.
+    option_sets: Vec<Options>,
+    bins: Vec<DepthRange>,
+    split: Split,
+    /// `--iou` was given (tables titled by threshold only).
+    sweep: bool,
+}
+
+fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
+    let mut specs = class_specs(&args.classes)?;
+    if !args.iou.is_empty() {
+        let mut ious: Vec<f64> = Vec::new();
+        for &iou in &args.iou {
+            if !(iou > 0.0 && iou <= 1.0) {
+                anyhow::bail!("--iou: {iou} is not an overlap in (0, 1]");
+            }
+            if !ious.contains(&iou) {
+                ious.push(iou);
+            }
+        }
+        specs = specs.into_iter().map(|s| s.with_ious(&ious)).collect();
+    }
+    let sweep = !args.iou.is_empty();
+    let options = Options {
+        r11: args.r11.into(),
+        recall_points: args.recall_points.into(),
+        depth: None,
+        difficulty: args.difficulty.into(),
+    };
+    let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
+    if !args.gt.is_dir() {
+        anyhow::bail!("--gt {}: not a directory", args.gt.display());
+    }
+    for dir in pred_dirs {
+        if !dir.is_dir() {
+            anyhow::bail!("--pred {}: not a directory", dir.display());
+        }
+    }
+    let data_dir = args.gt.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let ds = Dataset {
+        label_dir: args.gt.clone(),
+        calib_dir: data_dir.join("calib"),
+        image_dir: data_dir.join("image_2"),
+        imagesets_dir: imagesets_for(&args.gt),
+        data_dir,
+        // Evaluation never reads images.
+        pngs: Default::default(),
+    };
+    let split = ds.split(args.split.as_deref())?;
+    if split.ids.is_empty() {
+        anyhow::bail!("split '{}' has no frames", split.name);
+    }
+    let option_sets: Vec<Options> = std::iter::once(options)
+        .chain(bins.iter().map(|&b| Options {
+            depth: Some(b),
+            ..options
+        }))
+        .collect();
+    Ok(Setup {
+        specs,
+        options,
+        option_sets,
+        bins,
+        split,
+        sweep,
+    })
+}
+
+/// Where the detections of an evaluation come from.
+#[derive(Debug, Clone, Copy)]
+pub enum Predictions<'a> {
+    /// A result folder: one `NNNNNN.txt` per frame, a missing file meaning
+    /// no detections.
+    Dir(&'a Path),
+    /// Detections given per frame id (the Python package's
+    /// `evaluate_arrays`); a frame absent from the map has no detections.
+    Given(&'a std::collections::HashMap<String, Vec<Detection>>),
+}
+
+/// One evaluation as `eval` computes it before it prints: the evaluation,
+/// one per `--depth-bins` bin, and the problems of the files read.
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    pub split: Split,
+    pub bins: Vec<DepthRange>,
+    pub evaluation: Evaluation,
+    /// One evaluation per bin of `bins`.
+    pub by_depth: Vec<Evaluation>,
+    /// Every problem of the label and result files, in frame order.
+    pub problems: Vec<Problem>,
+    /// Frames without a result file (counted as without detections).
+    pub missing: usize,
+}
+
+impl EvalReport {
+    /// The errors among [`EvalReport::problems`].
+    pub fn errors(&self) -> usize {
+        self.problems
+            .iter()
+            .filter(|p| p.severity == Severity::Error)
+            .count()
+    }
+
+    /// The document of `--format json` for one run: [`to_json`] of the
+    /// evaluation, with `"by_depth"` when there are bins.
+    pub fn json(&self) -> Value {
+        let mut doc = to_json(&self.evaluation);
+        if !self.by_depth.is_empty() {
+            let bins: Map<String, Value> = self
+                .bins
+                .iter()
+                .zip(&self.by_depth)
+                .map(|(b, e)| (bin_key(b), to_json(e)))
+                .collect();
+            doc.as_object_mut()
+                .expect("an object")
+                .insert("by_depth".into(), Value::Object(bins));
+        }
+        doc
+    }
+}
+
+/// Reads the ground truth of `args.gt` and the detections of `preds` over
+/// the split and evaluates them as `eval` does for one run (`args.pred` is
+/// not read); prints and writes nothing (`--format`, `--out`,
+/// `--matches` and `--bootstrap` are left to the caller).
+pub fn evaluate_split(args: &EvalArgs, preds: Predictions) -> anyhow::Result<EvalReport> {
+    let dirs: Vec<&Path> = match preds {
+        Predictions::Dir(d) => vec![d],
+        Predictions::Given(_) => Vec::new(),
+    };
+    let Setup {
+        specs,
+        option_sets,
+        bins,
+        split,
+        ..
+    } = setup(args, &dirs)?;
+    let truth: Vec<LoadedTruth> = split
+        .ids
+        .par_iter()
+        .map(|id| load_truth(&args.gt, id))
+        .collect();
+    let mut problems: Vec<Problem> = truth.iter().flat_map(|t| t.problems.clone()).collect();
+    let (mut evaluations, missing) = match preds {
+        Predictions::Dir(dir) => {
+            let (run, run_problems) = load_run(dir, &split, &truth, &specs, &option_sets)?;
+            problems.extend(run_problems);
+            (run.evaluations, run.missing)
+        }
+        Predictions::Given(by_frame) => {
+            let frames: Vec<Frame> = split
+                .ids
+                .iter()
+                .zip(&truth)
+                .map(|(id, t)| Frame {
+                    ground_truth: t.ground_truth.clone(),
+                    detections: by_frame.get(id).cloned().unwrap_or_default(),
+                })
+                .collect();
+            (evaluate_each(&frames, &specs, &option_sets), 0)
+        }
+    };
+    let by_depth = evaluations.split_off(1);
+    let evaluation = evaluations.pop().expect("the plain run");
+    Ok(EvalReport {
+        split,
+        bins,
+        evaluation,
+        by_depth,
+        problems,
+        missing,
+    })
+}
+
 /// Reads one result folder for the split's frames and evaluates it: the
 /// run, and the problems found (its lines, its files outside the split).
 fn load_run(
@@ -621,7 +782,6 @@ fn load_run(
     truth: &[LoadedTruth],
     specs: &[ClassSpec],
     option_sets: &[Options],
-    several: bool,
 ) -> anyhow::Result<(Run, Vec<Problem>)> {
     let loaded: Vec<LoadedResults> = split
         .ids
@@ -642,29 +802,13 @@ fn load_run(
         det_lines.push(l.lines);
     }
     problems.extend(results_outside_split(dir, split)?);
-    if missing > 0 {
-        errln!(
-            "note: {missing} of {} frames have no result file in {}: counted as frames without detections",
-            frames.len(),
-            dir.display()
-        );
-    }
     let evaluations = evaluate_each(&frames, specs, option_sets);
-    if !evaluations[0].orientation_valid {
-        if several {
-            errln!(
-                "note: {}: some detections have alpha = -10 (no orientation): AOS is not computed",
-                dir.display()
-            );
-        } else {
-            errln!("note: some detections have alpha = -10 (no orientation): AOS is not computed");
-        }
-    }
     let run = Run {
         dir: dir.to_path_buf(),
         frames,
         det_lines,
         evaluations,
+        missing,
     };
     Ok((run, problems))
 }
@@ -1131,7 +1275,7 @@ fn class_tables(
 }
 
 /// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric.
-fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
+pub fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let jobs: Vec<(&ClassResult, Metric)> = e
         .classes

@@ -2,14 +2,17 @@
 //! with the seed paper's changes and geometric quantities.
 //!
 //! `encode` is pure (label + camera in, targets out), `augment` applies an
-//! augmented sample to a frame (labels, calibration, image), `arrays` declares
-//! every output array once and fills a frame's slabs, `objects` writes the
-//! object table, `manifest` is the typed `manifest.json`, and `npy` writes
-//! arrays as `.npy` files through memory maps.
+//! augmented sample to a frame (labels, calibration, image), `image` builds
+//! the normalised network input from a PNG by the sample's transform,
+//! `arrays` declares every output array once and fills a frame's slabs,
+//! `objects` writes the object table, `manifest` is the typed
+//! `manifest.json`, and `npy` writes arrays as `.npy` files through memory
+//! maps.
 
 pub mod arrays;
 pub mod augment;
 pub mod encode;
+pub mod image;
 pub mod manifest;
 pub mod npy;
 pub mod objects;

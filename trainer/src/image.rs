@@ -1,17 +1,10 @@
 //! Network input images: the PNG decoded, warped by the library's one image
 //! transform (MonoDLE's resize, with the sample's flip and crop when it is
-//! augmented; bilinear, black outside the image,
-//! [`kitti_prep::targets::augment::warp_bilinear`]), then MonoDLE's
-//! normalisation (ImageNet mean and std on [0, 1] RGB), channel-major.
+//! augmented; bilinear, black outside the image), then MonoDLE's
+//! normalisation: the library's [`kitti_prep::targets::image`].
 
-use std::path::Path;
-
-use kitti_prep::targets::augment::warp_bilinear;
 use kitti_prep::targets::encode::ImageTransform;
-
-/// ImageNet RGB mean and std, as MonoDLE normalises.
-pub const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
-pub const STD: [f32; 3] = [0.229, 0.224, 0.225];
+pub use kitti_prep::targets::image::{read_rgb, warp_normalise, MEAN, STD};
 
 /// `[[s, 0, tx], [0, s, ty]]`: image pixel to network-input pixel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,27 +41,6 @@ impl Affine {
     pub fn invert(&self, x: f64, y: f64) -> (f64, f64) {
         ((x - self.tx) / self.s, (y - self.ty) / self.s)
     }
-}
-
-/// Reads a PNG as 8-bit RGB: (width, height, row-major RGB bytes).
-pub fn read_rgb(path: &Path) -> anyhow::Result<(u32, u32, Vec<u8>)> {
-    use anyhow::Context as _;
-    let img = image::open(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let rgb = img.to_rgb8();
-    Ok((rgb.width(), rgb.height(), rgb.into_raw()))
-}
-
-/// Warps an RGB image into the network input of `t` and normalises it:
-/// `[3, H, W]` channel-major f32.
-pub fn warp_normalise(width: u32, height: u32, rgb: &[u8], t: &ImageTransform) -> Vec<f32> {
-    let plane = t.dst.0 as usize * t.dst.1 as usize;
-    let mut out = vec![0f32; 3 * plane];
-    warp_bilinear(width, height, rgb, t, |i, p| {
-        for c in 0..3 {
-            out[c * plane + i] = (p[c] / 255.0 - MEAN[c]) / STD[c];
-        }
-    });
-    out
 }
 
 #[cfg(test)]
