@@ -47,7 +47,7 @@ pub struct EvalArgs {
 
     /// Result folder: one NNNNNN.txt per frame in the label format with a
     /// 16th field, the score (any real number). A frame without a file has
-    /// no detections; a file for a frame outside the split is an error.
+    /// no detections; a file for a frame outside the split is a warning (not evaluated).
     /// Several runs (seeds, checkpoints): `--pred A --pred B` or `--pred
     /// A,B`; each is reported, then the mean, sample standard deviation,
     /// minimum and maximum of every figure (JSON: `{"runs": [{"name",
@@ -401,9 +401,11 @@ fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
 /// the rest are counted in one more line.
 const OUTSIDE_SPLIT_NAMED: usize = 10;
 
-/// The result files (`*.txt`) in `pred_dir` for frames not in the split:
-/// they are not evaluated, so a misnamed file (`1.txt` for `000001.txt`)
-/// or results against the wrong split do not pass unnoticed.
+/// The result files (`*.txt`) in `pred_dir` for frames not in the split,
+/// as warnings: they are not evaluated, so a misnamed file (`1.txt` for
+/// `000001.txt`) or results against the wrong split do not pass unnoticed.
+/// Not errors: evaluating a subset of a result folder (val results on a
+/// smaller split) is ordinary, and the figures are those of the split.
 fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<Problem>> {
     let ids: std::collections::HashSet<&str> = split.ids.iter().map(String::as_str).collect();
     let mut outside: Vec<PathBuf> = Vec::new();
@@ -428,7 +430,7 @@ fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<P
         .map(|path| {
             let stem = path.file_stem().unwrap_or_default().to_string_lossy();
             Problem::new(
-                Severity::Error,
+                Severity::Warning,
                 "frame",
                 Some(path),
                 format!(
@@ -440,7 +442,7 @@ fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<P
         .collect();
     if outside.len() > OUTSIDE_SPLIT_NAMED {
         problems.push(Problem::new(
-            Severity::Error,
+            Severity::Warning,
             "frame",
             Some(pred_dir),
             format!(

@@ -969,8 +969,9 @@ fn matches_refuses_other_names_and_input_folders() {
 }
 
 /// The bad result folders of the issue: a 15-field line, a score that is
-/// not a number, an unknown class, and files for frames outside the split;
-/// each named with its file (and line), the rest evaluated, exit 1; with
+/// not a number, an unknown class (errors), and files for frames outside
+/// the split (warnings); each named with its file (and line), the rest
+/// evaluated, exit 1; with
 /// several runs each run's problems name that run's files.
 #[test]
 fn bad_result_folders_name_each_run_file_and_line() {
@@ -1012,7 +1013,14 @@ fn bad_result_folders_name_each_run_file_and_line() {
             .lines()
             .find(|l| l.starts_with(&place) && l.contains(fragment))
             .unwrap_or_else(|| panic!("{place} {fragment}:\n{err}"));
-        assert!(line.contains("error"), "{line}");
+        // Files outside the split are warnings (not evaluated, figures
+        // unaffected); bad lines are errors.
+        let severity = if fragment.contains("is not in split") {
+            "warning"
+        } else {
+            "error"
+        };
+        assert!(line.contains(severity), "{line}");
     }
     // The good run has no problem of its own.
     assert!(!err.contains(good.to_str().unwrap()), "{err}");
