@@ -15,12 +15,9 @@ use kitti_prep::kitti::dataset::parse_size_table;
 use kitti_prep::kitti::label::{parse_labels, ScoreField};
 use kitti_prep::kitti::{Calib, Dataset, ImageSizes, LabelFile};
 use kitti_prep::targets::arrays::{array_specs, encode_into, FrameInput};
-use kitti_prep::targets::augment::{sample_rng, warp_bilinear};
+use kitti_prep::targets::augment::sample_rng;
 use kitti_prep::targets::encode::{SampleSpec, TargetConfig};
-
-/// ImageNet mean and std, as MonoDLE (and kitti-train) normalise.
-const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
-const STD: [f32; 3] = [0.229, 0.224, 0.225];
+use kitti_prep::targets::image::{read_rgb, warp_normalise};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -94,30 +91,48 @@ fn main() {
         return;
     }
     let (w, h) = cfg.input;
-    let plane = (w * h) as usize;
-    let mut input = vec![0f32; 3 * plane];
-    let mut best = f64::INFINITY;
-    for epoch in 0..5 {
-        let t0 = Instant::now();
+    let best_of = |mut f: Box<dyn FnMut(u64) + '_>| {
+        let mut best = f64::INFINITY;
+        for epoch in 0..5 {
+            let t0 = Instant::now();
+            f(epoch);
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        best * 1e3 / with_png.len() as f64
+    };
+    let decode = best_of(Box::new(|_| {
         for f in &with_png {
-            let rgb = image::open(ds.image_path(&f.0)).unwrap().to_rgb8();
-            let sample = SampleSpec {
+            read_rgb(&ds.image_path(&f.0)).unwrap();
+        }
+    }));
+    let decoded: Vec<_> = with_png
+        .iter()
+        .map(|f| read_rgb(&ds.image_path(&f.0)).unwrap())
+        .collect();
+    let warp = best_of(Box::new(|epoch| {
+        for (f, (iw, ih, rgb)) in with_png.iter().zip(&decoded) {
+            let t = SampleSpec {
                 augment: sampler.sample(&mut sample_rng(0, &f.0, epoch), f.3, cfg.input),
                 convention: DepthConvention::Geometric,
-            };
-            let t = sample.transform(f.3);
-            warp_bilinear(rgb.width(), rgb.height(), rgb.as_raw(), &t, |i, p| {
-                for c in 0..3 {
-                    input[c * plane + i] = (p[c] / 255.0 - MEAN[c]) / STD[c];
-                }
-            });
+            }
+            .transform(f.3);
+            std::hint::black_box(warp_normalise(*iw, *ih, rgb, &t));
+        }
+    }));
+    let whole = best_of(Box::new(|epoch| {
+        for f in &with_png {
+            let (iw, ih, rgb) = read_rgb(&ds.image_path(&f.0)).unwrap();
+            let t = SampleSpec {
+                augment: sampler.sample(&mut sample_rng(0, &f.0, epoch), f.3, cfg.input),
+                convention: DepthConvention::Geometric,
+            }
+            .transform(f.3);
+            std::hint::black_box(warp_normalise(iw, ih, &rgb, &t));
             sample_of(epoch, f);
         }
-        best = best.min(t0.elapsed().as_secs_f64());
-    }
+    }));
     println!(
-        "with the image (decode, warp to {w}x{h}, normalise), {} frames, one core: best {:.2} ms a frame",
+        "with the image, {} frames, one core, best of 5: PNG decode {decode:.2} ms, warp to {w}x{h} + normalise {warp:.2} ms, the whole sample (decode, warp, normalise, targets) {whole:.2} ms a frame",
         with_png.len(),
-        best * 1e3 / with_png.len() as f64
     );
 }

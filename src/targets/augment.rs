@@ -119,53 +119,165 @@ pub fn target_in_sample(target: &ObjectTarget, t: &ImageTransform) -> ObjectTarg
     out
 }
 
+/// Per-channel levels applied to the warped values: channel `c` of a
+/// pixel is written as `value * gain[c] + offset[c]`, `value` in `[0, 255]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Levels {
+    pub gain: [f32; 3],
+    pub offset: [f32; 3],
+}
+
+impl Levels {
+    /// The warped values as they are, in `[0, 255]`.
+    pub const IDENTITY: Levels = Levels {
+        gain: [1.0; 3],
+        offset: [0.0; 3],
+    };
+}
+
 /// Warps an 8-bit RGB image (row-major, `width x height`) into the
 /// network input of `t`, bilinear: every input pixel centre `(x + 0.5,
 /// y + 0.5)` is mapped back into the image and sampled between source pixel
 /// centres, black (0) outside the image, as PIL's affine transform leaves
-/// it. `put(i, rgb)` receives pixel `i = y * W_out + x` with channel values
-/// in `[0, 255]`.
-pub fn warp_bilinear(
+/// it. Returns `[3, H_out, W_out]` channel-major f32 with `levels` applied
+/// (with [`Levels::IDENTITY`], values in `[0, 255]`).
+///
+/// The transform is a scale, a shift and a mirror, with no rotation or
+/// shear, so an input column always reads the same two source columns and
+/// an input row the same two source rows: both are worked out once per
+/// axis ([`RowTaps`], [`ColumnTaps`]), and each input row is the blend of
+/// its two source rows (one pass over contiguous bytes) sampled at its
+/// columns, written straight into the three planes.
+pub fn warp_planes(
     width: u32,
     height: u32,
     rgb: &[u8],
     t: &ImageTransform,
-    mut put: impl FnMut(usize, [f32; 3]),
-) {
+    levels: &Levels,
+) -> Vec<f32> {
     let (dw, dh) = (t.dst.0 as usize, t.dst.1 as usize);
-    let (w, h) = (width as i64, height as i64);
-    let px = |x: i64, y: i64, c: usize| -> f32 {
-        if x < 0 || y < 0 || x >= w || y >= h {
-            0.0
-        } else {
-            rgb[((y * w + x) * 3) as usize + c] as f32
+    let (sw, sh) = (width as usize, height as usize);
+    assert_eq!(rgb.len(), sw * sh * 3, "RGB bytes");
+    // Image u of input column x (the mirror included), image v of input row y.
+    let columns = ColumnTaps::new(dw, sw, |x| t.invert(x + 0.5, 0.0).0);
+    let rows = RowTaps::new(dh, sh, |y| t.invert(0.0, y + 0.5).1);
+    let mut planes = vec![0f32; 3 * dw * dh];
+    let (red, rest) = planes.split_at_mut(dw * dh);
+    let (green, blue) = rest.split_at_mut(dw * dh);
+    // One blended source row, interleaved RGB, with a black pixel before
+    // and after it (padded pixel p is source pixel p - 1).
+    let mut blended = vec![0f32; (sw + 2) * 3];
+    let Levels { gain, offset } = *levels;
+    let output_rows = red
+        .chunks_exact_mut(dw)
+        .zip(green.chunks_exact_mut(dw))
+        .zip(blue.chunks_exact_mut(dw));
+    for (((red, green), blue), &(top, bottom)) in output_rows.zip(&rows.taps) {
+        let upper = &rgb[top.index * sw * 3..][..sw * 3];
+        let lower = &rgb[bottom.index * sw * 3..][..sw * 3];
+        for ((b, u), l) in blended[3..3 + sw * 3].iter_mut().zip(upper).zip(lower) {
+            *b = *u as f32 * top.weight + *l as f32 * bottom.weight;
         }
-    };
-    for y in 0..dh {
-        for x in 0..dw {
-            let (u, v) = t.invert(x as f64 + 0.5, y as f64 + 0.5);
-            let (fu, fv) = (u - 0.5, v - 0.5);
-            let (x0, y0) = (fu.floor() as i64, fv.floor() as i64);
-            let (ax, ay) = ((fu - x0 as f64) as f32, (fv - y0 as f64) as f32);
-            let mut out = [0f32; 3];
-            for (c, o) in out.iter_mut().enumerate() {
-                let top = px(x0, y0, c) * (1.0 - ax) + px(x0 + 1, y0, c) * ax;
-                let bottom = px(x0, y0 + 1, c) * (1.0 - ax) + px(x0 + 1, y0 + 1, c) * ax;
-                *o = top * (1.0 - ay) + bottom * ay;
-            }
-            put(y * dw + x, out);
+        let outputs = red.iter_mut().zip(green.iter_mut()).zip(blue.iter_mut());
+        let taps = columns.start.iter().zip(&columns.left).zip(&columns.right);
+        for (((r, g), b), ((&start, &wl), &wr)) in outputs.zip(taps) {
+            let pair = &blended[start as usize * 3..][..6];
+            *r = (pair[0] * wl + pair[3] * wr) * gain[0] + offset[0];
+            *g = (pair[1] * wl + pair[4] * wr) * gain[1] + offset[1];
+            *b = (pair[2] * wl + pair[5] * wr) * gain[2] + offset[2];
         }
+    }
+    planes
+}
+
+/// Where an output coordinate samples on one axis: `f = source - 0.5` in
+/// units of source pixels, between pixel `floor(f)` and the next, the
+/// second with weight `f - floor(f)`.
+fn neighbours(source: f64) -> (i64, f32) {
+    let f = source - 0.5;
+    let first = f.floor();
+    (first as i64, (f - first) as f32)
+}
+
+/// One source row of a bilinear sample: its index (clamped into the
+/// image) and its weight (0 when the row lies outside the image).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tap {
+    index: usize,
+    weight: f32,
+}
+
+/// The two source rows of every output row.
+struct RowTaps {
+    taps: Vec<(Tap, Tap)>,
+}
+
+impl RowTaps {
+    /// `source(o)`: the source coordinate (pixel centres at `i + 0.5`) of
+    /// output row `o`'s centre; `len`: the source height.
+    fn new(outputs: usize, len: usize, source: impl Fn(f64) -> f64) -> RowTaps {
+        // A row outside reads a row inside with weight 0, which adds 0.
+        let tap = |i: i64, weight: f32| match usize::try_from(i) {
+            Ok(index) if index < len => Tap { index, weight },
+            _ => Tap {
+                index: 0,
+                weight: 0.0,
+            },
+        };
+        let taps = (0..outputs)
+            .map(|o| {
+                let (first, a) = neighbours(source(o as f64));
+                (tap(first, 1.0 - a), tap(first + 1, a))
+            })
+            .collect();
+        RowTaps { taps }
     }
 }
 
-/// [`warp_bilinear`] into 8-bit RGB (rounded), row-major.
-pub fn warp_rgb8(width: u32, height: u32, rgb: &[u8], t: &ImageTransform) -> Vec<u8> {
-    let mut out = vec![0u8; t.dst.0 as usize * t.dst.1 as usize * 3];
-    warp_bilinear(width, height, rgb, t, |i, p| {
-        for c in 0..3 {
-            out[i * 3 + c] = p[c].round().clamp(0.0, 255.0) as u8;
+/// The two source columns of every output column, in pixels of the padded
+/// row of [`warp_planes`] (a black pixel on either side): output `x` is
+/// `left[x] * padded[start[x]] + right[x] * padded[start[x] + 1]`.
+struct ColumnTaps {
+    start: Vec<u32>,
+    left: Vec<f32>,
+    right: Vec<f32>,
+}
+
+impl ColumnTaps {
+    /// As [`RowTaps::new`], `len` the source width.
+    fn new(outputs: usize, len: usize, source: impl Fn(f64) -> f64) -> ColumnTaps {
+        let mut taps = ColumnTaps {
+            start: Vec::with_capacity(outputs),
+            left: Vec::with_capacity(outputs),
+            right: Vec::with_capacity(outputs),
+        };
+        for o in 0..outputs {
+            let (first, a) = neighbours(source(o as f64));
+            // A neighbour just off either edge reads the black padding; one
+            // farther off has both neighbours outside: weights 0.
+            let (start, wl, wr) = if (-1..len as i64).contains(&first) {
+                ((first + 1) as u32, 1.0 - a, a)
+            } else {
+                (0, 0.0, 0.0)
+            };
+            taps.start.push(start);
+            taps.left.push(wl);
+            taps.right.push(wr);
         }
-    });
+        taps
+    }
+}
+
+/// [`warp_planes`] into 8-bit RGB (rounded), row-major.
+pub fn warp_rgb8(width: u32, height: u32, rgb: &[u8], t: &ImageTransform) -> Vec<u8> {
+    let planes = warp_planes(width, height, rgb, t, &Levels::IDENTITY);
+    let plane = t.dst.0 as usize * t.dst.1 as usize;
+    let (red, rest) = planes.split_at(plane);
+    let (green, blue) = rest.split_at(plane);
+    let mut out = Vec::with_capacity(plane * 3);
+    for ((r, g), b) in red.iter().zip(green).zip(blue) {
+        out.extend([r, g, b].map(|v| v.round().clamp(0.0, 255.0) as u8));
+    }
     out
 }
 
@@ -516,12 +628,83 @@ mod tests {
             .iter()
             .flat_map(|v| [*v, *v, *v])
             .collect();
-        let mut first = [0f32; 3];
-        warp_bilinear(4, 2, &grey, &t, |i, p| {
-            if i == 0 {
-                first = p;
-            }
-        });
+        let planes = warp_planes(4, 2, &grey, &t, &Levels::IDENTITY);
+        let first = [planes[0], planes[4], planes[8]];
         assert!((first[0] - 25.0).abs() < 1e-4, "{first:?}");
+    }
+
+    /// The warp as first written: each input pixel mapped back on its own
+    /// and its four neighbours read with black outside the image.
+    fn warp_per_pixel(width: u32, height: u32, rgb: &[u8], t: &ImageTransform) -> Vec<[f32; 3]> {
+        let (w, h) = (width as i64, height as i64);
+        let px = |x: i64, y: i64, c: usize| -> f32 {
+            if x < 0 || y < 0 || x >= w || y >= h {
+                0.0
+            } else {
+                rgb[((y * w + x) * 3) as usize + c] as f32
+            }
+        };
+        let mut out = Vec::new();
+        for y in 0..t.dst.1 {
+            for x in 0..t.dst.0 {
+                let (u, v) = t.invert(x as f64 + 0.5, y as f64 + 0.5);
+                let (fu, fv) = (u - 0.5, v - 0.5);
+                let (x0, y0) = (fu.floor() as i64, fv.floor() as i64);
+                let (ax, ay) = ((fu - x0 as f64) as f32, (fv - y0 as f64) as f32);
+                let mut p = [0f32; 3];
+                for (c, o) in p.iter_mut().enumerate() {
+                    let top = px(x0, y0, c) * (1.0 - ax) + px(x0 + 1, y0, c) * ax;
+                    let bottom = px(x0, y0 + 1, c) * (1.0 - ax) + px(x0 + 1, y0 + 1, c) * ax;
+                    *o = top * (1.0 - ay) + bottom * ay;
+                }
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_separable_warp_gives_the_per_pixel_warps_values() {
+        // Small images so that sampled crops run off every edge; flips,
+        // crops and odd sizes from the sampler, plus extreme hand-made ones.
+        let mut rng = Rng::new(12);
+        let sampler = AugmentSampler::default();
+        let mut cases = Vec::new();
+        for k in 0..60u32 {
+            let src = (7 + k % 13, 3 + k % 7);
+            let dst = (5 + k % 11, 2 + k % 5);
+            cases.push((src, sampler.sample(&mut rng, src, dst).transform(src)));
+        }
+        let far = Augment {
+            flip: true,
+            scale: 0.6,
+            shift: (5.0, -2.0),
+            ..Augment::none((9, 4))
+        };
+        cases.push(((12, 5), far.transform((12, 5))));
+        for (src, t) in cases {
+            let rgb: Vec<u8> = (0..src.0 * src.1 * 3)
+                .map(|i| (i.wrapping_mul(2_654_435_761) >> 7) as u8)
+                .collect();
+            let planes = warp_planes(src.0, src.1, &rgb, &t, &Levels::IDENTITY);
+            let plane = (t.dst.0 * t.dst.1) as usize;
+            let got: Vec<[f32; 3]> = (0..plane)
+                .map(|i| [planes[i], planes[plane + i], planes[2 * plane + i]])
+                .collect();
+            let want = warp_per_pixel(src.0, src.1, &rgb, &t);
+            assert_eq!(got.len(), want.len());
+            // The blend runs rows first, the reference columns first: the
+            // same weights, rounded in another order (f32 on [0, 255]).
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                for c in 0..3 {
+                    assert!(
+                        (g[c] - w[c]).abs() < 1e-3,
+                        "{src:?} {t:?} pixel {i}: {g:?} {w:?}"
+                    );
+                }
+            }
+            // Each case covers pixels inside the image, not only black.
+            assert!(want.iter().flatten().any(|v| *v > 1.0), "{src:?} {t:?}");
+        }
     }
 }

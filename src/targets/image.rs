@@ -1,12 +1,12 @@
 //! Network input images: the PNG decoded to 8-bit RGB, warped by the
-//! sample's image transform ([`warp_bilinear`]: MonoDLE's resize, with the
+//! sample's image transform ([`warp_planes`]: MonoDLE's resize, with the
 //! flip and crop of an augmented sample), then MonoDLE's normalisation
 //! (ImageNet mean and std on [0, 1] RGB), channel-major. `kitti-train` and
 //! the Python package's `Dataset` both build their inputs here.
 
 use std::path::Path;
 
-use super::augment::warp_bilinear;
+use super::augment::{warp_planes, Levels};
 use super::encode::ImageTransform;
 
 /// ImageNet RGB mean and std, as MonoDLE normalises.
@@ -17,19 +17,18 @@ pub const STD: [f32; 3] = [0.229, 0.224, 0.225];
 pub fn read_rgb(path: &Path) -> anyhow::Result<(u32, u32, Vec<u8>)> {
     use anyhow::Context as _;
     let img = image::open(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let rgb = img.to_rgb8();
+    // into_rgb8 hands over an RGB PNG's buffer without a copy.
+    let rgb = img.into_rgb8();
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))
 }
 
 /// Warps an RGB image into the network input of `t` and normalises it:
-/// `[3, H, W]` channel-major f32.
+/// `[3, H, W]` channel-major f32, `(v / 255 - MEAN) / STD` as one multiply
+/// and add per value.
 pub fn warp_normalise(width: u32, height: u32, rgb: &[u8], t: &ImageTransform) -> Vec<f32> {
-    let plane = t.dst.0 as usize * t.dst.1 as usize;
-    let mut out = vec![0f32; 3 * plane];
-    warp_bilinear(width, height, rgb, t, |i, p| {
-        for c in 0..3 {
-            out[c * plane + i] = (p[c] / 255.0 - MEAN[c]) / STD[c];
-        }
-    });
-    out
+    let levels = Levels {
+        gain: std::array::from_fn(|c| 1.0 / (255.0 * STD[c])),
+        offset: std::array::from_fn(|c| -MEAN[c] / STD[c]),
+    };
+    warp_planes(width, height, rgb, t, &levels)
 }

@@ -172,7 +172,7 @@ pub trait PutLe {
 }
 
 macro_rules! put_le_impl {
-    ($($t:ty),*) => {$(
+    ($($t:ty => $bits:ty),*) => {$(
         impl PutLe for [$t] {
             fn put_le(&self, out: &mut [u8]) {
                 const N: usize = std::mem::size_of::<$t>();
@@ -183,10 +183,16 @@ macro_rules! put_le_impl {
 
             fn put_le_sparse(&self, out: &mut [u8], row_len: usize) {
                 const N: usize = std::mem::size_of::<$t>();
-                let zero = <$t>::default().to_le_bytes();
+                // The bit pattern, so that -0.0 counts as a value to write.
+                let bits = |v: &$t| <$bits>::from_le_bytes(v.to_le_bytes());
                 for (r, row) in self.chunks(row_len).enumerate() {
-                    let Some(first) = row.iter().position(|v| v.to_le_bytes() != zero) else { continue };
-                    let last = row.iter().rposition(|v| v.to_le_bytes() != zero).unwrap();
+                    // Most rows are empty: an OR over the row (no early
+                    // exit, so it vectorises) before looking for the span.
+                    if row.iter().fold(0, |any, v| any | bits(v)) == 0 {
+                        continue;
+                    }
+                    let first = row.iter().position(|v| bits(v) != 0).unwrap();
+                    let last = row.iter().rposition(|v| bits(v) != 0).unwrap();
                     let base = r * row_len * N;
                     row[first..=last].put_le(&mut out[base + first * N..base + (last + 1) * N]);
                 }
@@ -194,7 +200,7 @@ macro_rules! put_le_impl {
         }
     )*};
 }
-put_le_impl!(f32, i64, i16, u8);
+put_le_impl!(f32 => u32, i64 => u64, i16 => u16, u8 => u8);
 
 #[cfg(test)]
 mod tests {
@@ -224,10 +230,12 @@ mod tests {
         }
         w.release(0, 3);
         w.finish().unwrap();
-        let mut sparse = vec![0u8; 12];
-        [0.0f32, 2.5, 0.0].put_le_sparse(&mut sparse, 3);
+        let mut sparse = vec![0u8; 24];
+        [0.0f32, 2.5, 0.0, 0.0, 0.0, -0.0].put_le_sparse(&mut sparse, 3);
         assert_eq!(&sparse[4..8], &2.5f32.to_le_bytes());
-        assert!(sparse[..4].iter().chain(&sparse[8..]).all(|b| *b == 0));
+        assert!(sparse[..4].iter().chain(&sparse[8..20]).all(|b| *b == 0));
+        // A negative zero is a value (its sign bit), in a row of its own.
+        assert_eq!(&sparse[20..], &(-0.0f32).to_le_bytes());
         let bytes = std::fs::read(&p).unwrap();
         let data = &bytes[npy_header(Dtype::I16, &[3, 2]).len()..];
         let vals: Vec<i16> = data
