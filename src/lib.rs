@@ -6,6 +6,7 @@
 //! - [`targets`]: pure target encoders and the `.npy` writer.
 //! - [`stats`]: the object table and the statistics tables (polars).
 //! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
+//! - [`rng`]: the one seeded generator (SplitMix64).
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
 //! - [`commands`]: one module per subcommand, each a thin layer over these.
 
@@ -18,5 +19,6 @@ pub mod io;
 pub mod kitti;
 pub mod plot;
 pub mod problem;
+pub mod rng;
 pub mod stats;
 pub mod targets;

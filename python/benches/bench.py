@@ -38,10 +38,11 @@ def main():
     best, med = per_item(ds, 3)
     print(f"ds[i] without image, shared train ({len(ds)} frames): "
           f"best {best * 1e3:.3f} ms, median {med * 1e3:.3f} ms per item")
-    fx = kitti_prep.Dataset(REPO / "fixtures" / "kitti", "trainval")
-    best, med = per_item(fx, 10)
-    print(f"ds[i] with image (decode, warp to 1280x384, normalise), 6 fixture frames: "
-          f"best {best * 1e3:.2f} ms, median {med * 1e3:.2f} ms per item")
+    for augment in (False, True):
+        fx = kitti_prep.Dataset(REPO / "fixtures" / "kitti", "trainval", augment=augment)
+        best, med = per_item(fx, 20)
+        print(f"ds[i] with image (decode, warp to 1280x384, normalise), augment={augment}, "
+              f"6 fixture frames: best {best * 1e3:.2f} ms, median {med * 1e3:.2f} ms per item")
     fx = kitti_prep.Dataset(REPO / "fixtures" / "kitti", "trainval", load_images=False)
     best, med = per_item(fx, 10)
     print(f"ds[i] without image, same 6 frames: best {best * 1e3:.3f} ms, median {med * 1e3:.3f} ms")

@@ -11,7 +11,7 @@
 //! repeats pass-1 scores `w_f` times, picks its recall thresholds and adds
 //! each frame's counts `w_f` times: no overlap is computed again.
 //!
-//! The resamples come from [`SplitMix64`] seeded with the user's seed, drawn
+//! The resamples come from [`Rng`] (SplitMix64) seeded with the user's seed, drawn
 //! in sequence before any is evaluated, so a seed gives the same resamples,
 //! and the same figures to the bit, whatever the number of threads.
 //!
@@ -23,48 +23,13 @@ use rayon::prelude::*;
 use super::curve::Counts;
 use super::matching::{count_at_threshold, true_positive_scores};
 use super::*;
-
-/// SplitMix64 (Steele, Lea and Flood, "Fast splittable pseudorandom number
-/// generators", 2014): a 64-bit state advanced by a constant and mixed; small,
-/// fast and well distributed, enough to draw resamples.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub fn new(seed: u64) -> SplitMix64 {
-        SplitMix64(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (`n > 0`), without bias: the high half of a 128-bit
-    /// product, drawing again in the rare case the low half falls in the
-    /// part of the range that would favour some values (Lemire, "Fast
-    /// random integer generation in an interval", 2019).
-    pub fn below(&mut self, n: u64) -> u64 {
-        assert!(n > 0, "below(0)");
-        let mut m = u128::from(self.next_u64()) * u128::from(n);
-        if (m as u64) < n {
-            let reject_under = n.wrapping_neg() % n;
-            while (m as u64) < reject_under {
-                m = u128::from(self.next_u64()) * u128::from(n);
-            }
-        }
-        (m >> 64) as u64
-    }
-}
+use crate::rng::Rng;
 
 /// The frame multiplicities of `n` bootstrap resamples of `frames` frames:
 /// `out[r][f]` is how many of resample `r`'s `frames` draws (with
 /// replacement) took frame `f`. All drawn in order from one generator.
 pub fn resample_weights(frames: usize, n: usize, seed: u64) -> Vec<Vec<u32>> {
-    let mut rng = SplitMix64::new(seed);
+    let mut rng = Rng::from_state(seed);
     (0..n)
         .map(|_| {
             let mut w = vec![0u32; frames];
@@ -521,7 +486,7 @@ pub fn bootstrap(sets: &[Resampler], n: usize, seed: u64) -> Bootstrap {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{as_detection, car_gt, random_frames, specs, Rng};
+    use super::super::tests::{as_detection, car_gt, random_frames, specs};
     use super::*;
     use crate::geometry::Rect;
 
@@ -564,7 +529,7 @@ mod tests {
 
     #[test]
     fn weights_of_one_give_exactly_evaluate() {
-        let frames = random_frames(&mut Rng(5), 300);
+        let frames = random_frames(&mut Rng::from_state(5), 300);
         let classes = specs();
         let runs = option_sets();
         let r = Resampler::new(&frames, &classes, &runs);
@@ -577,14 +542,14 @@ mod tests {
 
     #[test]
     fn weights_equal_the_repeated_frame_list() {
-        let frames = random_frames(&mut Rng(11), 200);
+        let frames = random_frames(&mut Rng::from_state(11), 200);
         let classes = specs();
         let runs = option_sets();
         let r = Resampler::new(&frames, &classes, &runs);
-        let mut rng = Rng(3);
+        let mut rng = Rng::from_state(3);
         for _ in 0..3 {
             let w: Vec<u32> = (0..frames.len())
-                .map(|_| (rng.next() * 3.2) as u32)
+                .map(|_| (rng.uniform() * 3.2) as u32)
                 .collect();
             let got = r.evaluate_weighted(&w);
             assert_eq!(got, evaluate_each(&repeated(&frames, &w), &classes, &runs));
@@ -642,17 +607,7 @@ mod tests {
     }
 
     #[test]
-    fn splitmix64_known_values_and_unbiased_range() {
-        // The generator's first output for seed 0 (Vigna's reference code).
-        assert_eq!(SplitMix64::new(0).next_u64(), 0xE220_A839_7B1D_CDAF);
-        let mut rng = SplitMix64::new(9);
-        let mut hist = [0u32; 3];
-        for _ in 0..30_000 {
-            hist[rng.below(3) as usize] += 1;
-        }
-        for h in hist {
-            assert!((9_500..10_500).contains(&h), "{hist:?}");
-        }
+    fn resamples_draw_every_frame_count_with_replacement() {
         let w = resample_weights(17, 5, 1);
         assert!(w.iter().all(|r| r.iter().sum::<u32>() == 17));
         assert_ne!(w[0], w[1]);
@@ -660,12 +615,16 @@ mod tests {
 
     #[test]
     fn seeded_bootstraps_are_reproducible_whatever_the_threads() {
-        let frames = random_frames(&mut Rng(21), 150);
+        let frames = random_frames(&mut Rng::from_state(21), 150);
         let classes = specs();
         let runs = [Options::default()];
         let sets = [
             Resampler::new(&frames, &classes, &runs),
-            Resampler::new(&random_frames(&mut Rng(22), 150), &classes, &runs),
+            Resampler::new(
+                &random_frames(&mut Rng::from_state(22), 150),
+                &classes,
+                &runs,
+            ),
         ];
         let on_threads = |threads: usize, seed: u64| {
             rayon::ThreadPoolBuilder::new()

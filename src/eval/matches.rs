@@ -230,14 +230,15 @@ fn match_set(
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{random_frames, specs, Rng};
+    use super::super::tests::{random_frames, specs};
     use super::*;
+    use crate::rng::Rng;
 
     /// The rows' statuses add up to the moderate curve's counts at its
     /// last threshold, for every class and overlap kind.
     #[test]
     fn rows_add_up_to_the_curve_at_its_lowest_threshold() {
-        let frames = random_frames(&mut Rng(8), 400);
+        let frames = random_frames(&mut Rng::from_state(8), 400);
         let classes = specs();
         let e = evaluate(&frames, &classes, Options::default());
         let sets = object_matches(

@@ -39,22 +39,7 @@ pub(super) fn specs() -> Vec<ClassSpec> {
         .collect()
 }
 
-/// A small deterministic generator (splitmix64), enough for test data.
-pub(super) struct Rng(pub(super) u64);
-
-impl Rng {
-    pub(super) fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    pub(super) fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next()
-    }
-}
+pub(super) use crate::rng::Rng;
 
 /// Frames of random objects of the three classes (and some Vans,
 /// Person_sitting and DontCare), 2D boxes loosely tied to the 3D position.
@@ -70,10 +55,10 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
     ];
     (0..n)
         .map(|_| {
-            let k = (rng.next() * 8.0) as usize;
+            let k = (rng.uniform() * 8.0) as usize;
             let ground_truth = (0..k)
                 .map(|_| {
-                    let class = classes[(rng.next() * classes.len() as f64) as usize];
+                    let class = classes[(rng.uniform() * classes.len() as f64) as usize];
                     let z = rng.range(5.0, 60.0);
                     let x = rng.range(-15.0, 15.0);
                     let u = 600.0 + 700.0 * x / z;
@@ -82,15 +67,15 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
                         class,
                         bbox: Rect::new(u - h, 180.0, u + h, 180.0 + h),
                         alpha: rng.range(-3.0, 3.0),
-                        truncation: if rng.next() < 0.5 {
+                        truncation: if rng.uniform() < 0.5 {
                             0.0
                         } else {
                             rng.range(0.0, 0.6)
                         },
-                        occlusion: if rng.next() < 0.5 {
+                        occlusion: if rng.uniform() < 0.5 {
                             0
                         } else {
-                            (rng.next() * 3.5) as i32
+                            (rng.uniform() * 3.5) as i32
                         },
                         box3d: Box3d {
                             h: rng.range(1.4, 1.8),
@@ -106,11 +91,11 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
                 .collect::<Vec<_>>();
             let mut detections: Vec<Detection> = Vec::new();
             for g in &ground_truth {
-                if g.class == ObjectClass::DontCare || rng.next() >= 0.8 {
+                if g.class == ObjectClass::DontCare || rng.uniform() >= 0.8 {
                     continue;
                 }
                 detections.push({
-                    let mut d = as_detection(g, (rng.next() * 20.0).round() / 4.0);
+                    let mut d = as_detection(g, (rng.uniform() * 20.0).round() / 4.0);
                     let s = 0.05 * g.box3d.z / 10.0;
                     d.box3d.x += rng.range(-s, s);
                     d.box3d.z += rng.range(-3.0 * s, 3.0 * s);
@@ -118,19 +103,19 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
                     d.bbox.x1 += rng.range(-4.0, 4.0);
                     d.bbox.y2 += rng.range(-4.0, 4.0);
                     d.alpha += rng.range(-0.5, 0.5);
-                    if rng.next() < 0.1 {
+                    if rng.uniform() < 0.1 {
                         d.class = Some(ObjectClass::Pedestrian);
                     }
                     d
                 });
             }
-            for _ in 0..(rng.next() * 3.0) as usize {
+            for _ in 0..(rng.uniform() * 3.0) as usize {
                 let z = rng.range(5.0, 60.0);
                 let x = rng.range(-15.0, 15.0);
                 let u = 600.0 + 700.0 * x / z;
                 let h = 700.0 * 1.6 / z;
                 detections.push(Detection {
-                    class: Some(classes[(rng.next() * 4.0) as usize]),
+                    class: Some(classes[(rng.uniform() * 4.0) as usize]),
                     bbox: Rect::new(u - h, 180.0, u + h, 180.0 + h),
                     alpha: 0.0,
                     box3d: Box3d {
@@ -178,7 +163,7 @@ pub(super) fn perfectly_detected_frames(
     n: usize,
     score: impl Fn(usize) -> f64,
 ) -> Vec<Frame> {
-    separated_frames(&mut Rng(seed), n)
+    separated_frames(&mut Rng::from_state(seed), n)
         .into_iter()
         .map(|f| {
             let detections = f
@@ -370,7 +355,7 @@ fn alpha_minus_ten_disables_orientation() {
 /// threshold on its own.
 #[test]
 fn grouped_counting_equals_counting_each_threshold() {
-    let mut rng = Rng(42);
+    let mut rng = Rng::from_state(42);
     let frames = random_frames(&mut rng, 400);
     let classes = specs();
     let prepared: Vec<Prepared> = frames.iter().map(|f| prepare(f, &classes)).collect();
@@ -675,11 +660,11 @@ fn depth_bins_ignore_ground_truth_outside_and_optionally_detections() {
 /// metric and IoU, whichever side the bin filters.
 #[test]
 fn labels_as_predictions_give_100_in_every_depth_bin() {
-    let mut rng = Rng(7);
+    let mut rng = Rng::from_state(7);
     let frames: Vec<Frame> = (0..40)
         .map(|i| {
-            let z = 5.0 + 55.0 * rng.next();
-            let x = -5.0 + 10.0 * rng.next();
+            let z = 5.0 + 55.0 * rng.uniform();
+            let x = -5.0 + 10.0 * rng.uniform();
             let h = 3000.0 / z;
             let u = 600.0 + 700.0 * x / z;
             let g = car_gt(

@@ -17,6 +17,7 @@ use std::f64::consts::PI;
 
 use super::angles::wrap_angle;
 use super::clip2d::Rect;
+use crate::rng::Rng;
 
 /// The mirror's pixel convention, as written into manifests.
 pub const MIRROR_CONVENTION: &str = "W - u (continuous pixel coordinates)";
@@ -285,44 +286,12 @@ impl SampleCalibration {
     }
 }
 
-/// A small seeded generator (SplitMix64), so that a seed gives the same
-/// augmentations on every machine and thread count.
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
-    }
-
-    /// The generator of one sample: copy `copy` of the frame numbered
-    /// `frame` under `seed`, independent of the order samples are drawn in.
-    pub fn for_sample(seed: u64, frame: u64, copy: u64) -> Rng {
-        let mut a = Rng::new(seed);
-        let mut b = Rng::new(a.next_u64() ^ frame);
-        Rng::new(b.next_u64() ^ copy.wrapping_mul(0xD1B5_4A32_D192_ED03))
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)` with 53 random bits.
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Standard normal by Box-Muller (one of the pair; the other is
-    /// dropped so every draw costs the same two uniforms).
-    pub fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform(); // (0, 1]: the log is finite
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
+/// The generator of one sample: copy `copy` of the frame numbered `frame`
+/// under `seed`, independent of the order samples are drawn in.
+pub fn sample_generator(seed: u64, frame: u64, copy: u64) -> Rng {
+    let mut a = Rng::new(seed);
+    let mut b = Rng::new(a.next_u64() ^ frame);
+    Rng::new(b.next_u64() ^ copy.wrapping_mul(0xD1B5_4A32_D192_ED03))
 }
 
 /// The distributions augmentations are drawn from; `Default` is MonoDLE's
@@ -530,11 +499,11 @@ mod tests {
             .filter(|a| !a.is_crop())
             .all(|a| a.scale == 1.0 && a.shift == (0.0, 0.0)));
         // Seeded: the same seed draws the same, per sample.
-        let a = s.sample(&mut Rng::for_sample(3, 42, 1), IMAGE, OUT);
-        let b = s.sample(&mut Rng::for_sample(3, 42, 1), IMAGE, OUT);
+        let a = s.sample(&mut sample_generator(3, 42, 1), IMAGE, OUT);
+        let b = s.sample(&mut sample_generator(3, 42, 1), IMAGE, OUT);
         assert_eq!(a, b);
         let others: Vec<Augment> = (0..8)
-            .map(|k| s.sample(&mut Rng::for_sample(3, 42, k), IMAGE, OUT))
+            .map(|k| s.sample(&mut sample_generator(3, 42, k), IMAGE, OUT))
             .collect();
         assert!(others.windows(2).any(|w| w[0] != w[1]));
         assert_eq!(

@@ -9,12 +9,13 @@
 use nalgebra::Vector3;
 
 use super::encode::{encode_sample, ImageTransform, ObjectTarget, SampleSpec, TargetConfig};
-use crate::geometry::augment::{mirror_angle, Augment, AugmentSampler, Rng};
+use crate::geometry::augment::{mirror_angle, sample_generator, Augment, AugmentSampler};
 use crate::geometry::box3d::box_corners;
 use crate::geometry::projection::{near_clipped_vertices, Camera, Divisor};
 use crate::geometry::Rect;
 use crate::kitti::label::LineContent;
 use crate::kitti::{Calib, Label, LabelFile};
+use crate::rng::Rng;
 
 /// The generator of copy `copy` of frame `id` under `seed`: keyed by the
 /// frame id (FNV-1a), so a frame gets the same augmentations in any split,
@@ -23,7 +24,7 @@ pub fn sample_rng(seed: u64, id: &str, copy: u64) -> Rng {
     let key = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     });
-    Rng::for_sample(seed, key, copy)
+    sample_generator(seed, key, copy)
 }
 
 /// The `copies` samples `targets --augment`, `check-aug` and the trainer

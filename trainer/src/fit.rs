@@ -12,7 +12,7 @@ use crate::loss::{losses, LossTerms};
 use crate::model::{GeoMode, ModelConfig, Network};
 use crate::nn::Builder;
 use crate::optim::{geo_warmup, step_lr, Adam};
-use crate::rng::Rng;
+use kitti_prep::rng::Rng;
 
 /// Train the seed paper's geometry-guided network on the targets of one
 /// split (`kitti-prep targets`).

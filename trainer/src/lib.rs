@@ -26,7 +26,6 @@ pub mod ops;
 pub mod optim;
 pub mod plot;
 pub mod predict;
-pub mod rng;
 
 use clap::{Parser, Subcommand};
 use kitti_prep::commands::{is_broken_pipe, Outcome, EXIT_ERROR};

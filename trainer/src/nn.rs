@@ -8,7 +8,7 @@ use std::rc::Rc;
 
 use candle_core::{DType, Device, Result, Tensor, Var, D};
 
-use crate::rng::Rng;
+use kitti_prep::rng::Rng;
 
 /// Every tensor of a model by name: trainable parameters (optimised,
 /// saved) and buffers (running statistics: saved, never optimised).

@@ -564,8 +564,8 @@ impl CustomOp1 for Downsum2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Rng;
     use candle_core::{Device, Var};
+    use kitti_prep::rng::Rng;
 
     fn randn(shape: &[usize], seed: u64) -> Tensor {
         let mut r = Rng::new(seed);
