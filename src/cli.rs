@@ -61,14 +61,24 @@ pub fn run_to_exit_code(command: Command) -> ExitCode {
 /// compares them; `KITTI_PREP_UPDATE_DOCS=1 cargo test` rewrites it).
 pub fn markdown_reference() -> String {
     use clap::CommandFactory;
-    let mut cmd = Cli::command().term_width(100);
-    cmd.build();
-    let mut out = String::from(
+    render_reference(
+        Cli::command(),
         "# Command-line reference\n\n\
          Generated from the clap definitions in `src/` (the same text as `--help`);\n\
          do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test it docs`.\n\n",
-    );
-    out.push_str("## kitti-prep\n\n```text\n");
+    )
+}
+
+/// The Markdown reference of a clap command: `heading` (title and
+/// provenance), then the long help of the command and of each subcommand
+/// under a `## NAME SUB` heading, wrapped at 100 columns. Shared by the
+/// `kitti-prep` and `kitti-train` references.
+pub fn render_reference(cmd: clap::Command, heading: &str) -> String {
+    let mut cmd = cmd.term_width(100);
+    cmd.build();
+    let bin = cmd.get_name().to_string();
+    let mut out = String::from(heading);
+    out.push_str(&format!("## {bin}\n\n```text\n"));
     out.push_str(&cmd.render_long_help().to_string());
     out.push_str("```\n");
     for sub in cmd.get_subcommands_mut() {
@@ -76,7 +86,7 @@ pub fn markdown_reference() -> String {
         if name == "help" {
             continue;
         }
-        out.push_str(&format!("\n## kitti-prep {name}\n\n```text\n"));
+        out.push_str(&format!("\n## {bin} {name}\n\n```text\n"));
         out.push_str(&sub.render_long_help().to_string());
         out.push_str("```\n");
     }

@@ -352,21 +352,7 @@ mod tests {
     use crate::geometry::projection::{Camera, Divisor};
     use nalgebra::Vector3;
 
-    /// P2 of KITTI frame 000000.
-    const P2: [f64; 12] = [
-        7.070493e+02,
-        0.0,
-        6.040814e+02,
-        4.575831e+01,
-        0.0,
-        7.070493e+02,
-        1.805066e+02,
-        -3.454157e-01,
-        0.0,
-        0.0,
-        1.0,
-        4.981016e-03,
-    ];
+    use crate::geometry::projection::tests::P2_000000 as P2;
     const IMAGE: (u32, u32) = (1242, 375);
     const OUT: (u32, u32) = (1280, 384);
 

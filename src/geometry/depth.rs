@@ -215,22 +215,9 @@ mod tests {
     use crate::geometry::box3d::{box_corners, dz_max, Box3d};
     use crate::geometry::projection::{project_box, Camera, ClipMode, Divisor};
 
-    /// P2 of KITTI frame 000000: `K [I | t]` with t = K^-1 P2[:, 3], whose
-    /// z component is P2[2, 3] = 4.981016e-03 m.
-    const P2_000000: [f64; 12] = [
-        7.070493e+02,
-        0.0,
-        6.040814e+02,
-        4.575831e+01,
-        0.0,
-        7.070493e+02,
-        1.805066e+02,
-        -3.454157e-01,
-        0.0,
-        0.0,
-        1.0,
-        4.981016e-03,
-    ];
+    // P2 of KITTI frame 000000: `K [I | t]` with t = K^-1 P2[:, 3], whose
+    // z component is P2[2, 3] = 4.981016e-03 m.
+    use crate::geometry::projection::tests::P2_000000;
 
     #[test]
     fn exact_variant_recovers_the_label_depth_through_a_real_p2() {

@@ -225,10 +225,11 @@ pub fn project_box(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    /// P2 of KITTI frame 000000 (recording day 2011_09_28).
+    /// P2 of KITTI frame 000000 (recording day 2011_09_28), the tests'
+    /// calibration across the geometry modules.
     pub(crate) const P2_000000: [f64; 12] = [
         7.070493e+02,
         0.0,

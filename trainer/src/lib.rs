@@ -93,24 +93,10 @@ pub fn exit_code(result: anyhow::Result<Outcome>) -> u8 {
 /// test compares them; `KITTI_PREP_UPDATE_DOCS=1` rewrites it).
 pub fn markdown_reference() -> String {
     use clap::CommandFactory;
-    let mut cmd = Cli::command().term_width(100);
-    cmd.build();
-    let mut out = String::from(
+    kitti_prep::cli::render_reference(
+        Cli::command(),
         "# kitti-train command-line reference\n\n\
          Generated from the clap definitions in `trainer/src/` (the same text as `--help`);\n\
          do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test -p kitti-train --test it docs`.\n\n",
-    );
-    out.push_str("## kitti-train\n\n```text\n");
-    out.push_str(&cmd.render_long_help().to_string());
-    out.push_str("```\n");
-    for sub in cmd.get_subcommands_mut() {
-        let name = sub.get_name().to_string();
-        if name == "help" {
-            continue;
-        }
-        out.push_str(&format!("\n## kitti-train {name}\n\n```text\n"));
-        out.push_str(&sub.render_long_help().to_string());
-        out.push_str("```\n");
-    }
-    out
+    )
 }

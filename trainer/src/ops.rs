@@ -363,12 +363,7 @@ impl CustomOp3 for BatchNormTrain {
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let packed =
             x.apply_op3_no_bwd(gamma, &grad.contiguous()?, &BatchNormGrad { eps: self.eps })?;
-        let (total, c) = (x.elem_count(), gamma.elem_count());
-        Ok((
-            Some(packed.narrow(0, 0, total)?.reshape(x.shape())?),
-            Some(packed.narrow(0, total, c)?),
-            Some(packed.narrow(0, total + c, c)?),
-        ))
+        unpack_grads(&packed, x, gamma.elem_count())
     }
 }
 
@@ -474,13 +469,21 @@ impl CustomOp3 for ChannelAffine {
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let packed = x.apply_op3_no_bwd(scale, &grad.contiguous()?, &ChannelAffineGrad)?;
-        let (total, c) = (x.elem_count(), scale.elem_count());
-        Ok((
-            Some(packed.narrow(0, 0, total)?.reshape(x.shape())?),
-            Some(packed.narrow(0, total, c)?),
-            Some(packed.narrow(0, total + c, c)?),
-        ))
+        unpack_grads(&packed, x, scale.elem_count())
     }
+}
+
+/// The three gradients of a per-channel op whose backward packs them into
+/// one flat tensor: `dx` (as many values as `x`, in `x`'s shape), then the
+/// `channels` values of the first and of the second per-channel input.
+type Grads3 = (Option<Tensor>, Option<Tensor>, Option<Tensor>);
+fn unpack_grads(packed: &Tensor, x: &Tensor, channels: usize) -> Result<Grads3> {
+    let total = x.elem_count();
+    Ok((
+        Some(packed.narrow(0, 0, total)?.reshape(x.shape())?),
+        Some(packed.narrow(0, total, channels)?),
+        Some(packed.narrow(0, total + channels, channels)?),
+    ))
 }
 
 impl CustomOp3 for ChannelAffineGrad {
