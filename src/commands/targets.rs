@@ -147,8 +147,13 @@ pub enum BoxesArg {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MeanSizeArg {
+    /// MonoDLE's table (`meanshape: True`; its Car length 3.526 m).
     Monodle,
+    /// GUPNet's table (Car length 3.883 m).
     Gupnet,
+    /// No mean: the residual is the size itself, as MonoDLE's shipped
+    /// config (`meanshape: False`) trains.
+    None,
 }
 
 impl From<CenterArg> for CenterMode {
@@ -174,6 +179,7 @@ impl From<MeanSizeArg> for MeanSizes {
         match m {
             MeanSizeArg::Monodle => MeanSizes::Monodle,
             MeanSizeArg::Gupnet => MeanSizes::Gupnet,
+            MeanSizeArg::None => MeanSizes::None,
         }
     }
 }

@@ -79,11 +79,15 @@ pub enum MeanSizes {
     Monodle,
     /// GUPNet's table.
     Gupnet,
+    /// Zeros: the size residual is the size (MonoDLE with `meanshape:
+    /// False`, its shipped config, zeroes its table).
+    None,
 }
 
 impl MeanSizes {
     pub fn of(&self, class: ObjectClass) -> [f64; 3] {
         match (class, self) {
+            (_, MeanSizes::None) => [0.0; 3],
             (ObjectClass::Pedestrian, _) => [1.76255119, 0.66068622, 0.84422524],
             (ObjectClass::Cyclist, _) => [1.73698127, 0.59706367, 1.76282397],
             (ObjectClass::Car, MeanSizes::Monodle) => {
@@ -647,6 +651,19 @@ mod tests {
         assert_eq!(t.radius, 5);
         assert_eq!((t.heading_bin, t.heading_res), (0, 0.0));
         assert!((t.size_3d_residual[2] - (4.0 - 3.52588311640418)).abs() < 1e-12);
+        let gupnet = TargetConfig {
+            mean_sizes: MeanSizes::Gupnet,
+            ..config()
+        };
+        let none = TargetConfig {
+            mean_sizes: MeanSizes::None,
+            ..config()
+        };
+        let residual = |cfg: &TargetConfig| {
+            encode_frame(&labels, &cam, &calib, (1280, 384), cfg)[0].size_3d_residual
+        };
+        assert!((residual(&gupnet)[2] - (4.0 - 3.88311640418)).abs() < 1e-12);
+        assert_eq!(residual(&none), t.size_3d);
         // dz_max = (l |sin 0| + w |cos 0|) / 2 = 0.8.
         let g = t.geometry;
         assert!((g.dz_max - 0.8).abs() < 1e-12);
