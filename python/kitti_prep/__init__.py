@@ -500,7 +500,8 @@ class Dataset:
         **target_options: every other flag of ``kitti-prep targets``,
             underscores for dashes: ``stride``, ``center="3d"|"2d"``,
             ``max_objects``, ``depth_range=(2, 65)``,
-            ``mean_size="monodle"|"gupnet"|"none"``, ``merge_classes``,
+            ``mean_size="monodle"|"gupnet"|"none"``,
+            ``cell_rounding="floor"|"truncate"``, ``merge_classes``,
             ``keep_unknown_difficulty``, ``clip``, ``near``,
             ``image_size=(W, H)``.
 

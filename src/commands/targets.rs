@@ -18,7 +18,7 @@ use crate::kitti::{Dataset, ObjectClass};
 use crate::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
 use crate::targets::augment::seeded_samples;
 use crate::targets::encode::{
-    BoxSource, CenterMode, MeanSizes, ObjectTarget, SampleSpec, TargetConfig,
+    BoxSource, CellRounding, CenterMode, MeanSizes, ObjectTarget, SampleSpec, TargetConfig,
 };
 use crate::targets::manifest::{
     self, ArrayRecord, AugmentRecord, FailedFrame, Manifest, SampleRecord, TargetOptions,
@@ -87,6 +87,12 @@ pub struct TargetsArgs {
     #[arg(long, value_enum, default_value_t = MeanSizeArg::Monodle)]
     pub mean_size: MeanSizeArg,
 
+    /// How a heatmap centre becomes its cell: floor (a centre left of or
+    /// above the map is outside it) or truncate (toward zero, as MonoDLE:
+    /// centres in (-1, 0) land on cell 0 and are kept).
+    #[arg(long, value_enum, default_value_t = CellRoundingArg::Floor)]
+    pub cell_rounding: CellRoundingArg,
+
     /// Also draw Van and Truck on the Car channel (heatmap only, no slot).
     #[arg(long)]
     pub merge_classes: bool,
@@ -143,6 +149,21 @@ pub enum CenterArg {
 pub enum BoxesArg {
     Projected,
     Annotated,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CellRoundingArg {
+    Floor,
+    Truncate,
+}
+
+impl From<CellRoundingArg> for CellRounding {
+    fn from(r: CellRoundingArg) -> Self {
+        match r {
+            CellRoundingArg::Floor => CellRounding::Floor,
+            CellRoundingArg::Truncate => CellRounding::Truncate,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -241,6 +262,7 @@ impl TryFrom<&TargetsArgs> for TargetConfig {
             skip_unknown_difficulty: !args.keep_unknown_difficulty,
             clip: args.clip.into(),
             near: args.near,
+            cell_rounding: args.cell_rounding.into(),
         })
     }
 }
@@ -413,7 +435,7 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         split: split.name.clone(),
         options: TargetOptions {
             boxes: cfg.boxes,
-            cell_rounding: "floor".into(),
+            cell_rounding: cfg.cell_rounding.name().into(),
             center: cfg.center,
             classes: class_names.clone(),
             clip: cfg.clip,

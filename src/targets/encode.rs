@@ -136,6 +136,43 @@ pub struct TargetConfig {
     pub skip_unknown_difficulty: bool,
     pub clip: ClipMode,
     pub near: f64,
+    pub cell_rounding: CellRounding,
+}
+
+/// How a heatmap centre in output cells becomes its cell (the offset
+/// targets are the centre minus the cell either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CellRounding {
+    /// `floor`: a centre left of (or above) the map is outside it and the
+    /// object is skipped as `center_outside`.
+    #[default]
+    Floor,
+    /// Toward zero, as MonoDLE's `astype(np.int32)`: a centre in `(-1, 0)`
+    /// lands on cell 0 with a negative offset, and the object is kept.
+    Truncate,
+}
+
+impl CellRounding {
+    pub fn cell(self, x: f64) -> i64 {
+        match self {
+            CellRounding::Floor => x.floor() as i64,
+            CellRounding::Truncate => x.trunc() as i64,
+        }
+    }
+
+    /// The name the CLI and the manifest use.
+    pub fn name(self) -> &'static str {
+        match self {
+            CellRounding::Floor => "floor",
+            CellRounding::Truncate => "truncate",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<CellRounding> {
+        [CellRounding::Floor, CellRounding::Truncate]
+            .into_iter()
+            .find(|r| r.name() == name)
+    }
 }
 
 /// `kitti-prep targets` without flags: MonoDLE's input size, stride,
@@ -160,6 +197,7 @@ impl Default for TargetConfig {
             skip_unknown_difficulty: true,
             clip: ClipMode::Hull,
             near: DEFAULT_NEAR_PLANE,
+            cell_rounding: CellRounding::Floor,
         }
     }
 }
@@ -368,7 +406,7 @@ pub fn encode_sample(
             CenterMode::Box2d => center_2d,
         };
         let (hx, hy) = to_cells(heat_center.0, heat_center.1);
-        let cell = (hx.floor() as i64, hy.floor() as i64);
+        let cell = (cfg.cell_rounding.cell(hx), cfg.cell_rounding.cell(hy));
         let (c2x, c2y) = to_cells(center_2d.0, center_2d.1);
         let (c3x, c3y) = to_cells(center_3d.0, center_3d.1);
         let sample_box = transform.apply_rect(&b);
@@ -619,6 +657,49 @@ mod tests {
     /// target can be computed by hand.
     const CALIB: &str = "P2: 700 0 600 0 0 700 180 0 0 0 1 0\n";
     const CAR: &str = "Car 0.00 0 0.00 500 150 700 250 1.50 1.60 4.00 0.00 1.75 20.00 0.00\n";
+
+    #[test]
+    fn truncated_cells_keep_centres_just_left_of_the_map() {
+        // x = -17.2 m puts the 3D centre at u = 600 - 700 * 17.2 / 20 = -2 px,
+        // half a cell left of the map: floor skips it, MonoDLE's truncation
+        // keeps it on cell 0 with offset -0.5.
+        let (calib, _) = parse_calib(CALIB.as_bytes());
+        let calib = calib.unwrap();
+        let cam = calib.camera(Divisor::Homogeneous).unwrap();
+        let car = "Car 0.00 0 0.00 0 150 88 250 1.50 1.60 4.00 -17.20 1.75 20.00 0.00\n";
+        let f = parse_labels(car.as_bytes().to_vec(), ScoreField::Optional);
+        let labels: Vec<_> = f.objects().collect();
+        let floor = &encode_frame(&labels, &cam, &calib, (1280, 384), &config())[0];
+        assert!(
+            (floor.center_3d.0 + 2.0).abs() < 1e-9,
+            "{:?}",
+            floor.center_3d
+        );
+        assert_eq!(
+            (floor.slot, floor.skip),
+            (None, Some(SkipReason::CenterOutside))
+        );
+        let truncate = TargetConfig {
+            cell_rounding: CellRounding::Truncate,
+            ..config()
+        };
+        let kept = &encode_frame(&labels, &cam, &calib, (1280, 384), &truncate)[0];
+        assert_eq!((kept.slot, kept.skip, kept.cell.0), (Some(0), None, 0));
+        assert!(
+            (kept.offset_3d.0 + 0.5).abs() < 1e-9,
+            "{:?}",
+            kept.offset_3d
+        );
+        // Inside the map the two rules agree.
+        assert_eq!(
+            CellRounding::Truncate.cell(3.7),
+            CellRounding::Floor.cell(3.7)
+        );
+        assert_eq!(
+            CellRounding::from_name("truncate"),
+            Some(CellRounding::Truncate)
+        );
+    }
 
     #[test]
     fn a_single_car_by_hand() {

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::encode::{BoxSource, CenterMode, MeanSizes, TargetConfig};
+use super::encode::{BoxSource, CellRounding, CenterMode, MeanSizes, TargetConfig};
 use crate::geometry::augment::{AugmentSampler, DepthConvention};
 use crate::geometry::projection::ClipMode;
 use crate::kitti::ObjectClass;
@@ -154,6 +154,9 @@ impl TargetOptions {
             skip_unknown_difficulty: !self.keep_unknown_difficulty,
             clip: self.clip,
             near: self.near,
+            cell_rounding: CellRounding::from_name(&self.cell_rounding).ok_or_else(|| {
+                format!("options.cell_rounding: '{}' unknown", self.cell_rounding)
+            })?,
         })
     }
 }
