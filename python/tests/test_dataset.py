@@ -72,6 +72,34 @@ def test_options_reach_the_encoder_as_the_cli_flags(cli, tmp_path):
         assert_item_equals_frame(item, arrays, k, fid)
 
 
+def test_monodles_own_rules_by_name(cli, shared, tmp_path):
+    # MonoDLE's shipped config: annotated boxes, no mean size (meanshape:
+    # False), cells truncated toward zero; the CLI and Dataset agree.
+    sizes = shared / "image_sizes_derived.tsv"
+    flags = ["--boxes", "annotated", "--mean-size", "none", "--cell-rounding", "truncate"]
+    manifest, arrays = targets_run(cli, shared, "val", tmp_path, "--image-sizes", sizes, *flags)
+    assert manifest["options"]["cell_rounding"] == "truncate"
+    ds = kitti_prep.Dataset(shared, "val", boxes="annotated", mean_size="none",
+                            cell_rounding="truncate", load_images=False, image_sizes=sizes)
+    plain = kitti_prep.Dataset(shared, "val", boxes="annotated", load_images=False,
+                               image_sizes=sizes)
+    for k, fid in enumerate(manifest["frames"][:300]):
+        item = ds[ds.ids.index(fid)]
+        assert_item_equals_frame(item, arrays, k, fid)
+        assert np.array_equal(item[1]["size_3d"], item[1]["src_size_3d"])
+    # A zoom-in pushes centres just off the map's left and top edges:
+    # truncation keeps them on cell 0 with a negative offset, floor does not.
+    extra = 0
+    for i in range(600):
+        t = ds.sample(i, {"scale": 0.6})[1]
+        f = plain.sample(i, {"scale": 0.6})[1]
+        extra += int(t["mask_2d"].sum()) - int(f["mask_2d"].sum())
+        edge = (t["indices"] % ds.output_size[0] == 0) | (t["indices"] < ds.output_size[0])
+        off = t["offset_3d"].min(axis=1) < 0
+        assert not (off & ~edge & (t["mask_2d"] == 1)).any()
+    assert extra > 0
+
+
 def test_monodle_keys_shapes_and_dtypes():
     ds = kitti_prep.Dataset(FIXTURES, "trainval")
     image, t, info = ds[0]
