@@ -146,7 +146,7 @@ impl Levels {
 /// The transform is a scale, a shift and a mirror, with no rotation or
 /// shear, so an input column always reads the same two source columns and
 /// an input row the same two source rows: both are worked out once per
-/// axis ([`RowTaps`], [`ColumnTaps`]), and each input row is the blend of
+/// axis (`RowTaps`, `ColumnTaps`), and each input row is the blend of
 /// its two source rows (one pass over contiguous bytes) sampled at its
 /// columns, written straight into the three planes.
 pub fn warp_planes(
