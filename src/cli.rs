@@ -25,12 +25,13 @@ pub enum Command {
     Eval(crate::commands::eval::EvalArgs),
     Show(crate::commands::show::ShowArgs),
     CheckAug(crate::commands::check_aug::CheckAugArgs),
+    Submit(crate::commands::submit::SubmitArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
-    use crate::commands::{check_aug, eval, fix_boxes, show, stats, targets, validate};
+    use crate::commands::{check_aug, eval, fix_boxes, show, stats, submit, targets, validate};
     match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
@@ -39,6 +40,7 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
         Command::Eval(args) => eval::run(&args),
         Command::Show(args) => show::run(&args),
         Command::CheckAug(args) => check_aug::run(&args),
+        Command::Submit(args) => submit::run(&args),
     }
 }
 

@@ -11,6 +11,7 @@ pub mod fix_boxes;
 pub mod frame;
 pub mod show;
 pub mod stats;
+pub mod submit;
 pub mod targets;
 pub mod validate;
 

@@ -9,6 +9,7 @@ pub mod difficulty;
 pub mod label;
 pub mod png;
 pub mod repair;
+pub mod results;
 
 pub use calib::Calib;
 pub use dataset::{Dataset, ImageSizeSource, ImageSizes, Split};

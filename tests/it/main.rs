@@ -16,4 +16,5 @@ mod shared_data;
 mod show;
 mod stats_cli;
 mod stats_paper;
+mod submit;
 mod targets;
