@@ -176,12 +176,11 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         if !(-pi..=pi).contains(&label.ry) {
             ry_range.add(line);
         }
-        match label.class {
-            Some(c) => match BENCHMARK_CLASSES.iter().position(|&k| k == c) {
+        if let Some(c) = label.class {
+            match BENCHMARK_CLASSES.iter().position(|&k| k == c) {
                 Some(i) => detected[i] = true,
                 None => not_evaluated.add(line),
-            },
-            None => {}
+            }
         }
         if let Some(s) = label.score {
             score_range = Some(match score_range {
