@@ -25,6 +25,7 @@ use crate::eval::{
 use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::results::result_line_errors;
 use crate::kitti::{Dataset, LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
 use crate::targets::objects::ColumnType;
@@ -381,9 +382,18 @@ fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
     let pred_path = pred_dir.join(format!("{id}.txt"));
     match read_labels(&pred_path, ScoreField::Required) {
         Ok(Some(f)) => {
-            let (detections, lines, problems) = detections_of(&f);
-            out.detections = detections;
-            out.lines = lines;
+            let (detections, lines, mut problems) = detections_of(&f);
+            // The line rules `submit` applies (kitti::results): a line with
+            // an empty 2D box or a non-positive size is an error and is
+            // left out, as the parser's bad lines are.
+            let line_errors = result_line_errors(&f);
+            for (d, n) in detections.into_iter().zip(lines) {
+                if !line_errors.iter().any(|p| p.line == Some(n)) {
+                    out.detections.push(d);
+                    out.lines.push(n);
+                }
+            }
+            problems.extend(line_errors);
             out.problems = problems
                 .into_iter()
                 .map(|p| p.in_file(&pred_path, Some(id)))

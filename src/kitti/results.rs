@@ -9,7 +9,7 @@
 //! evaluated, AOS switched off, angles out of range, too many detections)
 //! as warnings.
 
-use super::label::{parse_labels, LabelFile, ObjectClass, ScoreField};
+use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
 use crate::problem::LineProblem;
 
 /// The classes the benchmark evaluates.
@@ -100,6 +100,49 @@ impl Tally {
     }
 }
 
+/// The errors a result line has beyond what [`parse_labels`] reports: an
+/// empty or inverted 2D box (`box_order`, x1 >= x2 or y1 >= y2) and a
+/// non-positive 3D size (`size`). `submit` (through [`check_result_file`])
+/// and `eval` both apply them, so a line one rejects the other rejects too.
+pub fn line_errors(line: usize, label: &Label, out: &mut Vec<LineProblem>) {
+    let b = &label.bbox;
+    if b.x1 >= b.x2 {
+        out.push(LineProblem::error(
+            "box_order",
+            Some(line),
+            Some("x2"),
+            format!("x1 {} >= x2 {}: an empty 2D box", b.x1, b.x2),
+        ));
+    }
+    if b.y1 >= b.y2 {
+        out.push(LineProblem::error(
+            "box_order",
+            Some(line),
+            Some("y2"),
+            format!("y1 {} >= y2 {}: an empty 2D box", b.y1, b.y2),
+        ));
+    }
+    for (name, v) in [("h", label.h), ("w", label.w), ("l", label.l)] {
+        if v <= 0.0 {
+            out.push(LineProblem::error(
+                "size",
+                Some(line),
+                Some(name),
+                format!("3D size {name} = {v} is not positive"),
+            ));
+        }
+    }
+}
+
+/// [`line_errors`] for every object line of a parsed file, by line.
+pub fn result_line_errors(file: &LabelFile) -> Vec<LineProblem> {
+    let mut out = Vec::new();
+    for (line, label) in file.objects() {
+        line_errors(line, label, &mut out);
+    }
+    out
+}
+
 /// Parses and checks one result file. Never fails; see the module doc for
 /// the rules.
 pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
@@ -139,34 +182,10 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
     let pi = std::f64::consts::PI;
     for (line, label) in file.objects() {
         detections += 1;
+        line_errors(line, label, &mut extra);
         let b = &label.bbox;
-        if b.x1 >= b.x2 {
-            extra.push(LineProblem::error(
-                "box_order",
-                Some(line),
-                Some("x2"),
-                format!("x1 {} >= x2 {}: an empty 2D box", b.x1, b.x2),
-            ));
-        }
-        if b.y1 >= b.y2 {
-            extra.push(LineProblem::error(
-                "box_order",
-                Some(line),
-                Some("y2"),
-                format!("y1 {} >= y2 {}: an empty 2D box", b.y1, b.y2),
-            ));
-        } else if b.y2 - b.y1 < MIN_HEIGHT_PX {
+        if b.y1 < b.y2 && b.y2 - b.y1 < MIN_HEIGHT_PX {
             small.add(line);
-        }
-        for (name, v) in [("h", label.h), ("w", label.w), ("l", label.l)] {
-            if v <= 0.0 {
-                extra.push(LineProblem::error(
-                    "size",
-                    Some(line),
-                    Some(name),
-                    format!("3D size {name} = {v} is not positive"),
-                ));
-            }
         }
         if label.alpha == ALPHA_OFF {
             alpha_off.add(line);

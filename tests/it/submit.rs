@@ -222,3 +222,77 @@ fn strict_turns_warnings_into_exit_1() {
     run(base).expect_code(0);
     assert!(out.exists());
 }
+
+/// One rule set: a line with x1 >= x2 is an error for `submit` (no zip)
+/// and for `eval` (exit 1, the file, line and field named, the line left
+/// out), through `kitti::results::line_errors`.
+#[test]
+fn eval_and_submit_reject_the_same_inverted_box() {
+    let tmp = tempfile::tempdir().unwrap();
+    let results = tmp.path().join("results");
+    write_results(&results, 3, 2);
+    // Line 2 of 000001.txt: x1 = 300 >= x2 = 200.
+    let bad =
+        "Car -1 -1 0.30 300.00 150.00 200.00 210.00 1.50 1.60 3.90 1.00 1.70 20.00 0.40 0.5\n";
+    std::fs::write(results.join("000001.txt"), line(2) + bad).unwrap();
+    let split = split_file(tmp.path(), 3);
+    let file = results.join("000001.txt");
+    let wanted = format!("{}:2: error[box_order]: field x2", file.display());
+
+    let out = tmp.path().join("out.zip");
+    let s = run([
+        "submit".as_ref(),
+        results.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--split".as_ref(),
+        split.as_os_str(),
+    ]);
+    s.expect_code(1);
+    assert!(
+        s.stderr
+            .contains("000001.txt:2: error[box_order]: field x2"),
+        "{}",
+        s.stderr
+    );
+    assert!(!out.exists());
+
+    let gt = crate::common::fixtures().join("training/label_2");
+    let e = run([
+        "eval".as_ref(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--pred".as_ref(),
+        results.as_os_str(),
+        "--split".as_ref(),
+        split.as_os_str(),
+    ]);
+    e.expect_code(1);
+    assert!(
+        e.stderr.contains(&wanted),
+        "no '{wanted}' in:\n{}",
+        e.stderr
+    );
+
+    // Without the bad line both accept the folder.
+    std::fs::write(results.join("000001.txt"), line(2)).unwrap();
+    run([
+        "submit".as_ref(),
+        results.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--split".as_ref(),
+        split.as_os_str(),
+    ])
+    .expect_code(0);
+    run([
+        "eval".as_ref(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--pred".as_ref(),
+        results.as_os_str(),
+        "--split".as_ref(),
+        split.as_os_str(),
+    ])
+    .expect_code(0);
+}
