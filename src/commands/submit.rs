@@ -17,7 +17,7 @@ use super::Outcome;
 use crate::errln;
 use crate::io::{read_small, refuse_overlap, write_atomic, write_stdout};
 use crate::kitti::dataset::split_ids;
-use crate::kitti::results::{check_result_file, BENCHMARK_CLASSES};
+use crate::kitti::results::{check_result_file, BENCHMARK_CLASSES, MIN_HEIGHT_PX};
 use crate::problem::{Problem, Severity};
 
 /// The frames of the KITTI object test set, 000000 to 007517.
@@ -240,6 +240,8 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
     let mut detected = [false; 3];
     let mut score_range: Option<(f64, f64)> = None;
     let mut alpha_off_files = Vec::new();
+    // small_box: lines, files, and the first file:line.
+    let mut small = (0, 0, None::<String>);
     for (id, path, check) in &checked {
         detections += check.detections;
         for (d, c) in detected.iter_mut().zip(check.detected) {
@@ -253,6 +255,11 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
         }
         if check.alpha_off > 0 {
             alpha_off_files.push(format!("{id}.txt"));
+        }
+        if let Some(line) = check.first_small_box {
+            small.0 += check.small_boxes;
+            small.1 += 1;
+            small.2.get_or_insert_with(|| format!("{id}.txt:{line}"));
         }
         problems.extend(
             check
@@ -272,6 +279,17 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
                 "alpha = -10 in {} files (first {}): the benchmark reports no AOS",
                 alpha_off_files.len(),
                 alpha_off_files[0]
+            ),
+        ));
+    }
+    if let (lines, files, Some(first)) = small {
+        problems.push(whole(
+            "small_box",
+            format!(
+                "2D height under {MIN_HEIGHT_PX} px in {lines} {} of {files} {} (first {first}): \
+                 never matched by the devkit",
+                if lines == 1 { "line" } else { "lines" },
+                if files == 1 { "file" } else { "files" },
             ),
         ));
     }

@@ -7,7 +7,8 @@
 //! misread (an empty or inverted 2D box, a non-positive 3D size) as errors,
 //! and what makes a submission weaker than it looks (boxes too small to be
 //! evaluated, AOS switched off, angles out of range, too many detections)
-//! as warnings.
+//! as warnings. Boxes too small to be evaluated are counted, not reported:
+//! they are frequent, and `submit` sums them over the folder.
 
 use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
 use crate::problem::LineProblem;
@@ -44,6 +45,11 @@ pub struct ResultCheck {
     pub score_range: Option<(f64, f64)>,
     /// Lines with alpha = -10.
     pub alpha_off: usize,
+    /// Lines whose 2D box is under [`MIN_HEIGHT_PX`] high, and the first of
+    /// them. Not in `problems`: small boxes are common (half the files of a
+    /// real detector have one), so callers report them once per folder.
+    pub small_boxes: usize,
+    pub first_small_box: Option<usize>,
 }
 
 impl ResultCheck {
@@ -159,11 +165,8 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         ));
     }
     let mut extra = Vec::new();
-    let mut small = Tally::new(
-        "small_box",
-        "y2",
-        "2D height under 25 px, never matched by the devkit",
-    );
+    let mut small_boxes = 0;
+    let mut first_small_box = None;
     let mut alpha_off = Tally::new(
         "alpha_off",
         "alpha",
@@ -185,7 +188,8 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         line_errors(line, label, &mut extra);
         let b = &label.bbox;
         if b.y1 < b.y2 && b.y2 - b.y1 < MIN_HEIGHT_PX {
-            small.add(line);
+            small_boxes += 1;
+            first_small_box.get_or_insert(line);
         }
         if label.alpha == ALPHA_OFF {
             alpha_off.add(line);
@@ -209,7 +213,7 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         }
     }
     let alpha_off_count = alpha_off.count;
-    for t in [small, alpha_off, alpha_range, ry_range, not_evaluated] {
+    for t in [alpha_off, alpha_range, ry_range, not_evaluated] {
         t.report(&mut extra);
     }
     if detections > MAX_DETECTIONS {
@@ -232,6 +236,8 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         detected,
         score_range,
         alpha_off: alpha_off_count,
+        small_boxes,
+        first_small_box,
     }
 }
 
@@ -278,18 +284,14 @@ mod tests {
     }
 
     #[test]
-    fn warnings_are_counted_once_per_file() {
+    fn warnings_are_counted_once_per_file_and_small_boxes_left_to_the_caller() {
         let small = GOOD.replace("180.0", "130.0");
         let text = format!("{small}{small}{}", GOOD.replace("0.5 100.0", "-10 100.0"));
         let c = check_result_file(text.into_bytes());
         let checks: Vec<_> = c.problems.iter().map(|p| (p.check, p.line)).collect();
-        assert_eq!(
-            checks,
-            vec![("small_box", Some(1)), ("alpha_off", Some(3))],
-            "{:?}",
-            c.problems
-        );
+        assert_eq!(checks, vec![("alpha_off", Some(3))], "{:?}", c.problems);
         assert!(!c.has_errors());
         assert_eq!(c.alpha_off, 1);
+        assert_eq!((c.small_boxes, c.first_small_box), (2, Some(1)));
     }
 }

@@ -296,3 +296,42 @@ fn eval_and_submit_reject_the_same_inverted_box() {
     ])
     .expect_code(0);
 }
+
+/// Small boxes are common in real results (half the files of a val run):
+/// one warning for the folder with the counts and the first file:line, not
+/// one per file.
+#[test]
+fn small_boxes_are_one_folder_warning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let results = tmp.path().join("results");
+    write_results(&results, 3, 2);
+    let small = |k: usize| line(k).replace("150.00", "200.00");
+    std::fs::write(results.join("000000.txt"), small(0) + &small(1)).unwrap();
+    std::fs::write(results.join("000002.txt"), line(4) + &small(5)).unwrap();
+    let split = split_file(tmp.path(), 3);
+    let out = tmp.path().join("out.zip");
+    let r = run([
+        "submit".as_ref(),
+        results.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--split".as_ref(),
+        split.as_os_str(),
+    ]);
+    r.expect_code(0);
+    assert_eq!(
+        r.stderr.matches("warning[small_box]").count(),
+        1,
+        "{}",
+        r.stderr
+    );
+    let wanted = format!(
+        "{}: warning[small_box]: 2D height under 25 px in 3 lines of 2 files (first 000000.txt:1)",
+        results.display()
+    );
+    assert!(
+        r.stderr.contains(&wanted),
+        "no '{wanted}' in:\n{}",
+        r.stderr
+    );
+}
