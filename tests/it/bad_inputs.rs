@@ -395,7 +395,10 @@ fn the_corpus_is_big_enough_and_the_table_lists_every_file() {
     // Every file under fixtures/bad/ belongs to a case of the table.
     let listed: Vec<PathBuf> = cases.iter().map(|(f, _)| bad_dir().join(f)).collect();
     for (path, _) in common::snapshot(&bad_dir()) {
-        if path.file_name().unwrap() == "README.md" {
+        // submissions/ is submit's corpus, checked by tests/it/submit.rs.
+        if path.file_name().unwrap() == "README.md"
+            || path.starts_with(bad_dir().join("submissions"))
+        {
             continue;
         }
         assert!(

@@ -335,3 +335,54 @@ fn small_boxes_are_one_folder_warning() {
         r.stderr
     );
 }
+
+/// The committed corpus `fixtures/bad/submissions/`: each folder with its
+/// exit code and the problem it must report, with `--split` its
+/// `split.txt`. Every folder there is in this table.
+#[test]
+fn committed_broken_submissions() {
+    let corpus = crate::common::repo().join("fixtures/bad/submissions");
+    let split = corpus.join("split.txt");
+    let cases: [(&str, i32, &str); 4] = [
+        ("fifteen_fields", 1, "000001.txt:2: error[field_count]"),
+        ("nan_score", 1, "000002.txt:1: error[number]: field score"),
+        (
+            "lowercase_class",
+            1,
+            "000000.txt:1: error[class]: field type",
+        ),
+        ("crlf", 0, "000001.txt: warning[line_ending]"),
+    ];
+    let mut folders: Vec<String> = std::fs::read_dir(&corpus)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .filter(|e| e.file_type().unwrap().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    let mut named: Vec<String> = cases.iter().map(|c| c.0.to_string()).collect();
+    named.sort();
+    assert_eq!(
+        folders, named,
+        "fixtures/bad/submissions and the table differ"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    for (case, code, wanted) in cases {
+        let out = tmp.path().join(format!("{case}.zip"));
+        let r = run([
+            "submit".as_ref(),
+            corpus.join(case).as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--split".as_ref(),
+            split.as_os_str(),
+        ]);
+        r.expect_code(code);
+        assert!(
+            r.stderr.contains(wanted),
+            "{case}: no '{wanted}' in:\n{}",
+            r.stderr
+        );
+        assert_eq!(out.exists(), code == 0, "{case}: zip written or not");
+    }
+}
