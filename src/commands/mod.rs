@@ -9,6 +9,7 @@ pub mod check_aug;
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
+pub mod result_dir;
 pub mod show;
 pub mod stats;
 pub mod submit;

@@ -3,21 +3,18 @@
 //! The line rules are the library's (`crate::kitti::results`); this module
 //! checks the file set, gathers the problems and writes the zip.
 
-use std::collections::BTreeSet;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use clap::Args;
-use rayon::prelude::*;
 use serde_json::json;
 
-use super::args::ReportFormat;
+use super::args::{ImageSizeArgs, ReportFormat};
+use super::result_dir::{check_result_dir, expected_ids, Expected, KnownSizes};
 use super::Outcome;
 use crate::errln;
 use crate::io::{read_small, refuse_overlap, write_atomic, write_stdout};
-use crate::kitti::dataset::split_ids;
-use crate::kitti::results::{check_result_file, BENCHMARK_CLASSES, MIN_HEIGHT_PX};
 use crate::problem::{Problem, Severity};
 
 /// The frames of the KITTI object test set, 000000 to 007517.
@@ -30,14 +27,16 @@ pub const TEST_FRAMES: usize = 7518;
 /// NNNNNN.txt per test frame (000000..007517, or the ids of --split), with
 /// the missing and extra ones named; a subfolder; a line the devkit would
 /// drop or misread (not 16 fields, a non-number, NaN or inf, a type that is
-/// not a KITTI class spelled as KITTI does, x1 >= x2 or y1 >= y2, a 3D size
+/// not a KITTI class in any case, x1 >= x2 or y1 >= y2, a 3D size
 /// that is not positive), with file, line and field.
 ///
-/// Warnings (exit 0, or 1 with --strict): 2D boxes under 25 px high; alpha
-/// = -10 (AOS off); alpha or rotation_y outside [-pi, pi]; classes the
-/// benchmark does not evaluate; a benchmark class never detected; more than
-/// 100 detections in a frame; all scores equal; CRLF line endings; a model
-/// trained on `train` only (--trained-on).
+/// Warnings (exit 0, or 1 with --strict): 2D boxes under 25 px high; boxes
+/// outside the image (where its size is known: --images, --image-sizes,
+/// --image-size); alpha = -10 (AOS off); alpha or rotation_y outside [-pi,
+/// pi]; class names in another case than KITTI's (the devkit reads `car`
+/// as Car); classes the benchmark does not evaluate; a benchmark class
+/// never detected; more than 100 detections in a frame; all scores equal;
+/// CRLF line endings; a model trained on `train` only (--trained-on).
 ///
 /// The zip holds the files at its root, sorted, deflated, with a fixed
 /// timestamp (1980-01-01) and mode, so the same folder always gives the
@@ -58,12 +57,22 @@ pub struct SubmitArgs {
     #[arg(long, value_name = "FILE")]
     pub split: Option<PathBuf>,
 
-    /// The targets manifest (manifest.json, or its folder) or a JSON
-    /// checkpoint record the model was trained from: a warning when its
-    /// `split` is `train` (a test submission is usually trained on
-    /// trainval).
+    /// The targets manifest (manifest.json, or its folder) or the
+    /// kitti-train checkpoint (.safetensors) of the model: a warning when
+    /// it was trained on `train` only (a test submission is usually
+    /// trained on trainval), or when the file does not say.
     #[arg(long, value_name = "MANIFEST_OR_CKPT")]
     pub trained_on: Option<PathBuf>,
+
+    /// The test images (a folder of NNNNNN.png, e.g. testing/image_2): their
+    /// sizes, read from the PNG headers, decide which boxes lie outside the
+    /// image. Frames without a PNG use --image-sizes or --image-size; where
+    /// no size is known, that check is skipped.
+    #[arg(long, value_name = "DIR")]
+    pub images: Option<PathBuf>,
+
+    #[command(flatten)]
+    pub sizes: ImageSizeArgs,
 
     /// Treat warnings as errors: exit 1 and write nothing.
     #[arg(long)]
@@ -80,92 +89,28 @@ pub struct SubmitArgs {
     pub format: ReportFormat,
 }
 
-/// What the folder holds, read once.
-struct Listing {
-    /// `(id, path)` of the expected files present, sorted by id.
-    present: Vec<(String, PathBuf)>,
-    problems: Vec<Problem>,
-}
-
-/// Lists `dir` against the expected ids: missing and extra files and
-/// subfolders become errors naming them.
-fn list_results(dir: &Path, expected: &BTreeSet<String>) -> anyhow::Result<Listing> {
-    let mut present = Vec::new();
-    let mut extra = Vec::new();
-    let mut subfolders = Vec::new();
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
-    for entry in entries {
-        let entry = entry.with_context(|| format!("cannot read {}", dir.display()))?;
-        let path = entry.path();
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let meta =
-            std::fs::metadata(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        if meta.is_dir() {
-            subfolders.push(name);
-            continue;
-        }
-        match name.strip_suffix(".txt") {
-            Some(id) if expected.contains(id) => present.push((id.to_string(), path)),
-            _ => extra.push(name),
-        }
-    }
-    present.sort();
-    extra.sort();
-    subfolders.sort();
-    let have: BTreeSet<&str> = present.iter().map(|(id, _)| id.as_str()).collect();
-    let missing: Vec<String> = expected
-        .iter()
-        .filter(|id| !have.contains(id.as_str()))
-        .map(|id| format!("{id}.txt"))
-        .collect();
-    let mut problems = Vec::new();
-    let mut named = |check: &'static str, what: &str, names: &[String]| {
-        if names.is_empty() {
-            return;
-        }
-        const SHOWN: usize = 20;
-        let mut list = names
-            .iter()
-            .take(SHOWN)
-            .cloned()
-            .collect::<Vec<_>>()
-            .join(", ");
-        if names.len() > SHOWN {
-            list.push_str(&format!(", and {} more", names.len() - SHOWN));
-        }
-        problems.push(Problem::new(
-            Severity::Error,
-            check,
-            Some(dir),
-            format!("{} {what}: {list}", names.len()),
-        ));
-    };
-    named("missing_file", "expected files missing", &missing);
-    named(
-        "extra_file",
-        "files that are not an expected NNNNNN.txt",
-        &extra,
-    );
-    named(
-        "subfolder",
-        "subfolders (the server wants the files at the zip's root)",
-        &subfolders,
-    );
-    Ok(Listing { present, problems })
-}
-
-/// The split a `--trained-on` file says the model was trained on.
+/// The split a `--trained-on` file says the model was trained on: the
+/// `split` of a targets manifest (the file, or its folder), or the
+/// `kitti-train/split` metadata of a kitti-train checkpoint. `Ok(None)`
+/// when the file does not record it.
 fn trained_split(path: &Path) -> anyhow::Result<Option<String>> {
     let file = if path.is_dir() {
         path.join("manifest.json")
     } else {
         path.to_path_buf()
     };
+    if file.extension().is_some_and(|e| e == "safetensors") {
+        let metadata = safetensors_metadata(&file)?;
+        return Ok(metadata
+            .get(CHECKPOINT_SPLIT_KEY)
+            .and_then(|s| s.as_str())
+            .map(str::to_owned));
+    }
     let bytes = read_small(&file).with_context(|| format!("cannot read {}", file.display()))?;
     let value: serde_json::Value = serde_json::from_slice(&bytes).with_context(|| {
         format!(
-            "{}: not JSON; --trained-on takes a targets manifest or a JSON checkpoint record",
+            "{}: not JSON; --trained-on takes a targets manifest (manifest.json or its folder) \
+             or a kitti-train checkpoint (.safetensors)",
             file.display()
         )
     })?;
@@ -173,6 +118,36 @@ fn trained_split(path: &Path) -> anyhow::Result<Option<String>> {
         .get("split")
         .and_then(|s| s.as_str())
         .map(str::to_owned))
+}
+
+/// The metadata key under which `kitti-train fit` records the split of its
+/// targets in a checkpoint.
+pub const CHECKPOINT_SPLIT_KEY: &str = "kitti-train/split";
+
+/// The `__metadata__` table of a safetensors file. The format begins with
+/// the header's length as a little-endian u64, then the header, a JSON
+/// object; only those bytes are read, not the tensors.
+fn safetensors_metadata(file: &Path) -> anyhow::Result<serde_json::Map<String, serde_json::Value>> {
+    use std::io::Read as _;
+    let not = |why: &str| format!("{}: not a safetensors checkpoint ({why})", file.display());
+    let mut f =
+        std::fs::File::open(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let mut len = [0u8; 8];
+    f.read_exact(&mut len)
+        .with_context(|| not("shorter than 8 bytes"))?;
+    let len = u64::from_le_bytes(len);
+    // The format caps the header at 100 MB.
+    anyhow::ensure!(len <= 100_000_000, not("header length over 100 MB"));
+    let mut header = vec![0u8; len as usize];
+    f.read_exact(&mut header)
+        .with_context(|| not("header cut short"))?;
+    let value: serde_json::Value =
+        serde_json::from_slice(&header).with_context(|| not("header is not JSON"))?;
+    Ok(value
+        .get("__metadata__")
+        .and_then(|m| m.as_object())
+        .cloned()
+        .unwrap_or_default())
 }
 
 /// Builds the zip in memory: `files` (name, bytes) in the order given,
@@ -211,134 +186,46 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
             args.out.display()
         );
     }
-    let expected: BTreeSet<String> = match &args.split {
-        Some(file) => {
-            let text = std::fs::read_to_string(file)
-                .with_context(|| format!("cannot read --split {}", file.display()))?;
-            split_ids(&text, file)?.into_iter().collect()
-        }
+    let expected = match &args.split {
+        Some(file) => expected_ids(file)?,
         None => (0..TEST_FRAMES).map(|i| format!("{i:06}")).collect(),
     };
     let trained = match &args.trained_on {
-        Some(path) => trained_split(path)?,
+        Some(path) => Some(trained_split(path)?),
         None => None,
     };
-
-    let listing = list_results(dir, &expected)?;
-    let mut problems = listing.problems;
-    let checked: Vec<_> = listing
-        .present
-        .par_iter()
-        .map(|(id, path)| {
-            let bytes =
-                read_small(path).with_context(|| format!("cannot read {}", path.display()))?;
-            Ok((id, path, check_result_file(bytes)))
-        })
-        .collect::<anyhow::Result<_>>()?;
-
-    let mut detections = 0;
-    let mut detected = [false; 3];
-    let mut score_range: Option<(f64, f64)> = None;
-    let mut alpha_off_files = Vec::new();
-    // small_box: lines, files, and the first file:line.
-    let mut small = (0, 0, None::<String>);
-    for (id, path, check) in &checked {
-        detections += check.detections;
-        for (d, c) in detected.iter_mut().zip(check.detected) {
-            *d |= c;
-        }
-        if let Some((lo, hi)) = check.score_range {
-            score_range = Some(match score_range {
-                None => (lo, hi),
-                Some((a, b)) => (a.min(lo), b.max(hi)),
-            });
-        }
-        if check.alpha_off > 0 {
-            alpha_off_files.push(format!("{id}.txt"));
-        }
-        if let Some(line) = check.first_small_box {
-            small.0 += check.small_boxes;
-            small.1 += 1;
-            small.2.get_or_insert_with(|| format!("{id}.txt:{line}"));
-        }
-        problems.extend(
-            check
-                .problems
-                .iter()
-                .cloned()
-                .map(|p| p.in_file(path, Some(id))),
-        );
-    }
-    let whole = |check: &'static str, message: String| {
-        Problem::new(Severity::Warning, check, Some(dir), message)
+    let sizes = KnownSizes {
+        images: args.images.clone(),
+        sizes: args.sizes.load()?,
     };
-    if !alpha_off_files.is_empty() {
-        problems.push(whole(
-            "alpha_off",
-            format!(
-                "alpha = -10 in {} files (first {}): the benchmark reports no AOS",
-                alpha_off_files.len(),
-                alpha_off_files[0]
-            ),
-        ));
-    }
-    if let (lines, files, Some(first)) = small {
-        problems.push(whole(
-            "small_box",
-            format!(
-                "2D height under {MIN_HEIGHT_PX} px in {lines} {} of {files} {} (first {first}): \
-                 never matched by the devkit",
-                if lines == 1 { "line" } else { "lines" },
-                if files == 1 { "file" } else { "files" },
-            ),
-        ));
-    }
-    if !checked.is_empty() {
-        for (class, found) in BENCHMARK_CLASSES.iter().zip(detected) {
-            if !found {
-                problems.push(whole(
-                    "class_never_detected",
-                    format!(
-                        "no {} detection in any file: the devkit does not evaluate the class",
-                        class.name()
-                    ),
-                ));
-            }
+
+    let mut folder = check_result_dir(dir, &Expected::Ids(expected), &sizes)?;
+    if let (Some(path), Some(split)) = (&args.trained_on, &trained) {
+        let warning = |check, message: &str| {
+            Problem::new(Severity::Warning, check, Some(path), message.to_string())
+        };
+        match split.as_deref() {
+            Some("train") => folder.problems.push(warning(
+                "trained_on_train",
+                "the model was trained on `train` only; test submissions are usually trained \
+                 on trainval",
+            )),
+            Some(_) => {}
+            None => folder.problems.push(warning(
+                "trained_on_unknown",
+                "the file does not record the split the model was trained on",
+            )),
         }
-    }
-    if let Some((lo, hi)) = score_range {
-        if detections > 1 && lo == hi {
-            problems.push(whole(
-                "equal_scores",
-                format!(
-                    "all {detections} scores are {lo}: the precision-recall curve has one point"
-                ),
-            ));
-        }
-    }
-    if trained.as_deref() == Some("train") {
-        let path = args.trained_on.as_deref().expect("set with trained");
-        problems.push(Problem::new(
-            Severity::Warning,
-            "trained_on_train",
-            Some(path),
-            "the model was trained on `train` only; test submissions are usually trained on \
-             trainval",
-        ));
     }
 
-    let errors = problems
-        .iter()
-        .filter(|p| p.severity == Severity::Error)
-        .count();
-    let warnings = problems.len() - errors;
+    let (errors, warnings) = (folder.errors(), folder.warnings());
     let refused = errors > 0 || (args.strict && warnings > 0);
-
     let mut zip_bytes = None;
     if !refused {
-        let files: Vec<(String, &[u8])> = checked
+        let files: Vec<(String, &[u8])> = folder
+            .files
             .iter()
-            .map(|(id, _, c)| (format!("{id}.txt"), c.file.bytes.as_slice()))
+            .map(|f| (format!("{}.txt", f.id), f.check.file.bytes.as_slice()))
             .collect();
         let bytes = build_zip(&files)?;
         write_atomic(&args.out, &bytes)
@@ -346,16 +233,17 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
         zip_bytes = Some(bytes.len());
     }
 
+    let (files, detections) = (folder.files.len(), folder.detections);
     match args.format {
         ReportFormat::Text => {
-            for p in &problems {
+            for p in &folder.problems {
                 errln!("{p}");
             }
             let summary = match zip_bytes {
                 Some(n) => format!(
-                    "wrote {}: {} files, {detections} detections, {n} bytes ({errors} errors, {warnings} warnings)\n",
+                    "wrote {}: {files} files, {detections} detections, {n} bytes \
+                     ({errors} errors, {warnings} warnings)\n",
                     args.out.display(),
-                    checked.len(),
                 ),
                 None => format!(
                     "not written: {errors} errors, {warnings} warnings{}\n",
@@ -368,12 +256,12 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
             let report = json!({
                 "written": zip_bytes.is_some(),
                 "out": args.out,
-                "files": checked.len(),
+                "files": files,
                 "detections": detections,
                 "zip_bytes": zip_bytes,
                 "errors": errors,
                 "warnings": warnings,
-                "problems": problems,
+                "problems": folder.problems,
             });
             write_stdout(&format!("{report}\n"))?;
         }

@@ -1,7 +1,7 @@
 //! `kitti-prep validate`: check every label, calib and image of a dataset.
 
 use std::collections::{BTreeMap, HashSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use rayon::prelude::*;
@@ -11,6 +11,7 @@ use std::fmt::Write as _;
 
 use super::args::{ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::frame::load_frame;
+use super::result_dir::{check_result_dir, expected_ids, Expected, KnownSizes};
 use super::Outcome;
 use crate::geometry::projection::Divisor;
 use crate::io::write_stdout;
@@ -26,13 +27,26 @@ use crate::problem::{Problem, Severity};
 #[derive(Debug, Clone, Args)]
 pub struct ValidateArgs {
     /// Dataset root: a folder with label_2/, calib/, image_2/, or one
-    /// holding training/ (and ImageSets/).
-    pub root: PathBuf,
+    /// holding training/ (and ImageSets/). With --results, optional: the
+    /// frames whose results are expected (its split) and their image sizes.
+    #[arg(required_unless_present = "results")]
+    pub root: Option<PathBuf>,
 
     /// Split to check: a name (reads ImageSets/NAME.txt) or a file of ids.
-    /// Default: every frame in label_2/.
+    /// Default: every frame in label_2/. With --results, the ids the result
+    /// folder must hold (a file of ids when there is no ROOT); default: the
+    /// NNNNNN.txt files present.
     #[arg(long, value_name = "SPLIT")]
     pub split: Option<String>,
+
+    /// Check a folder of detector result files (the label format with a
+    /// score) instead of the dataset, by the rules `submit` and `eval` read
+    /// them with (docs/submit.md): the file set, every line (errors: field
+    /// count, non-numbers, NaN, unknown classes, inverted boxes,
+    /// non-positive sizes), and the warnings (small boxes, boxes outside a
+    /// known image, AOS off, angles, classes, scores).
+    #[arg(long, value_name = "DIR")]
+    pub results: Option<PathBuf>,
 
     /// Report format on stdout.
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
@@ -79,7 +93,11 @@ pub struct Counts {
 pub struct Report {
     pub schema: &'static str,
     pub version: &'static str,
+    /// The dataset root, or the result folder with --results.
     pub root: PathBuf,
+    /// With --results: `frames` counts result files and `objects` detections.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub results: bool,
     pub split: String,
     pub frames: usize,
     pub objects: usize,
@@ -102,9 +120,16 @@ impl From<&ValidateArgs> for ObjectChecks {
 }
 
 pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
+    if let Some(dir) = &args.results {
+        return run_results(args, dir);
+    }
+    let root = args
+        .root
+        .as_ref()
+        .expect("clap requires ROOT without --results");
     let checks = ObjectChecks::from(args);
     let divisor: Divisor = args.projection.projection.into();
-    let ds = Dataset::open(&args.root)?;
+    let ds = Dataset::open(root)?;
     let split = ds.split(args.split.as_deref())?;
     let sizes = args.sizes.load()?;
 
@@ -165,9 +190,91 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
         ));
     }
 
+    let (by_check, totals) = count_by_check(&problems);
+    let passed = totals.errors == 0 && !(args.strict && totals.warnings > 0);
+    let report = Report {
+        schema: "kitti-prep/validate/1",
+        version: env!("CARGO_PKG_VERSION"),
+        root: root.clone(),
+        results: false,
+        split: split.name.clone(),
+        frames: split.ids.len(),
+        objects,
+        image_sizes,
+        passed,
+        strict: args.strict,
+        totals,
+        by_check,
+        problems,
+    };
+    write_report(&report, args)
+}
+
+/// `validate --results DIR`: the result folder checked as `submit` checks
+/// it, reported as the dataset is.
+fn run_results(args: &ValidateArgs, dir: &Path) -> anyhow::Result<Outcome> {
+    if !dir.is_dir() {
+        anyhow::bail!("--results {} is not a folder", dir.display());
+    }
+    let mut sizes = KnownSizes {
+        images: None,
+        sizes: args.sizes.load()?,
+    };
+    let (expected, split_name) = match (&args.root, &args.split) {
+        (Some(root), split) => {
+            let ds = Dataset::open(root)?;
+            let split = ds.split(split.as_deref())?;
+            sizes.images = Some(ds.image_dir.clone());
+            (Expected::Ids(split.ids.into_iter().collect()), split.name)
+        }
+        (None, Some(file)) => {
+            let file = PathBuf::from(file);
+            (
+                Expected::Ids(expected_ids(&file)?),
+                file.display().to_string(),
+            )
+        }
+        (None, None) => (Expected::Present, "the files present".to_string()),
+    };
+    let folder = check_result_dir(dir, &expected, &sizes)?;
+    let (by_check, totals) = count_by_check(&folder.problems);
+    let passed = totals.errors == 0 && !(args.strict && totals.warnings > 0);
+    let report = Report {
+        schema: "kitti-prep/validate/1",
+        version: env!("CARGO_PKG_VERSION"),
+        root: dir.to_path_buf(),
+        results: true,
+        split: split_name,
+        frames: folder.files.len(),
+        objects: folder.detections,
+        image_sizes: BTreeMap::new(),
+        passed,
+        strict: args.strict,
+        totals,
+        by_check,
+        problems: folder.problems,
+    };
+    write_report(&report, args)
+}
+
+fn write_report(report: &Report, args: &ValidateArgs) -> anyhow::Result<Outcome> {
+    let text = match args.format {
+        ReportFormat::Json => serde_json::to_string_pretty(report)? + "\n",
+        ReportFormat::Text => text_report(report, args.max_warnings),
+    };
+    write_stdout(&text)?;
+    Ok(if report.passed {
+        Outcome::Success
+    } else {
+        Outcome::DataErrors
+    })
+}
+
+/// Errors and warnings by check, and in total.
+fn count_by_check(problems: &[Problem]) -> (BTreeMap<&'static str, Counts>, Counts) {
     let mut by_check: BTreeMap<&'static str, Counts> = BTreeMap::new();
     let mut totals = Counts::default();
-    for p in &problems {
+    for p in problems {
         let c = by_check.entry(p.check).or_default();
         match p.severity {
             Severity::Error => {
@@ -180,31 +287,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
             }
         }
     }
-    let passed = totals.errors == 0 && !(args.strict && totals.warnings > 0);
-    let report = Report {
-        schema: "kitti-prep/validate/1",
-        version: env!("CARGO_PKG_VERSION"),
-        root: args.root.clone(),
-        split: split.name.clone(),
-        frames: split.ids.len(),
-        objects,
-        image_sizes,
-        passed,
-        strict: args.strict,
-        totals,
-        by_check,
-        problems,
-    };
-    let text = match args.format {
-        ReportFormat::Json => serde_json::to_string_pretty(&report)? + "\n",
-        ReportFormat::Text => text_report(&report, args.max_warnings),
-    };
-    write_stdout(&text)?;
-    Ok(if passed {
-        Outcome::Success
-    } else {
-        Outcome::DataErrors
-    })
+    (by_check, totals)
 }
 
 /// Dataset-level checks: folders exist, split ids have files, the standard
@@ -311,19 +394,30 @@ fn text_report(report: &Report, max_warnings: usize) -> String {
         .map(|(k, v)| format!("{v} from {k}"))
         .collect();
     out.push('\n');
-    let _ = writeln!(
-        out,
-        "validated {} frames ({} objects) of split '{}' in {}; image sizes: {}",
-        report.frames,
-        report.objects,
-        report.split,
-        report.root.display(),
-        if sizes.is_empty() {
-            "none".into()
-        } else {
-            sizes.join(", ")
-        }
-    );
+    if report.results {
+        let _ = writeln!(
+            out,
+            "validated {} result files ({} detections) of split '{}' in {}",
+            report.frames,
+            report.objects,
+            report.split,
+            report.root.display(),
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "validated {} frames ({} objects) of split '{}' in {}; image sizes: {}",
+            report.frames,
+            report.objects,
+            report.split,
+            report.root.display(),
+            if sizes.is_empty() {
+                "none".into()
+            } else {
+                sizes.join(", ")
+            }
+        );
+    }
     if !report.by_check.is_empty() {
         out.push('\n');
         let _ = writeln!(out, "| check | errors | warnings |");

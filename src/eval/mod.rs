@@ -90,25 +90,11 @@ impl Detection {
 }
 
 /// A result file's detections with their line numbers, and its problems.
-/// The devkit compares class names ignoring case, so `car` is a Car; any
-/// other unknown type stays an error (a typo would silently score 0).
+/// Class names are read as the devkit reads them
+/// ([`crate::kitti::results::devkit_class`]): `car` is a Car; any other
+/// unknown type stays an error (a typo would silently score 0).
 pub fn detections_of(f: &LabelFile) -> (Vec<Detection>, Vec<usize>, Vec<LineProblem>) {
-    let case_fixed: Vec<(usize, ObjectClass)> = f
-        .objects()
-        .filter(|(_, l)| l.class.is_none())
-        .filter_map(|(n, l)| {
-            ObjectClass::ALL
-                .iter()
-                .find(|c| c.name().eq_ignore_ascii_case(&l.class_name))
-                .map(|&c| (n, c))
-        })
-        .collect();
-    let problems = f
-        .problems
-        .iter()
-        .filter(|p| !(p.check == "class" && case_fixed.iter().any(|(n, _)| Some(*n) == p.line)))
-        .cloned()
-        .collect();
+    let (case_fixed, problems) = crate::kitti::results::fold_class_case(f);
     let mut detections = Vec::new();
     let mut lines = Vec::new();
     for (n, l) in f.objects() {

@@ -11,6 +11,7 @@ use crate::geometry::angles::{alpha_from_ry, angle_diff};
 use crate::geometry::box_corners;
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{project_box, Camera, ClipMode, ProjectionStatus};
+use crate::geometry::Rect;
 use crate::kitti::Label;
 use crate::problem::LineProblem;
 
@@ -48,6 +49,29 @@ pub fn object_errors(label: &Label, line: usize, image: (u32, u32)) -> Vec<LineP
     errors
 }
 
+/// The edges of a 2D box outside the image, as `(field, value, largest
+/// value, distance outside)`. KITTI's boxes are in pixel indices, so the
+/// image spans `[0, width - 1] x [0, height - 1]`: that is where the
+/// annotators' boxes are clipped. `validate` (labels) and the result-file
+/// rules (`kitti::results`) both apply it.
+pub fn outside_image(
+    b: &Rect,
+    image: (u32, u32),
+) -> impl Iterator<Item = (&'static str, f64, f64, f64)> {
+    let (w, h) = (image.0 as f64 - 1.0, image.1 as f64 - 1.0);
+    [
+        ("x1", b.x1, w),
+        ("y1", b.y1, h),
+        ("x2", b.x2, w),
+        ("y2", b.y2, h),
+    ]
+    .into_iter()
+    .filter_map(|(name, v, max)| {
+        let over = (0.0 - v).max(v - max);
+        (over > 0.0).then_some((name, v, max, over))
+    })
+}
+
 /// Checks one object line against the ranges and the geometry. Pure: the
 /// caller places the problems in their file.
 pub fn check_object(
@@ -61,7 +85,6 @@ pub fn check_object(
     let l = Some(line);
     let pi = std::f64::consts::PI + ANGLE_SLACK;
     let b = &label.bbox;
-    let (w, h) = (image.0 as f64 - 1.0, image.1 as f64 - 1.0);
     if b.x1 > b.x2 {
         out.push(LineProblem::error(
             "box_order",
@@ -78,24 +101,16 @@ pub fn check_object(
             format!("y1 = {} is below y2 = {}", b.y1, b.y2),
         ));
     }
-    for (name, v, max) in [
-        ("x1", b.x1, w),
-        ("y1", b.y1, h),
-        ("x2", b.x2, w),
-        ("y2", b.y2, h),
-    ] {
-        let over = (0.0 - v).max(v - max);
-        if over > 0.0 {
-            let msg = format!(
-                "{v} is outside the image [0, {max}] ({}x{})",
-                image.0, image.1
-            );
-            out.push(if over <= BOUND_SLACK {
-                LineProblem::warning("box_bounds", l, Some(name), msg)
-            } else {
-                LineProblem::error("box_bounds", l, Some(name), msg)
-            });
-        }
+    for (name, v, max, over) in outside_image(b, image) {
+        let msg = format!(
+            "{v} is outside the image [0, {max}] ({}x{})",
+            image.0, image.1
+        );
+        out.push(if over <= BOUND_SLACK {
+            LineProblem::warning("box_bounds", l, Some(name), msg)
+        } else {
+            LineProblem::error("box_bounds", l, Some(name), msg)
+        });
     }
     if label.is_dontcare() {
         return out;

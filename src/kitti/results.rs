@@ -3,15 +3,64 @@
 //! for every command that reads result files.
 //!
 //! [`check_result_file`] parses with [`parse_labels`] (field count,
-//! numbers, NaN/inf, class spelling) and adds what the devkit would drop or
+//! numbers, NaN/inf, class names) and adds what the devkit would drop or
 //! misread (an empty or inverted 2D box, a non-positive 3D size) as errors,
 //! and what makes a submission weaker than it looks (boxes too small to be
-//! evaluated, AOS switched off, angles out of range, too many detections)
-//! as warnings. Boxes too small to be evaluated are counted, not reported:
-//! they are frequent, and `submit` sums them over the folder.
+//! evaluated or outside the image, AOS switched off, angles out of range,
+//! too many detections, class names in the wrong case) as warnings. Boxes
+//! too small or outside the image are counted, not reported: they are
+//! frequent, and the folder check sums them over the folder.
+//!
+//! Class names are read as the devkit reads them: it compares with
+//! `strcasecmp`, so `car` is a Car ([`devkit_class`]; a warning here, since
+//! the name is still not KITTI's spelling), and any other unknown name is
+//! an error (the devkit would silently skip the line).
 
+use super::checks::outside_image;
 use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
 use crate::problem::LineProblem;
+
+/// The class the devkit reads a type name as: a KITTI class name in any
+/// case (it compares with `strcasecmp`), `None` for anything else.
+pub fn devkit_class(name: &str) -> Option<ObjectClass> {
+    ObjectClass::ALL
+        .iter()
+        .find(|c| c.name().eq_ignore_ascii_case(name))
+        .copied()
+}
+
+/// The lines of `file` whose type the devkit reads as a class in another
+/// case (`car`), with that class, and the file's problems without the
+/// parser's `class` errors on those lines. `eval` and
+/// [`check_result_file`] both read class names through it.
+pub fn fold_class_case(file: &LabelFile) -> (Vec<(usize, ObjectClass)>, Vec<LineProblem>) {
+    let folded: Vec<(usize, ObjectClass)> = file
+        .objects()
+        .filter(|(_, l)| l.class.is_none())
+        .filter_map(|(n, l)| devkit_class(&l.class_name).map(|c| (n, c)))
+        .collect();
+    let problems = file
+        .problems
+        .iter()
+        .filter(|p| !(p.check == "class" && folded.iter().any(|(n, _)| Some(*n) == p.line)))
+        .cloned()
+        .collect();
+    (folded, problems)
+}
+
+/// How many lines of a file have a property, and the first of them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LineCount {
+    pub lines: usize,
+    pub first: Option<usize>,
+}
+
+impl LineCount {
+    fn add(&mut self, line: usize) {
+        self.lines += 1;
+        self.first.get_or_insert(line);
+    }
+}
 
 /// The classes the benchmark evaluates.
 pub const BENCHMARK_CLASSES: [ObjectClass; 3] = [
@@ -45,11 +94,13 @@ pub struct ResultCheck {
     pub score_range: Option<(f64, f64)>,
     /// Lines with alpha = -10.
     pub alpha_off: usize,
-    /// Lines whose 2D box is under [`MIN_HEIGHT_PX`] high, and the first of
-    /// them. Not in `problems`: small boxes are common (half the files of a
-    /// real detector have one), so callers report them once per folder.
-    pub small_boxes: usize,
-    pub first_small_box: Option<usize>,
+    /// Lines whose 2D box is under [`MIN_HEIGHT_PX`] high. Not in
+    /// `problems`: small boxes are common (half the files of a real
+    /// detector have one), so callers report them once per folder.
+    pub small_boxes: LineCount,
+    /// Lines whose 2D box reaches outside the image (when its size is
+    /// known; [`outside_image`]), reported by callers as `small_boxes` are.
+    pub outside_image: LineCount,
 }
 
 impl ResultCheck {
@@ -149,12 +200,14 @@ pub fn result_line_errors(file: &LabelFile) -> Vec<LineProblem> {
     out
 }
 
-/// Parses and checks one result file. Never fails; see the module doc for
-/// the rules.
-pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
+/// Parses and checks one result file; `image` is the frame's image size
+/// where it is known. Never fails; see the module doc for the rules.
+pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultCheck {
     let crlf = bytes.windows(2).any(|w| w == b"\r\n");
     let file = parse_labels(bytes, ScoreField::Required);
-    let mut problems = file.problems.clone();
+    // The parser's class errors on names the devkit reads as a class in
+    // another case become one `class_case` warning below.
+    let (case_folded, mut problems) = fold_class_case(&file);
     if crlf {
         problems.push(LineProblem::warning(
             "line_ending",
@@ -165,8 +218,14 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         ));
     }
     let mut extra = Vec::new();
-    let mut small_boxes = 0;
-    let mut first_small_box = None;
+    let mut small_boxes = LineCount::default();
+    let mut outside = LineCount::default();
+    let mut class_case = Tally::new(
+        "class_case",
+        "type",
+        "class name not in KITTI's spelling; the devkit compares ignoring case and reads it, \
+         other readers may not",
+    );
     let mut alpha_off = Tally::new(
         "alpha_off",
         "alpha",
@@ -188,8 +247,10 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         line_errors(line, label, &mut extra);
         let b = &label.bbox;
         if b.y1 < b.y2 && b.y2 - b.y1 < MIN_HEIGHT_PX {
-            small_boxes += 1;
-            first_small_box.get_or_insert(line);
+            small_boxes.add(line);
+        }
+        if image.is_some_and(|size| outside_image(b, size).next().is_some()) {
+            outside.add(line);
         }
         if label.alpha == ALPHA_OFF {
             alpha_off.add(line);
@@ -199,7 +260,14 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         if !(-pi..=pi).contains(&label.ry) {
             ry_range.add(line);
         }
-        if let Some(c) = label.class {
+        let class = label.class.or_else(|| {
+            let folded = case_folded.iter().find(|(n, _)| *n == line);
+            folded.map(|&(_, c)| {
+                class_case.add(line);
+                c
+            })
+        });
+        if let Some(c) = class {
             match BENCHMARK_CLASSES.iter().position(|&k| k == c) {
                 Some(i) => detected[i] = true,
                 None => not_evaluated.add(line),
@@ -213,7 +281,7 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         }
     }
     let alpha_off_count = alpha_off.count;
-    for t in [alpha_off, alpha_range, ry_range, not_evaluated] {
+    for t in [alpha_off, alpha_range, ry_range, not_evaluated, class_case] {
         t.report(&mut extra);
     }
     if detections > MAX_DETECTIONS {
@@ -237,7 +305,7 @@ pub fn check_result_file(bytes: Vec<u8>) -> ResultCheck {
         score_range,
         alpha_off: alpha_off_count,
         small_boxes,
-        first_small_box,
+        outside_image: outside,
     }
 }
 
@@ -249,7 +317,7 @@ mod tests {
     const GOOD: &str = "Car -1 -1 0.5 100.0 120.0 200.0 180.0 1.5 1.6 3.9 1.0 1.7 20.0 0.4 0.93\n";
 
     fn errors(text: &str) -> Vec<(&'static str, Option<String>)> {
-        check_result_file(text.as_bytes().to_vec())
+        check_result_file(text.as_bytes().to_vec(), None)
             .problems
             .into_iter()
             .filter(|p| p.severity == Severity::Error)
@@ -259,7 +327,7 @@ mod tests {
 
     #[test]
     fn a_good_line_has_no_problem() {
-        let c = check_result_file(GOOD.as_bytes().to_vec());
+        let c = check_result_file(GOOD.as_bytes().to_vec(), None);
         assert!(c.problems.is_empty(), "{:?}", c.problems);
         assert_eq!(c.detections, 1);
         assert_eq!(c.detected, [true, false, false]);
@@ -272,8 +340,8 @@ mod tests {
         assert_eq!(errors(fifteen), vec![("field_count", None)]);
         let nan = GOOD.replace("0.93", "nan");
         assert_eq!(errors(&nan), vec![("number", Some("score".into()))]);
-        let lower = GOOD.replace("Car", "car");
-        assert_eq!(errors(&lower), vec![("class", Some("type".into()))]);
+        let unknown = GOOD.replace("Car", "Automobile");
+        assert_eq!(errors(&unknown), vec![("class", Some("type".into()))]);
         let inverted = GOOD.replace("100.0 120.0 200.0", "200.0 120.0 100.0");
         assert_eq!(errors(&inverted), vec![("box_order", Some("x2".into()))]);
         let flat = GOOD.replace("1.5 1.6 3.9", "0 1.6 -3.9");
@@ -287,11 +355,57 @@ mod tests {
     fn warnings_are_counted_once_per_file_and_small_boxes_left_to_the_caller() {
         let small = GOOD.replace("180.0", "130.0");
         let text = format!("{small}{small}{}", GOOD.replace("0.5 100.0", "-10 100.0"));
-        let c = check_result_file(text.into_bytes());
+        let c = check_result_file(text.into_bytes(), None);
         let checks: Vec<_> = c.problems.iter().map(|p| (p.check, p.line)).collect();
         assert_eq!(checks, vec![("alpha_off", Some(3))], "{:?}", c.problems);
         assert!(!c.has_errors());
         assert_eq!(c.alpha_off, 1);
-        assert_eq!((c.small_boxes, c.first_small_box), (2, Some(1)));
+        assert_eq!(
+            c.small_boxes,
+            LineCount {
+                lines: 2,
+                first: Some(1)
+            }
+        );
+    }
+
+    #[test]
+    fn a_class_in_another_case_is_read_as_the_devkit_reads_it_with_a_warning() {
+        let text = format!("{}{GOOD}", GOOD.replace("Car", "car"));
+        let c = check_result_file(text.into_bytes(), None);
+        let checks: Vec<_> = c
+            .problems
+            .iter()
+            .map(|p| (p.severity, p.check, p.line))
+            .collect();
+        assert_eq!(checks, vec![(Severity::Warning, "class_case", Some(1))]);
+        assert_eq!(c.detected, [true, false, false]);
+        assert_eq!(
+            devkit_class("PERSON_SITTING"),
+            Some(ObjectClass::PersonSitting)
+        );
+        assert_eq!(devkit_class("Automobile"), None);
+    }
+
+    #[test]
+    fn boxes_outside_a_known_image_are_counted() {
+        // GOOD's box is 100..200 x 120..180; a 190-px wide image ends at
+        // x = 189, a 200-px one at 199 (pixel indices).
+        let wide = GOOD.replace("100.0 120.0", "-0.5 120.0");
+        let text = format!("{GOOD}{wide}");
+        let count = |image| check_result_file(text.clone().into_bytes(), image).outside_image;
+        assert_eq!(count(None), LineCount::default());
+        assert_eq!(
+            count(Some((1242, 375))),
+            LineCount {
+                lines: 1,
+                first: Some(2)
+            }
+        );
+        assert_eq!(count(Some((190, 375))).lines, 2);
+        assert_eq!(count(Some((201, 375))).lines, 1);
+        assert_eq!(count(Some((200, 375))).lines, 2);
+        assert_eq!(count(Some((1242, 180))).lines, 2);
+        assert_eq!(count(Some((1242, 181))).lines, 1);
     }
 }

@@ -116,82 +116,6 @@ fn existing_zip_is_kept_without_force() {
     assert!(std::fs::read(&out).unwrap().starts_with(b"PK"));
 }
 
-/// Runs submit on a 3-frame folder broken by `breakit`; expects exit 1, no
-/// zip and each of `wanted` in stderr.
-fn broken(breakit: impl FnOnce(&Path), wanted: &[&str]) {
-    let tmp = tempfile::tempdir().unwrap();
-    let results = tmp.path().join("results");
-    write_results(&results, 3, 2);
-    breakit(&results);
-    let split = split_file(tmp.path(), 3);
-    let out = tmp.path().join("out.zip");
-    let r = run([
-        "submit".as_ref(),
-        results.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--split".as_ref(),
-        split.as_os_str(),
-    ]);
-    r.expect_code(1);
-    for w in wanted {
-        assert!(r.stderr.contains(w), "no '{w}' in:\n{}", r.stderr);
-    }
-    assert!(r.stdout.contains("not written"), "{}", r.stdout);
-    assert!(!out.exists(), "a zip was written despite errors");
-}
-
-#[test]
-fn fifteen_fields_is_an_error_naming_file_and_line() {
-    broken(
-        |d| {
-            let mut text = line(0);
-            text.push_str("Car -1 -1 0.3 10 150 70 210 1.5 1.6 3.9 1 1.7 20 0.4\n");
-            std::fs::write(d.join("000001.txt"), text).unwrap();
-        },
-        &["000001.txt:2: error[field_count]", "15 fields"],
-    );
-}
-
-#[test]
-fn nan_score_and_lowercase_class_are_errors() {
-    broken(
-        |d| {
-            std::fs::write(d.join("000000.txt"), line(0).replace("Car", "car")).unwrap();
-            let nan = line(1).rsplit_once(' ').unwrap().0.to_string() + " nan\n";
-            std::fs::write(d.join("000002.txt"), nan).unwrap();
-        },
-        &[
-            "000000.txt:1: error[class]: field type",
-            "000002.txt:1: error[number]: field score",
-        ],
-    );
-}
-
-#[test]
-fn missing_file_is_named() {
-    broken(
-        |d| std::fs::remove_file(d.join("000001.txt")).unwrap(),
-        &["error[missing_file]", "000001.txt"],
-    );
-}
-
-#[test]
-fn extra_file_is_named() {
-    broken(
-        |d| std::fs::write(d.join("000003.txt"), line(0)).unwrap(),
-        &["error[extra_file]", "000003.txt"],
-    );
-}
-
-#[test]
-fn subfolder_is_named() {
-    broken(
-        |d| std::fs::create_dir(d.join("nested")).unwrap(),
-        &["error[subfolder]", "nested"],
-    );
-}
-
 #[test]
 fn strict_turns_warnings_into_exit_1() {
     let tmp = tempfile::tempdir().unwrap();
@@ -336,22 +260,53 @@ fn small_boxes_are_one_folder_warning() {
     );
 }
 
-/// The committed corpus `fixtures/bad/submissions/`: each folder with its
-/// exit code and the problem it must report, with `--split` its
-/// `split.txt`. Every folder there is in this table.
+/// The committed corpus `fixtures/bad/submissions/` (frames 000000..000002,
+/// the fixture labels as detections, each case with one thing broken; its
+/// README says what the devkit does with each): every folder with the exit
+/// code of `submit` and the problems it must report. `validate --results`
+/// reads each the same way (one rule set): the same exit code and the same
+/// problems. Every folder there is in this table.
 #[test]
 fn committed_broken_submissions() {
     let corpus = crate::common::repo().join("fixtures/bad/submissions");
     let split = corpus.join("split.txt");
-    let cases: [(&str, i32, &str); 4] = [
-        ("fifteen_fields", 1, "000001.txt:2: error[field_count]"),
-        ("nan_score", 1, "000002.txt:1: error[number]: field score"),
+    let cases: [(&str, i32, &[&str]); 10] = [
+        ("intact", 0, &["intact: warning[small_box]"]),
+        ("fifteen_fields", 1, &["000001.txt:2: error[field_count]"]),
+        ("nan_score", 1, &["000002.txt:1: error[number]: field score"]),
         (
             "lowercase_class",
-            1,
-            "000000.txt:1: error[class]: field type",
+            0,
+            &["000001.txt:1: warning[class_case]: field type"],
         ),
-        ("crlf", 0, "000001.txt: warning[line_ending]"),
+        ("crlf", 0, &["000001.txt: warning[line_ending]"]),
+        (
+            "nested",
+            1,
+            &[
+                "nested: error[missing_file]: 3 expected files missing: 000000.txt, 000001.txt, 000002.txt",
+                "nested: error[subfolder]: 1 subfolders (the server wants the files at the zip's root): data",
+            ],
+        ),
+        (
+            "missing_file",
+            1,
+            &["missing_file: error[missing_file]: 1 expected files missing: 000002.txt"],
+        ),
+        (
+            "extra_file",
+            1,
+            &["extra_file: error[extra_file]: 2 files that are not an expected NNNNNN.txt: 000003.txt, notes.md"],
+        ),
+        ("box_order", 1, &["000002.txt:1: error[box_order]: field x2"]),
+        (
+            "alpha_off",
+            0,
+            &[
+                "000001.txt:1: warning[alpha_off]: field alpha",
+                "alpha_off: warning[alpha_off]: alpha = -10 in 1 file (first 000001.txt)",
+            ],
+        ),
     ];
     let mut folders: Vec<String> = std::fs::read_dir(&corpus)
         .unwrap()
@@ -368,21 +323,219 @@ fn committed_broken_submissions() {
     );
     let tmp = tempfile::tempdir().unwrap();
     for (case, code, wanted) in cases {
+        let dir = corpus.join(case);
         let out = tmp.path().join(format!("{case}.zip"));
         let r = run([
             "submit".as_ref(),
-            corpus.join(case).as_os_str(),
+            dir.as_os_str(),
             "--out".as_ref(),
             out.as_os_str(),
             "--split".as_ref(),
             split.as_os_str(),
+            "--format".as_ref(),
+            "json".as_ref(),
         ]);
         r.expect_code(code);
-        assert!(
-            r.stderr.contains(wanted),
-            "{case}: no '{wanted}' in:\n{}",
-            r.stderr
-        );
+        let submitted: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
+        let problems: Vec<String> = submitted["problems"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(problem_line)
+            .collect();
+        for w in wanted {
+            assert!(
+                problems.iter().any(|p| p.contains(w)),
+                "{case}: no '{w}' in {problems:#?}"
+            );
+        }
         assert_eq!(out.exists(), code == 0, "{case}: zip written or not");
+        assert_eq!(submitted["written"], code == 0, "{case}");
+
+        let v = run([
+            "validate".as_ref(),
+            "--results".as_ref(),
+            dir.as_os_str(),
+            "--split".as_ref(),
+            split.as_os_str(),
+            "--format".as_ref(),
+            "json".as_ref(),
+        ]);
+        v.expect_code(code);
+        let validated: serde_json::Value = serde_json::from_str(&v.stdout).unwrap();
+        assert_eq!(validated["problems"], submitted["problems"], "{case}");
+        assert_eq!(validated["results"], true);
     }
+}
+
+/// A problem of the JSON report as the text report prints it, without the
+/// folder's path: `FILE_NAME:LINE: severity[check]: field F: message`.
+fn problem_line(p: &serde_json::Value) -> String {
+    let file = p["file"].as_str().unwrap_or("");
+    let name = Path::new(file)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned());
+    let mut s = name.unwrap_or_default();
+    if let Some(line) = p["line"].as_u64() {
+        s.push_str(&format!(":{line}"));
+    }
+    s.push_str(&format!(
+        ": {}[{}]: ",
+        p["severity"].as_str().unwrap(),
+        p["check"].as_str().unwrap()
+    ));
+    if let Some(field) = p["field"].as_str() {
+        s.push_str(&format!("field {field}: "));
+    }
+    s.push_str(p["message"].as_str().unwrap());
+    s
+}
+
+/// Boxes outside the image are a folder warning where the image size is
+/// known (the fixture PNGs, or --image-size), and not checked otherwise.
+#[test]
+fn boxes_outside_a_known_image_are_one_folder_warning() {
+    let corpus = crate::common::repo().join("fixtures/bad/submissions");
+    let tmp = tempfile::tempdir().unwrap();
+    let results = tmp.path().join("results");
+    std::fs::create_dir(&results).unwrap();
+    for id in ["000000", "000001", "000002"] {
+        std::fs::copy(
+            corpus.join(format!("intact/{id}.txt")),
+            results.join(format!("{id}.txt")),
+        )
+        .unwrap();
+    }
+    // Frame 000002 (1242 px wide): its Car reaches x2 = 1250.
+    let text = std::fs::read_to_string(results.join("000002.txt")).unwrap();
+    std::fs::write(
+        results.join("000002.txt"),
+        text.replace("700.07", "1250.00"),
+    )
+    .unwrap();
+    let split = corpus.join("split.txt");
+    let images = crate::common::fixtures().join("training/image_2");
+    let submit = |extra: &[&str]| {
+        let out = tmp.path().join("out.zip");
+        let mut args: Vec<std::ffi::OsString> = vec![
+            "submit".into(),
+            results.clone().into(),
+            "--out".into(),
+            out.into(),
+            "--force".into(),
+            "--split".into(),
+            split.clone().into(),
+        ];
+        args.extend(extra.iter().map(Into::into));
+        let r = run(args);
+        r.expect_code(0);
+        r.stderr
+    };
+    let warned = "warning[box_outside_image]: 2D box outside the image in 1 line of 1 file (first 000002.txt:1)";
+    assert!(!submit(&[]).contains("box_outside_image"));
+    let with_pngs = submit(&["--images", images.to_str().unwrap()]);
+    assert!(with_pngs.contains(warned), "{with_pngs}");
+    let with_size = submit(&["--image-size", "1242x375"]);
+    assert!(with_size.contains(warned), "{with_size}");
+    // A wider image holds the box.
+    assert!(!submit(&["--image-size", "1300x375"]).contains("box_outside_image"));
+}
+
+/// Writes a safetensors file holding no tensors and the given metadata,
+/// as the format lays it out: the header's length (u64, little-endian),
+/// then the header.
+fn safetensors_with(path: &Path, metadata: serde_json::Value) {
+    let header = serde_json::json!({ "__metadata__": metadata }).to_string();
+    let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+    bytes.extend(header.as_bytes());
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// `--trained-on` reads the split from a targets manifest or a kitti-train
+/// checkpoint's metadata: `train` is a warning, `trainval` none, a file
+/// that does not record it a warning of its own.
+#[test]
+fn trained_on_reads_manifests_and_checkpoints() {
+    let corpus = crate::common::repo().join("fixtures/bad/submissions");
+    let tmp = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "train.safetensors",
+            serde_json::json!({"kitti-train/split": "train"}),
+            Some("trained_on_train"),
+        ),
+        (
+            "trainval.safetensors",
+            serde_json::json!({"kitti-train/split": "trainval"}),
+            None,
+        ),
+        (
+            "old.safetensors",
+            serde_json::json!({"kitti-train/step": "10"}),
+            Some("trained_on_unknown"),
+        ),
+    ];
+    for (name, meta, warning) in cases {
+        let ckpt = tmp.path().join(name);
+        safetensors_with(&ckpt, meta);
+        let r = run([
+            "submit".as_ref(),
+            corpus.join("intact").as_os_str(),
+            "--out".as_ref(),
+            tmp.path().join("out.zip").as_os_str(),
+            "--force".as_ref(),
+            "--split".as_ref(),
+            corpus.join("split.txt").as_os_str(),
+            "--trained-on".as_ref(),
+            ckpt.as_os_str(),
+        ]);
+        r.expect_code(0);
+        for check in ["trained_on_train", "trained_on_unknown"] {
+            assert_eq!(
+                r.stderr.contains(&format!("warning[{check}]")),
+                warning == Some(check),
+                "{name}: {}",
+                r.stderr
+            );
+        }
+    }
+    let manifest = tmp.path().join("targets");
+    std::fs::create_dir(&manifest).unwrap();
+    std::fs::write(manifest.join("manifest.json"), r#"{"split": "train"}"#).unwrap();
+    let r = run([
+        "submit".as_ref(),
+        corpus.join("intact").as_os_str(),
+        "--out".as_ref(),
+        tmp.path().join("out.zip").as_os_str(),
+        "--force".as_ref(),
+        "--split".as_ref(),
+        corpus.join("split.txt").as_os_str(),
+        "--trained-on".as_ref(),
+        manifest.as_os_str(),
+    ]);
+    r.expect_code(0);
+    assert!(
+        r.stderr.contains("warning[trained_on_train]"),
+        "{}",
+        r.stderr
+    );
+    // Not a checkpoint: exit 2, naming the file.
+    let junk = tmp.path().join("junk.safetensors");
+    std::fs::write(&junk, b"abc").unwrap();
+    let r = run([
+        "submit".as_ref(),
+        corpus.join("intact").as_os_str(),
+        "--out".as_ref(),
+        tmp.path().join("out.zip").as_os_str(),
+        "--force".as_ref(),
+        "--trained-on".as_ref(),
+        junk.as_os_str(),
+    ]);
+    r.expect_code(2);
+    assert!(
+        r.stderr
+            .contains("junk.safetensors: not a safetensors checkpoint"),
+        "{}",
+        r.stderr
+    );
 }

@@ -294,13 +294,18 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
             let meta = [
                 ("epoch", (epoch + 1).to_string()),
                 ("step", step.to_string()),
+                ("split", set.manifest.split.clone()),
             ];
             crate::ckpt::save(&path, &store.borrow(), &config, &meta)?;
             write_outputs(args, &rows)?;
         }
     }
     progress.finish_and_clear();
-    let meta = [("step", step.to_string())];
+    // `split` lets `kitti-prep submit --trained-on` tell a train-only model.
+    let meta = [
+        ("step", step.to_string()),
+        ("split", set.manifest.split.clone()),
+    ];
     crate::ckpt::save(
         &args.out.join("model.safetensors"),
         &store.borrow(),

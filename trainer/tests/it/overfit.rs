@@ -280,6 +280,17 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // Each checkpoint records the split of its targets, which
+    // `kitti-prep submit --trained-on` reads.
+    for f in ["model.safetensors", "checkpoints/epoch_0080.safetensors"] {
+        let bytes = std::fs::read(out.join(f)).unwrap();
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        let split = meta
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get("kitti-train/split"));
+        assert_eq!(split.map(String::as_str), Some("trainval"), "{f}");
+    }
 
     // Every term of the loss goes down; the total by at least half (means
     // over the first and the last 10 steps).
