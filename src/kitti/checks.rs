@@ -35,8 +35,9 @@ impl Default for ObjectChecks {
 }
 
 /// Bounds slack: the canvas bound is W - 1 in the annotations but W in some
-/// tools, so a box up to a pixel past W - 1 is a warning, not an error.
-const BOUND_SLACK: f64 = 1.0;
+/// tools, so a box up to a pixel past W - 1 is a warning, not an error (and
+/// not even a warning for a detection, `kitti::results`).
+pub const BOUND_SLACK: f64 = 1.0;
 /// KITTI writes angles with two decimals, so |angle| may exceed pi by 0.005.
 const ANGLE_SLACK: f64 = 0.01;
 

@@ -16,7 +16,7 @@
 //! the name is still not KITTI's spelling), and any other unknown name is
 //! an error (the devkit would silently skip the line).
 
-use super::checks::outside_image;
+use super::checks::{outside_image, BOUND_SLACK};
 use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
 use crate::problem::LineProblem;
 
@@ -249,7 +249,10 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
         if b.y1 < b.y2 && b.y2 - b.y1 < MIN_HEIGHT_PX {
             small_boxes.add(line);
         }
-        if image.is_some_and(|size| outside_image(b, size).next().is_some()) {
+        // Detectors clipping to [0, W] (the image's edge, not the last
+        // pixel index) are fine: only a pixel beyond counts.
+        let beyond = |size| outside_image(b, size).any(|(.., over)| over > BOUND_SLACK);
+        if image.is_some_and(beyond) {
             outside.add(line);
         }
         if label.alpha == ALPHA_OFF {
@@ -390,8 +393,9 @@ mod tests {
     #[test]
     fn boxes_outside_a_known_image_are_counted() {
         // GOOD's box is 100..200 x 120..180; a 190-px wide image ends at
-        // x = 189, a 200-px one at 199 (pixel indices).
-        let wide = GOOD.replace("100.0 120.0", "-0.5 120.0");
+        // pixel 189, a 200-px one at 199, and a box may reach a pixel
+        // beyond (a detector clipping to the edge W).
+        let wide = GOOD.replace("100.0 120.0", "-1.5 120.0");
         let text = format!("{GOOD}{wide}");
         let count = |image| check_result_file(text.clone().into_bytes(), image).outside_image;
         assert_eq!(count(None), LineCount::default());
@@ -403,9 +407,9 @@ mod tests {
             }
         );
         assert_eq!(count(Some((190, 375))).lines, 2);
-        assert_eq!(count(Some((201, 375))).lines, 1);
-        assert_eq!(count(Some((200, 375))).lines, 2);
-        assert_eq!(count(Some((1242, 180))).lines, 2);
-        assert_eq!(count(Some((1242, 181))).lines, 1);
+        assert_eq!(count(Some((200, 375))).lines, 1);
+        assert_eq!(count(Some((199, 375))).lines, 2);
+        assert_eq!(count(Some((1242, 180))).lines, 1);
+        assert_eq!(count(Some((1242, 179))).lines, 2);
     }
 }

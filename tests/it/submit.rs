@@ -431,7 +431,7 @@ fn boxes_outside_a_known_image_are_one_folder_warning() {
         r.expect_code(0);
         r.stderr
     };
-    let warned = "warning[box_outside_image]: 2D box outside the image in 1 line of 1 file (first 000002.txt:1)";
+    let warned = "warning[box_outside_image]: 2D box more than 1 px outside the image in 1 line of 1 file (first 000002.txt:1)";
     assert!(!submit(&[]).contains("box_outside_image"));
     let with_pngs = submit(&["--images", images.to_str().unwrap()]);
     assert!(with_pngs.contains(warned), "{with_pngs}");
