@@ -117,13 +117,13 @@ fn named_files(dir: &Path, check: &'static str, what: &str, names: &[String]) ->
     ))
 }
 
+/// A frame id and its result file.
+type IdPath = (String, PathBuf);
+
 /// Lists `dir` against `expected`: the `(id, path)` of the expected files
 /// present, sorted, and errors naming the missing and extra files and the
 /// subfolders.
-fn list_results(
-    dir: &Path,
-    expected: &Expected,
-) -> anyhow::Result<(Vec<(String, PathBuf)>, Vec<Problem>)> {
+fn list_results(dir: &Path, expected: &Expected) -> anyhow::Result<(Vec<IdPath>, Vec<Problem>)> {
     let mut present = Vec::new();
     let mut extra = Vec::new();
     let mut subfolders = Vec::new();

@@ -484,6 +484,7 @@ fn help_lists_and_documents_every_flag() {
                 "--min-iou",
                 "--require-images",
                 "--max-warnings",
+                "--results",
                 "--image-size",
                 "--image-sizes",
                 "--projection",
@@ -530,7 +531,13 @@ fn help_lists_and_documents_every_flag() {
                 assert!(doc.len() > 10, "{sub} {flag} has no doc comment");
             }
         }
-        assert!(help.stdout.contains("<ROOT>"), "{}", help.stdout);
+        // ROOT is optional for `validate --results`.
+        let root = if sub == "validate" {
+            "[ROOT]"
+        } else {
+            "<ROOT>"
+        };
+        assert!(help.stdout.contains(root), "{}", help.stdout);
     }
 }
 
