@@ -458,27 +458,8 @@ fn safetensors_with(path: &Path, metadata: serde_json::Value) {
 fn trained_on_reads_manifests_and_checkpoints() {
     let corpus = crate::common::repo().join("fixtures/bad/submissions");
     let tmp = tempfile::tempdir().unwrap();
-    let cases = [
-        (
-            "train.safetensors",
-            serde_json::json!({"kitti-train/split": "train"}),
-            Some("trained_on_train"),
-        ),
-        (
-            "trainval.safetensors",
-            serde_json::json!({"kitti-train/split": "trainval"}),
-            None,
-        ),
-        (
-            "old.safetensors",
-            serde_json::json!({"kitti-train/step": "10"}),
-            Some("trained_on_unknown"),
-        ),
-    ];
-    for (name, meta, warning) in cases {
-        let ckpt = tmp.path().join(name);
-        safetensors_with(&ckpt, meta);
-        let r = run([
+    let submit = |trained_on: &Path| {
+        run([
             "submit".as_ref(),
             corpus.join("intact").as_os_str(),
             "--out".as_ref(),
@@ -487,8 +468,37 @@ fn trained_on_reads_manifests_and_checkpoints() {
             "--split".as_ref(),
             corpus.join("split.txt").as_os_str(),
             "--trained-on".as_ref(),
-            ckpt.as_os_str(),
-        ]);
+            trained_on.as_os_str(),
+        ])
+    };
+    let manifest = tmp.path().join("targets");
+    std::fs::create_dir(&manifest).unwrap();
+    std::fs::write(manifest.join("manifest.json"), r#"{"split": "train"}"#).unwrap();
+    let cases = [
+        (
+            "train.safetensors",
+            Some(serde_json::json!({"kitti-train/split": "train"})),
+            Some("trained_on_train"),
+        ),
+        (
+            "trainval.safetensors",
+            Some(serde_json::json!({"kitti-train/split": "trainval"})),
+            None,
+        ),
+        (
+            "old.safetensors",
+            Some(serde_json::json!({"kitti-train/step": "10"})),
+            Some("trained_on_unknown"),
+        ),
+        // A targets folder: its manifest.json.
+        ("targets", None, Some("trained_on_train")),
+    ];
+    for (name, meta, warning) in cases {
+        let path = tmp.path().join(name);
+        if let Some(meta) = meta {
+            safetensors_with(&path, meta);
+        }
+        let r = submit(&path);
         r.expect_code(0);
         for check in ["trained_on_train", "trained_on_unknown"] {
             assert_eq!(
@@ -499,38 +509,10 @@ fn trained_on_reads_manifests_and_checkpoints() {
             );
         }
     }
-    let manifest = tmp.path().join("targets");
-    std::fs::create_dir(&manifest).unwrap();
-    std::fs::write(manifest.join("manifest.json"), r#"{"split": "train"}"#).unwrap();
-    let r = run([
-        "submit".as_ref(),
-        corpus.join("intact").as_os_str(),
-        "--out".as_ref(),
-        tmp.path().join("out.zip").as_os_str(),
-        "--force".as_ref(),
-        "--split".as_ref(),
-        corpus.join("split.txt").as_os_str(),
-        "--trained-on".as_ref(),
-        manifest.as_os_str(),
-    ]);
-    r.expect_code(0);
-    assert!(
-        r.stderr.contains("warning[trained_on_train]"),
-        "{}",
-        r.stderr
-    );
     // Not a checkpoint: exit 2, naming the file.
     let junk = tmp.path().join("junk.safetensors");
     std::fs::write(&junk, b"abc").unwrap();
-    let r = run([
-        "submit".as_ref(),
-        corpus.join("intact").as_os_str(),
-        "--out".as_ref(),
-        tmp.path().join("out.zip").as_os_str(),
-        "--force".as_ref(),
-        "--trained-on".as_ref(),
-        junk.as_os_str(),
-    ]);
+    let r = submit(&junk);
     r.expect_code(2);
     assert!(
         r.stderr
