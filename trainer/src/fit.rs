@@ -8,18 +8,22 @@ use candle_core::{DType, Device};
 use clap::Args;
 
 use crate::data::{Augmenter, ImageCache, TargetSet};
-use crate::loss::{losses, LossTerms};
+use crate::loss::{losses, DepthLoss, LossTerms};
 use crate::model::{GeoMode, ModelConfig, Network};
 use crate::nn::Builder;
 use crate::optim::{geo_warmup, step_lr, Adam};
+use crate::val::{ValScores, Validator};
+use kitti_prep::commands::eval::RecallPointsArg;
 use kitti_prep::rng::Rng;
 
 /// Train the seed paper's geometry-guided network on the targets of one
 /// split (`kitti-prep targets`).
 ///
-/// Writes into RUN: log.csv (one row per step with every loss term),
-/// loss.png (the terms against the step), checkpoints/epoch_NNNN.safetensors
-/// and model.safetensors (the last weights).
+/// Writes into RUN: log.csv (one row per step with every loss term, and the
+/// validation AP where one was computed), loss.png (the terms against the
+/// step), checkpoints/epoch_NNNN.safetensors, model.safetensors (the last
+/// weights) and, with --val-split, best.safetensors (the weights with the
+/// best Car 3D AP|R40 moderate).
 #[derive(Debug, Clone, Args)]
 pub struct FitArgs {
     /// Targets of one split: the DIR/SPLIT folder with manifest.json (or DIR
@@ -67,6 +71,12 @@ pub struct FitArgs {
     #[arg(long, value_enum, default_value_t = GeoMode::Full)]
     pub geo: GeoMode,
 
+    /// Depth loss: the Laplacian aleatoric uncertainty L1 (`sqrt(2) / sigma
+    /// |d - d*| + log sigma`), or plain L1 `|d - d*|` (the paper's baseline
+    /// without uncertainty; the log sigma output is then left untrained).
+    #[arg(long, value_enum, default_value_t = DepthLoss::Laplacian)]
+    pub depth_loss: DepthLoss,
+
     /// Epochs over which the geometry features are ramped linearly from 0 to
     /// full weight (0: full weight from the start).
     #[arg(long, value_name = "EPOCHS", default_value_t = 5.0)]
@@ -113,6 +123,36 @@ pub struct FitArgs {
     #[arg(long, value_name = "DIR")]
     pub labels: Option<PathBuf>,
 
+    /// Validate while training: every --eval-every epochs (and after the
+    /// last) run the network on this split's images (a name, read as
+    /// ImageSets/NAME.txt of --val-root, or a file of ids), decode them as
+    /// `predict` does and score them as `kitti-prep eval --classes Car`
+    /// does, in process. Car 2D, BEV and 3D AP|R40 moderate (IoU 0.7) go
+    /// into log.csv and loss.png; the weights with the best 3D one into
+    /// best.safetensors.
+    #[arg(long, value_name = "SPLIT")]
+    pub val_split: Option<String>,
+
+    /// Validate every N epochs (default: --save-every).
+    #[arg(long, value_name = "N", requires = "val_split")]
+    pub eval_every: Option<usize>,
+
+    /// Dataset root of the validation images, calibs and labels (default:
+    /// the root recorded in the targets' manifest).
+    #[arg(long, value_name = "ROOT", requires = "val_split")]
+    pub val_root: Option<PathBuf>,
+
+    /// Ground-truth labels of the validation (default: the label_2 folder
+    /// of --val-root).
+    #[arg(long, value_name = "LABEL_DIR", requires = "val_split")]
+    pub val_gt: Option<PathBuf>,
+
+    /// Recall sampling of the validation AP, as `eval --recall-points`:
+    /// `devkit` (what papers report) or `exact` (for small splits, where the
+    /// devkit's sampling caps AP).
+    #[arg(long, value_enum, default_value_t = RecallPointsArg::Devkit)]
+    pub val_recall_points: RecallPointsArg,
+
     /// Run on the first CUDA GPU (needs a build with `--features cuda`).
     #[arg(long)]
     pub cuda: bool,
@@ -139,7 +179,7 @@ pub fn device(cuda: bool) -> anyhow::Result<Device> {
     }
 }
 
-const LOG_COLUMNS: [&str; 13] = [
+const LOG_COLUMNS: [&str; 16] = [
     "step",
     "epoch",
     "lr",
@@ -153,6 +193,9 @@ const LOG_COLUMNS: [&str; 13] = [
     "heading",
     "depth",
     "step_ms",
+    ValScores::COLUMNS[0],
+    ValScores::COLUMNS[1],
+    ValScores::COLUMNS[2],
 ];
 
 struct Row {
@@ -162,6 +205,9 @@ struct Row {
     geo_weight: f64,
     terms: LossTerms,
     ms: f64,
+    /// The validation after this step, when one ran (the last step of an
+    /// epoch).
+    val: Option<ValScores>,
 }
 
 fn log_csv(rows: &[Row]) -> String {
@@ -177,13 +223,18 @@ fn log_csv(rows: &[Row]) -> String {
         ];
         fields.extend(r.terms.values().iter().map(|x| format!("{x:.6}")));
         fields.push(format!("{:.2}", r.ms));
+        // Shortest round-trip form: the figures `eval --format json` prints.
+        match &r.val {
+            Some(v) => fields.extend(v.values().iter().map(|x| format!("{x}"))),
+            None => fields.extend(std::iter::repeat(String::new()).take(3)),
+        }
         s.push_str(&fields.join(","));
         s.push('\n');
     }
     s
 }
 
-fn write_outputs(args: &FitArgs, rows: &[Row]) -> anyhow::Result<()> {
+fn write_outputs(args: &FitArgs, rows: &[Row], validating: bool) -> anyhow::Result<()> {
     let log = args.out.join("log.csv");
     kitti_prep::io::write_atomic(&log, log_csv(rows).as_bytes())
         .with_context(|| format!("{}: cannot write", log.display()))?;
@@ -191,6 +242,15 @@ fn write_outputs(args: &FitArgs, rows: &[Row]) -> anyhow::Result<()> {
         vec![("total", rows.iter().map(|r| r.terms.total()).collect())];
     for (k, name) in LossTerms::NAMES.iter().enumerate() {
         series.push((name, rows.iter().map(|r| r.terms.values()[k]).collect()));
+    }
+    if validating {
+        for (k, title) in ValScores::TITLES.iter().enumerate() {
+            let values = rows
+                .iter()
+                .map(|r| r.val.map_or(f64::NAN, |v| v.values()[k]))
+                .collect();
+            series.push((title, values));
+        }
     }
     crate::plot::loss_plot(&args.out.join("loss.png"), &series)
 }
@@ -210,6 +270,31 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     let set = TargetSet::open(&args.targets, &args.images)?;
     if set.is_empty() {
         bail!("{}: the split has no frames", set.dir.display());
+    }
+    let validator = match &args.val_split {
+        Some(split) => {
+            if !set.manifest.classes.iter().any(|c| c == "Car") {
+                bail!(
+                    "--val-split: the targets have no Car channel (classes {:?}); validation scores Car",
+                    set.manifest.classes
+                );
+            }
+            let root = args.val_root.clone().unwrap_or(set.manifest.root.clone());
+            Some(Validator::open(
+                &root,
+                split,
+                args.val_gt.as_deref(),
+                args.val_recall_points,
+            )?)
+        }
+        None => None,
+    };
+    let eval_every = args.eval_every.unwrap_or(args.save_every).max(1);
+    let best_path = args.out.join("best.safetensors");
+    if best_path.exists() {
+        // A best checkpoint left by an earlier run in RUN is not this run's.
+        std::fs::remove_file(&best_path)
+            .with_context(|| format!("{}: cannot remove", best_path.display()))?;
     }
     let device = device(args.cuda)?;
     let config = ModelConfig {
@@ -256,6 +341,8 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     let mut rng = Rng::new(args.seed.wrapping_add(1));
     let mut rows: Vec<Row> = Vec::new();
     let mut step = 0;
+    // Best Car 3D AP|R40 moderate so far and its epoch.
+    let mut best: Option<(f64, usize)> = None;
     'epochs: for epoch in 0..args.epochs {
         opt.lr = step_lr(args.lr, &args.lr_steps, epoch);
         let mut order: Vec<usize> = (0..n).collect();
@@ -269,7 +356,7 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
             let augment = augmenter.as_ref().map(|a| (a, epoch as u64));
             let (images, cams, targets) = set.batch(ids, &cache, augment, &device, DType::F32)?;
             let out = net.forward(&images, &cams, gw, true)?;
-            let (loss, terms) = losses(&out, &targets)?;
+            let (loss, terms) = losses(&out, &targets, args.depth_loss)?;
             if !terms.total().is_finite() {
                 bail!("step {step}: the loss is not finite ({terms:?})");
             }
@@ -285,10 +372,48 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
                 geo_weight: gw,
                 terms,
                 ms,
+                val: None,
             });
             step += 1;
         }
         let last = epoch + 1 == args.epochs || step >= total_steps;
+        if let Some(v) = &validator {
+            if (epoch + 1) % eval_every == 0 || last {
+                let scores = v.evaluate(&net, &device)?;
+                progress.suspend(|| {
+                    kitti_prep::errln!(
+                        "fit: epoch {} validation on {} frames: Car AP|R40 moderate 2D {:.2}, BEV {:.2}, 3D {:.2}",
+                        epoch + 1,
+                        v.len(),
+                        scores.car_2d,
+                        scores.car_bev,
+                        scores.car_3d
+                    )
+                });
+                if let Some(row) = rows.last_mut() {
+                    row.val = Some(scores);
+                }
+                // The first evaluation, then each strictly better one (a
+                // number beats NaN, NaN beats nothing).
+                let better = match best {
+                    None => true,
+                    Some((b, _)) => scores.car_3d > b || (b.is_nan() && !scores.car_3d.is_nan()),
+                };
+                if better {
+                    best = Some((scores.car_3d, epoch + 1));
+                    let meta = [
+                        ("epoch", (epoch + 1).to_string()),
+                        ("step", step.to_string()),
+                        ("val_split", v.split_name().to_string()),
+                        ("val_car_2d_r40_mod", scores.car_2d.to_string()),
+                        ("val_car_bev_r40_mod", scores.car_bev.to_string()),
+                        ("val_car_3d_r40_mod", scores.car_3d.to_string()),
+                    ];
+                    crate::ckpt::save(&best_path, &store.borrow(), &config, &meta)?;
+                }
+                write_outputs(args, &rows, true)?;
+            }
+        }
         if (epoch + 1) % args.save_every.max(1) == 0 || last {
             let path = ckpt_dir.join(format!("epoch_{:04}.safetensors", epoch + 1));
             let meta = [
@@ -296,7 +421,7 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
                 ("step", step.to_string()),
             ];
             crate::ckpt::save(&path, &store.borrow(), &config, &meta)?;
-            write_outputs(args, &rows)?;
+            write_outputs(args, &rows, validator.is_some())?;
         }
     }
     progress.finish_and_clear();
@@ -307,7 +432,13 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
         &config,
         &meta,
     )?;
-    write_outputs(args, &rows)?;
+    write_outputs(args, &rows, validator.is_some())?;
+    if let Some((ap, epoch)) = best {
+        kitti_prep::errln!(
+            "fit: best Car 3D AP|R40 moderate {ap:.2} at epoch {epoch}, weights in {}",
+            best_path.display()
+        );
+    }
     let timed: Vec<f64> = rows.iter().skip(1).map(|r| r.ms).collect();
     let mean_ms = if timed.is_empty() {
         rows.first().map(|r| r.ms).unwrap_or(0.0)

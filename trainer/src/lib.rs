@@ -7,6 +7,7 @@
 //!   differentiable geometric depth.
 //! - [`loss`], [`optim`]: the training objective and Adam.
 //! - [`decode`]: heatmap peaks to KITTI detections.
+//! - [`val`]: validation while training (predict and `eval` in process).
 //! - [`fit`], [`predict`]: the two subcommands; [`Cli`] parses them (and
 //!   documents the exit codes), [`run`] runs one, [`exit_code`] maps its
 //!   result onto the exit status, and [`markdown_reference`] renders their
@@ -26,6 +27,7 @@ pub mod ops;
 pub mod optim;
 pub mod plot;
 pub mod predict;
+pub mod val;
 
 use clap::{Parser, Subcommand};
 use kitti_prep::commands::{is_broken_pipe, Outcome, EXIT_ERROR};

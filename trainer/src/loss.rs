@@ -1,6 +1,7 @@
 //! The training losses of the paper's supplementary material, all weights
 //! 1: focal loss on the heatmap, L1 on the 2D/3D offsets and the 2D/3D
-//! sizes, MultiBin on the heading, the Laplacian aleatoric L1 on depth.
+//! sizes, MultiBin on the heading, the Laplacian aleatoric L1 on depth (or
+//! plain L1, the enhanced-baseline table's row without uncertainty).
 
 use candle_core::{Result, Tensor, D};
 
@@ -142,8 +143,19 @@ fn laplacian(depth: &Tensor, log_sigma: &Tensor, target: &Tensor, mask: &Tensor)
     masked_mean(&per, mask)
 }
 
+/// The depth term (`--depth-loss`): the paper's Laplacian aleatoric
+/// uncertainty L1, or the plain L1 of its "original baseline" row (the
+/// log sigma channel then gets no gradient and is not used).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DepthLoss {
+    /// `sqrt(2) / sigma |d - d*| + log sigma`.
+    Laplacian,
+    /// `|d - d*|`.
+    L1,
+}
+
 /// Every term of the loss and their sum (the tensor to differentiate).
-pub fn losses(o: &Outputs, t: &BatchTargets) -> Result<(Tensor, LossTerms)> {
+pub fn losses(o: &Outputs, t: &BatchTargets, depth_loss: DepthLoss) -> Result<(Tensor, LossTerms)> {
     let at = |p: &Tensor| gather_slots(p, &t.indices);
     let heat = focal_loss(&o.heatmap, &t.heatmap)?;
     let off2 = l1(&at(&o.offset_2d)?, &t.offset_2d, &t.mask)?;
@@ -151,12 +163,16 @@ pub fn losses(o: &Outputs, t: &BatchTargets) -> Result<(Tensor, LossTerms)> {
     let off3 = l1(&at(&o.offset_3d)?, &t.offset_3d, &t.mask)?;
     let size3 = l1(&at(&o.size_3d)?, &t.size_3d, &t.mask)?;
     let head = multibin(&at(&o.heading)?, &t.heading_bin, &t.heading_res, &t.mask)?;
-    let depth = laplacian(
-        &at(&o.depth)?.squeeze(2)?,
-        &at(&o.log_sigma)?.squeeze(2)?,
-        &t.depth,
-        &t.mask,
-    )?;
+    let depth_at_slots = at(&o.depth)?.squeeze(2)?;
+    let depth = match depth_loss {
+        DepthLoss::Laplacian => laplacian(
+            &depth_at_slots,
+            &at(&o.log_sigma)?.squeeze(2)?,
+            &t.depth,
+            &t.mask,
+        )?,
+        DepthLoss::L1 => l1(&depth_at_slots, &t.depth, &t.mask)?,
+    };
     let parts = [&heat, &off2, &size2, &off3, &size3, &head, &depth];
     let mut total = heat.clone();
     for p in &parts[1..] {
@@ -244,5 +260,53 @@ mod tests {
         .unwrap();
         let want = std::f64::consts::SQRT_2 * 2.0 / 0.5f64.exp() + 0.5;
         assert!((got - want).abs() < 1e-9);
+    }
+
+    #[test]
+    fn depth_loss_is_laplacian_or_plain_l1_and_leaves_the_other_terms_alone() {
+        use crate::model::Outputs;
+        let dev = Device::Cpu;
+        // [1, K, 1, 2] maps; the one object sits at cell 1.
+        let map = |k: usize, v: f64| t(vec![v; 2 * k], &[1, k, 1, 2]);
+        let depth = t(vec![12.0, 7.0], &[1, 1, 1, 2]);
+        let outputs = Outputs {
+            heatmap: map(1, 0.0),
+            offset_2d: map(2, 0.1),
+            size_2d: map(2, 3.0),
+            offset_3d: map(2, 0.2),
+            size_3d: map(3, 0.0),
+            heading: map(24, 0.0),
+            depth,
+            log_sigma: map(1, 0.5),
+            geo_depth: None,
+        };
+        let u32s = |v: Vec<u32>| Tensor::from_vec(v, (1, 1), &dev).unwrap();
+        let targets = BatchTargets {
+            heatmap: t(vec![0.0, 1.0], &[1, 1, 1, 2]),
+            indices: u32s(vec![1]),
+            mask: t(vec![1.0], &[1, 1]),
+            offset_2d: t(vec![0.0, 0.0], &[1, 1, 2]),
+            size_2d: t(vec![3.0, 3.0], &[1, 1, 2]),
+            offset_3d: t(vec![0.0, 0.0], &[1, 1, 2]),
+            size_3d: t(vec![0.0; 3], &[1, 1, 3]),
+            heading_bin: u32s(vec![0]),
+            heading_res: t(vec![0.0], &[1, 1]),
+            depth: t(vec![10.0], &[1, 1]),
+        };
+        let (_, lap) = losses(&outputs, &targets, DepthLoss::Laplacian).unwrap();
+        let (total, plain) = losses(&outputs, &targets, DepthLoss::L1).unwrap();
+        // Cell 1 predicts 7 m against 10 m, log sigma 0.5.
+        let want_lap = std::f64::consts::SQRT_2 * 3.0 / 0.5f64.exp() + 0.5;
+        assert!((lap.depth - want_lap).abs() < 1e-9, "{}", lap.depth);
+        assert!((plain.depth - 3.0).abs() < 1e-12, "{}", plain.depth);
+        assert_eq!(
+            LossTerms { depth: 0.0, ..lap },
+            LossTerms {
+                depth: 0.0,
+                ..plain
+            }
+        );
+        let total: f64 = total.to_scalar().unwrap();
+        assert!((total - plain.total()).abs() < 1e-9);
     }
 }

@@ -22,6 +22,10 @@ pub enum GeoMode {
     /// The paper's 3D-CAT ablation: the three blocks get the raw 2D size,
     /// 3D offset, 3D size and heading predictions instead of `[x, y, z]`.
     Cat3d,
+    /// The "pointwise MLP" of the paper's module table: every head's raw
+    /// prediction (heatmap logits, 2D offset and size, 3D offset and size,
+    /// heading) through three 1x1 conv-BN-ReLU blocks, no formula.
+    Pointwise,
 }
 
 impl GeoMode {
@@ -30,7 +34,7 @@ impl GeoMode {
             GeoMode::Full => Some(Formula::Full),
             GeoMode::V1 => Some(Formula::V1),
             GeoMode::V2 => Some(Formula::V2),
-            GeoMode::None | GeoMode::Cat3d => None,
+            GeoMode::None | GeoMode::Cat3d | GeoMode::Pointwise => None,
         }
     }
 }
@@ -57,6 +61,9 @@ pub const HEADING_BINS: usize = 12;
 /// Raw prediction channels fed to the blocks in `cat3d` mode: 2D size (2),
 /// 3D offset (2), 3D size (3), heading (24).
 const CAT3D_CHANNELS: usize = 2 + 2 + 3 + 2 * HEADING_BINS;
+/// Raw prediction channels of `pointwise` mode besides the heatmap's: 2D
+/// offset (2) and the `cat3d` ones.
+const POINTWISE_CHANNELS: usize = 2 + CAT3D_CHANNELS;
 /// Metres per unit of the `[x, y, z]` map fed to the blocks.
 const XYZ_SCALE: f64 = 10.0;
 /// Depth range the geometric depth is clamped to before the `[x, y, z]`
@@ -188,10 +195,11 @@ impl Network {
         let offset_3d = head("heads.offset_3d", f, 2, reg)?;
         let size_3d = head("heads.size_3d", f, 3, reg)?;
         let heading = head("heads.heading", f, 2 * HEADING_BINS, reg)?;
-        let geo_in = match config.geo {
-            GeoMode::None => 0,
-            GeoMode::Cat3d => CAT3D_CHANNELS,
-            _ => 3,
+        let (geo_in, geo_kernel) = match config.geo {
+            GeoMode::None => (0, 3),
+            GeoMode::Cat3d => (CAT3D_CHANNELS, 3),
+            GeoMode::Pointwise => (classes + POINTWISE_CHANNELS, 1),
+            _ => (3, 3),
         };
         let mut geo_blocks = Vec::new();
         if geo_in > 0 {
@@ -201,7 +209,7 @@ impl Network {
                     &b.sub(&format!("geometry.block{i}")),
                     c,
                     f,
-                    3,
+                    geo_kernel,
                     1,
                 )?);
                 c = f;
@@ -267,6 +275,15 @@ impl Network {
             GeoMode::Cat3d => (
                 None,
                 Some(Tensor::cat(&[&size_2d, &offset_3d, &size_3d, &heading], 1)?),
+            ),
+            GeoMode::Pointwise => (
+                None,
+                Some(Tensor::cat(
+                    &[
+                        &heatmap, &offset_2d, &size_2d, &offset_3d, &size_3d, &heading,
+                    ],
+                    1,
+                )?),
             ),
             mode => {
                 let (z, xyz) = self.geometry_maps(
@@ -388,5 +405,65 @@ impl Network {
             .broadcast_mul(&z)?;
         let xyz = (Tensor::cat(&[&x, &y, &z], 1)? / XYZ_SCALE)?;
         Ok((z, xyz))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(geo: GeoMode) -> ModelConfig {
+        ModelConfig {
+            width: 2,
+            geo,
+            classes: vec!["Pedestrian".into(), "Car".into()],
+            mean_sizes: vec![[1.76, 0.66, 0.84], [1.53, 1.63, 3.88]],
+            input: (32, 16),
+            stride: 4,
+        }
+    }
+
+    #[test]
+    fn every_depth_branch_builds_its_blocks_and_runs() {
+        let dev = Device::Cpu;
+        let images = Tensor::ones((1, 3, 16, 32), DType::F32, &dev).unwrap();
+        let p2 = vec![vec![
+            721.5, 0.0, 609.6, 44.9, 0.0, 721.5, 172.9, 0.2, 0.0, 0.0, 1.0, 0.003,
+        ]];
+        let affine = vec![vec![0.05, 0.0, 0.0, 0.0, 0.05, 0.0]];
+        let cams = CameraBatch::new(&p2, &affine, &dev, DType::F32).unwrap();
+        // Features at stride 4: F = 2 * width = 4 channels.
+        let f = 4;
+        for (geo, block0) in [
+            (GeoMode::Full, Some([f, 3, 3, 3])),
+            (GeoMode::V1, Some([f, 3, 3, 3])),
+            (GeoMode::V2, Some([f, 3, 3, 3])),
+            (GeoMode::None, None),
+            (GeoMode::Cat3d, Some([f, 31, 3, 3])),
+            // Heatmap (2 classes), 2D offset and size, 3D offset and size,
+            // heading: 2 + 2 + 2 + 2 + 3 + 24 channels, 1x1 kernels.
+            (GeoMode::Pointwise, Some([f, 35, 1, 1])),
+        ] {
+            let b = Builder::new(0, &dev, DType::F32);
+            let net = Network::new(&b, config(geo)).unwrap();
+            let store = b.store.borrow();
+            let w = store.params.get("geometry.block0.conv.weight");
+            assert_eq!(
+                w.map(|v| v.dims().to_vec()),
+                block0.map(|s| s.to_vec()),
+                "{geo:?}"
+            );
+            let depth_in = store.params["heads.depth.conv.weight"].dims()[1];
+            assert_eq!(
+                depth_in,
+                if block0.is_some() { 2 * f } else { f },
+                "{geo:?}"
+            );
+            let out = net.forward(&images, &cams, 1.0, true).unwrap();
+            assert_eq!(out.depth.dims(), &[1, 1, 4, 8]);
+            assert_eq!(out.geo_depth.is_some(), geo.formula().is_some(), "{geo:?}");
+            let sum: f32 = out.depth.sum_all().unwrap().to_scalar().unwrap();
+            assert!(sum.is_finite(), "{geo:?}");
+        }
     }
 }

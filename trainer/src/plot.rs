@@ -1,5 +1,6 @@
-//! The loss plot of a run: one panel per loss term and the total, against
-//! the training step, drawn with plotters and the embedded font.
+//! The loss plot of a run: one panel per loss term and the total (and the
+//! validation figures, when there are any), against the training step,
+//! drawn with plotters and the embedded font.
 
 use std::path::Path;
 
@@ -55,6 +56,17 @@ fn draw(series: &[(&str, Vec<f64>)]) -> anyhow::Result<Vec<u8>> {
                     .map(|(i, v)| (i as f64, *v)),
                 &BLUE,
             ))?;
+            // A sparse series (validation figures, one per evaluation) gets
+            // a marker per value, so a single evaluation still shows.
+            if finite.len() < values.len() {
+                chart.draw_series(
+                    values
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.is_finite())
+                        .map(|(i, v)| Circle::new((i as f64, *v), 4, BLUE.filled())),
+                )?;
+            }
         }
         root.present()?;
     }
@@ -83,9 +95,17 @@ mod tests {
         let path = dir.path().join("loss.png");
         let falling: Vec<f64> = (0..50).map(|i| 10.0 / (1.0 + i as f64)).collect();
         let negative: Vec<f64> = (0..50).map(|i| 1.0 - i as f64 * 0.05).collect();
+        // One value among NaNs: a validation figure evaluated once.
+        let mut sparse = vec![f64::NAN; 50];
+        sparse[30] = 12.5;
         loss_plot(
             &path,
-            &[("total", falling), ("depth", negative), ("empty", vec![])],
+            &[
+                ("total", falling),
+                ("depth", negative),
+                ("empty", vec![]),
+                ("val", sparse),
+            ],
         )
         .unwrap();
         let img = image::open(&path).unwrap().to_rgb8();
@@ -102,5 +122,7 @@ mod tests {
         };
         assert!(blue(0, 350) > 50 && blue(350, 700) > 50);
         assert_eq!(blue(700, 1050), 0);
+        // The single value's marker: a filled disc of radius 4.
+        assert!(blue(1050, 1400) >= 25, "{}", blue(1050, 1400));
     }
 }

@@ -1,11 +1,11 @@
 //! `kitti-train predict`: runs a checkpoint on a split's images and writes
 //! KITTI result files.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context as _};
-use candle_core::{DType, Tensor};
+use candle_core::{DType, Device, Tensor};
 use clap::Args;
 use kitti_prep::geometry::projection::Divisor;
 use kitti_prep::kitti::calib::parse_calib;
@@ -13,8 +13,13 @@ use kitti_prep::kitti::Dataset;
 
 use crate::decode::{decode, result_line, FrameMaps};
 use crate::image::{read_rgb, warp_normalise, Affine};
-use crate::model::{CameraBatch, Network};
+use crate::model::{CameraBatch, Network, Outputs};
 use crate::nn::Builder;
+
+/// Lowest heatmap score kept by default (MonoDLE's).
+pub const DEFAULT_THRESHOLD: f64 = 0.2;
+/// Most detections per frame by default.
+pub const DEFAULT_TOP_K: usize = 50;
 
 /// Detect objects with a trained checkpoint and write one KITTI result file
 /// per frame (label format with a 16th field, the score).
@@ -44,12 +49,22 @@ pub struct PredictArgs {
     pub out: PathBuf,
 
     /// Lowest heatmap score kept.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = DEFAULT_THRESHOLD)]
     pub threshold: f64,
 
     /// Most detections per frame.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = DEFAULT_TOP_K)]
     pub top_k: usize,
+
+    /// Also write the network's raw outputs of every frame into DIR
+    /// (created): DIR/NNNNNN.safetensors with the normalised input image
+    /// (`input`, [1, 3, H, W]) and every output map at stride 4 (`heatmap`
+    /// logits, `offset_2d`, `size_2d`, `offset_3d`, `size_3d`, `heading`,
+    /// `depth`, `log_sigma`, and `geo_depth` with the geometry module), for
+    /// debugging and for comparing with another implementation of the
+    /// network (`benches/trainer_torch.py`).
+    #[arg(long, value_name = "DIR")]
+    pub save_maps: Option<PathBuf>,
 
     /// Run on the first CUDA GPU (needs a build with `--features cuda`).
     #[arg(long)]
@@ -62,16 +77,165 @@ pub struct PredictSummary {
     pub failed: usize,
 }
 
-pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
-    let device = crate::fit::device(args.cuda)?;
-    let (config, tensors) = crate::ckpt::load(&args.ckpt, &device)?;
-    let builder = Builder::new(0, &device, DType::F32);
-    let net = Network::new(&builder, config.clone())?;
+/// One frame through the network: its input, the outputs and what decoding
+/// needs to map them back to the image.
+pub struct FrameForward {
+    /// The normalised input, `[1, 3, H, W]`.
+    pub input: Tensor,
+    pub outputs: Outputs,
+    affine: Affine,
+    camera: kitti_prep::geometry::projection::Camera,
+    image_size: (u32, u32),
+}
+
+impl FrameForward {
+    /// Every output map by name (and the input), as `--save-maps` writes
+    /// them.
+    pub fn named_maps(&self) -> Vec<(&'static str, &Tensor)> {
+        let o = &self.outputs;
+        let mut maps = vec![
+            ("input", &self.input),
+            ("heatmap", &o.heatmap),
+            ("offset_2d", &o.offset_2d),
+            ("size_2d", &o.size_2d),
+            ("offset_3d", &o.offset_3d),
+            ("size_3d", &o.size_3d),
+            ("heading", &o.heading),
+            ("depth", &o.depth),
+            ("log_sigma", &o.log_sigma),
+        ];
+        if let Some(g) = &o.geo_depth {
+            maps.push(("geo_depth", g));
+        }
+        maps
+    }
+}
+
+/// Reads frame `id` of `ds` (PNG and P2), resizes it to the network's
+/// input as the targets do and runs the network with its running
+/// batch-norm statistics.
+pub fn forward_frame(
+    net: &Network,
+    ds: &Dataset,
+    id: &str,
+    device: &Device,
+) -> anyhow::Result<FrameForward> {
+    let config = &net.config;
+    let calib_path = ds.calib_path(id);
+    let bytes = std::fs::read(&calib_path)
+        .with_context(|| format!("{}: cannot read", calib_path.display()))?;
+    let (calib, problems) = parse_calib(&bytes);
+    let calib = calib.ok_or_else(|| {
+        let why: Vec<String> = problems
+            .into_iter()
+            .map(|p| p.in_file(&calib_path, Some(id)).to_string())
+            .collect();
+        anyhow!("no usable P2: {}", why.join("; "))
+    })?;
+    let p2 = calib.p[2].expect("a parsed calib has P2");
+    let camera = calib.camera(Divisor::Homogeneous).expect("P2 present");
+    let (w, h, rgb) = read_rgb(&ds.image_path(id))?;
+    let affine = Affine::for_sizes((w, h), config.input);
+    let pixels = warp_normalise(
+        w,
+        h,
+        &rgb,
+        &kitti_prep::targets::encode::ImageTransform::resize((w, h), config.input),
+    );
+    let (iw, ih) = (config.input.0 as usize, config.input.1 as usize);
+    let input = Tensor::from_vec(pixels, (1, 3, ih, iw), device)?;
+    let p2f: Vec<f32> = p2.iter().map(|v| *v as f32).collect();
+    let aff = vec![
+        affine.s as f32,
+        0.0,
+        affine.tx as f32,
+        0.0,
+        affine.s as f32,
+        affine.ty as f32,
+    ];
+    let cams = CameraBatch::new(&[p2f], &[aff], device, DType::F32)?;
+    let outputs = net.forward(&input, &cams, 1.0, false)?;
+    Ok(FrameForward {
+        input,
+        outputs,
+        affine,
+        camera,
+        image_size: (w, h),
+    })
+}
+
+/// The KITTI result file of one frame's forward pass: the detections
+/// decoded from its maps, one line each (what `predict` writes).
+pub fn result_text(
+    net: &Network,
+    frame: &FrameForward,
+    top_k: usize,
+    threshold: f64,
+) -> anyhow::Result<String> {
+    let config = &net.config;
+    let o = &frame.outputs;
+    let v = |t: &Tensor| -> candle_core::Result<Vec<f32>> {
+        t.squeeze(0)
+            .and_then(|t| t.flatten_all())
+            .and_then(|t| t.to_vec1::<f32>())
+    };
+    let heat = v(&candle_nn::ops::sigmoid(&o.heatmap)?)?;
+    let (off2, size2, off3, size3, heading, depth) = (
+        v(&o.offset_2d)?,
+        v(&o.size_2d)?,
+        v(&o.offset_3d)?,
+        v(&o.size_3d)?,
+        v(&o.heading)?,
+        v(&o.depth)?,
+    );
+    let (_, _, oh, ow) = o.heatmap.dims4()?;
+    let maps = FrameMaps {
+        width: ow,
+        height: oh,
+        heatmap: &heat,
+        offset_2d: &off2,
+        size_2d: &size2,
+        offset_3d: &off3,
+        size_3d: &size3,
+        heading: &heading,
+        depth: &depth,
+    };
+    let dets = decode(
+        &maps,
+        config.classes.len(),
+        &config.mean_sizes,
+        config.stride as f64,
+        &frame.affine,
+        &frame.camera,
+        frame.image_size,
+        top_k,
+        threshold,
+    );
+    let mut text = String::new();
+    for d in &dets {
+        text.push_str(&result_line(d, &config.classes[d.class]));
+        text.push('\n');
+    }
+    Ok(text)
+}
+
+/// Loads a checkpoint written by `fit` onto `device`: the network with
+/// every weight and running statistic.
+pub fn load_network(ckpt: &Path, device: &Device) -> anyhow::Result<Network> {
+    let (config, tensors) = crate::ckpt::load(ckpt, device)?;
+    let builder = Builder::new(0, device, DType::F32);
+    let net = Network::new(&builder, config)?;
     builder
         .store
         .borrow()
         .load(&tensors)
-        .with_context(|| args.ckpt.display().to_string())?;
+        .with_context(|| ckpt.display().to_string())?;
+    Ok(net)
+}
+
+pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
+    let device = crate::fit::device(args.cuda)?;
+    let net = load_network(&args.ckpt, &device)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
     if kitti_prep::io::same_dir(&args.out, &args.root) {
@@ -79,6 +243,13 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    if let Some(dir) = &args.save_maps {
+        if kitti_prep::io::same_dir(dir, &args.root) || kitti_prep::io::same_dir(dir, &args.out) {
+            bail!("--save-maps must be a folder of its own");
+        }
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
     let started = Instant::now();
     let (mut written, mut failed, mut detections) = (0, 0, 0);
     let progress = indicatif::ProgressBar::new(split.ids.len() as u64);
@@ -92,91 +263,19 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
         progress.inc(1);
         // A frame that cannot be read is a data error: reported, counted
         // and skipped.
-        let frame = (|| -> anyhow::Result<String> {
-            let calib_path = ds.calib_path(id);
-            let bytes = std::fs::read(&calib_path)
-                .with_context(|| format!("{}: cannot read", calib_path.display()))?;
-            let (calib, problems) = parse_calib(&bytes);
-            let calib = calib.ok_or_else(|| {
-                let why: Vec<String> = problems
-                    .into_iter()
-                    .map(|p| p.in_file(&calib_path, Some(id)).to_string())
-                    .collect();
-                anyhow!("no usable P2: {}", why.join("; "))
-            })?;
-            let p2 = calib.p[2].expect("a parsed calib has P2");
-            let cam = calib.camera(Divisor::Homogeneous).expect("P2 present");
-            let (w, h, rgb) = read_rgb(&ds.image_path(id))?;
-            let affine = Affine::for_sizes((w, h), config.input);
-            let input = warp_normalise(
-                w,
-                h,
-                &rgb,
-                &kitti_prep::targets::encode::ImageTransform::resize((w, h), config.input),
-            );
-            let (iw, ih) = (config.input.0 as usize, config.input.1 as usize);
-            let x = Tensor::from_vec(input, (1, 3, ih, iw), &device)?;
-            let p2f: Vec<f32> = p2.iter().map(|v| *v as f32).collect();
-            let aff = vec![
-                affine.s as f32,
-                0.0,
-                affine.tx as f32,
-                0.0,
-                affine.s as f32,
-                affine.ty as f32,
-            ];
-            let cams = CameraBatch::new(&[p2f], &[aff], &device, DType::F32)?;
-            let o = net.forward(&x, &cams, 1.0, false)?;
-            let v = |t: &Tensor| -> candle_core::Result<Vec<f32>> {
-                t.squeeze(0)
-                    .and_then(|t| t.flatten_all())
-                    .and_then(|t| t.to_vec1::<f32>())
-            };
-            let heat = v(&candle_nn::ops::sigmoid(&o.heatmap)?)?;
-            let (off2, size2, off3, size3, heading, depth) = (
-                v(&o.offset_2d)?,
-                v(&o.size_2d)?,
-                v(&o.offset_3d)?,
-                v(&o.size_3d)?,
-                v(&o.heading)?,
-                v(&o.depth)?,
-            );
-            let (_, _, oh, ow) = o.heatmap.dims4()?;
-            let maps = FrameMaps {
-                width: ow,
-                height: oh,
-                heatmap: &heat,
-                offset_2d: &off2,
-                size_2d: &size2,
-                offset_3d: &off3,
-                size_3d: &size3,
-                heading: &heading,
-                depth: &depth,
-            };
-            let dets = decode(
-                &maps,
-                config.classes.len(),
-                &config.mean_sizes,
-                config.stride as f64,
-                &affine,
-                &cam,
-                (w, h),
-                args.top_k,
-                args.threshold,
-            );
-            let mut text = String::new();
-            for d in &dets {
-                text.push_str(&result_line(d, &config.classes[d.class]));
-                text.push('\n');
-            }
-            Ok(text)
-        })();
+        let frame = forward_frame(&net, &ds, id, &device).and_then(|f| {
+            let text = result_text(&net, &f, args.top_k, args.threshold)?;
+            Ok((f, text))
+        });
         match frame {
-            Ok(text) => {
+            Ok((f, text)) => {
                 detections += text.lines().count();
                 let path = args.out.join(format!("{id}.txt"));
                 kitti_prep::io::write_atomic(&path, text.as_bytes())
                     .with_context(|| format!("{}: cannot write", path.display()))?;
+                if let Some(dir) = &args.save_maps {
+                    save_maps(&dir.join(format!("{id}.safetensors")), &f)?;
+                }
                 written += 1;
             }
             Err(err) => {
@@ -193,4 +292,14 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
         args.out.display()
     );
     Ok(PredictSummary { written, failed })
+}
+
+/// Writes one frame's input and output maps as a safetensors file,
+/// atomically.
+fn save_maps(path: &Path, frame: &FrameForward) -> anyhow::Result<()> {
+    let maps = frame.named_maps();
+    let bytes = safetensors::tensor::serialize(maps, None)
+        .with_context(|| format!("{}: cannot serialise the maps", path.display()))?;
+    kitti_prep::io::write_atomic(path, &bytes)
+        .with_context(|| format!("{}: cannot write", path.display()))
 }

@@ -4,7 +4,10 @@
 //! AP|R40 of the cars on the same frames (an overfitting check that
 //! targets, trainer and decoder agree), from kitti-prep's evaluator
 //! (`kitti_prep::eval`, as `kitti-prep eval` calls it) and from the small
-//! independent computation below.
+//! independent computation below. The same fit validates on the frames
+//! every 40 epochs (`--val-split`): each logged AP must be what
+//! `kitti-prep eval` gives for `kitti-train predict`'s files of that
+//! epoch's checkpoint, and best.safetensors the best epoch's weights.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -214,14 +217,77 @@ fn car_ap40_2d(labels: &Path, results: &Path, ids: &[String]) -> f64 {
     100.0 * ap
 }
 
+/// log.csv: the header and every row, an empty field (no validation at
+/// that step) as NaN.
 fn read_log(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
     let rows = lines
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+        .map(|l| {
+            let row: Vec<f64> = l
+                .split(',')
+                .map(|v| {
+                    if v.is_empty() {
+                        f64::NAN
+                    } else {
+                        v.parse::<f64>().unwrap()
+                    }
+                })
+                .collect();
+            assert_eq!(row.len(), header.len(), "{l}");
+            row
+        })
         .collect();
     (header, rows)
+}
+
+/// `kitti-prep eval --gt LABELS --pred RESULTS --split trainval --classes
+/// Car --recall-points exact --format json`, parsed by kitti-prep's own CLI
+/// and evaluated by the function the command's JSON comes from: Car 2D, BEV
+/// and 3D AP|R40 moderate at IoU 0.7, read where the JSON puts them.
+fn eval_command_car_moderate(labels: &Path, results: &Path) -> [f64; 3] {
+    let argv: Vec<OsString> = vec![
+        "kitti-prep".into(),
+        "eval".into(),
+        "--gt".into(),
+        labels.into(),
+        "--pred".into(),
+        results.into(),
+        "--split".into(),
+        "trainval".into(),
+        "--classes".into(),
+        "Car".into(),
+        "--recall-points".into(),
+        "exact".into(),
+        "--format".into(),
+        "json".into(),
+    ];
+    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
+    let kitti_prep::cli::Command::Eval(args) = cli.command else {
+        panic!("not the eval command")
+    };
+    let report = kitti_prep::commands::eval::evaluate_split(
+        &args,
+        kitti_prep::commands::eval::Predictions::Dir(results),
+    )
+    .unwrap();
+    assert_eq!(report.errors(), 0, "{:?}", report.problems);
+    let doc = report.json();
+    ["2d", "bev", "3d"].map(|m| {
+        doc["Car"][m]["0.7"]["ap40"][1]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no Car {m} AP|R40 moderate in {doc}"))
+    })
+}
+
+/// The `kitti-train/epoch` metadata of a checkpoint.
+fn checkpoint_epoch(path: &Path) -> usize {
+    let bytes = std::fs::read(path).unwrap();
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    meta.metadata().as_ref().unwrap()["kitti-train/epoch"]
+        .parse()
+        .unwrap()
 }
 
 #[test]
@@ -267,15 +333,24 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
             "--geo-warmup",
             "20",
             "--save-every",
-            "80",
+            "40",
             // The fixture frames are memorised as they are: no flip or crop.
             "--no-augment",
+            // Validation on the same frames, read off the whole curve.
+            "--val-split",
+            "trainval",
+            "--eval-every",
+            "40",
+            "--val-recall-points",
+            "exact",
         ]));
     eprintln!("{summary}");
     for f in [
         "log.csv",
         "loss.png",
         "model.safetensors",
+        "best.safetensors",
+        "checkpoints/epoch_0040.safetensors",
         "checkpoints/epoch_0080.safetensors",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
@@ -366,6 +441,66 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
             "kitti-prep's evaluator: {ours:?} below the labels' own {ceiling:?}"
         );
     }
+
+    // Validation while training: one evaluation per 40 epochs, on the last
+    // step row of the epoch (one step an epoch here), equal to what
+    // `kitti-prep eval` gives for `predict`'s files of that epoch's
+    // checkpoint.
+    let val_cols: Vec<usize> = [
+        "val_car_2d_r40_mod",
+        "val_car_bev_r40_mod",
+        "val_car_3d_r40_mod",
+    ]
+    .iter()
+    .map(|c| header.iter().position(|h| h == c).unwrap())
+    .collect();
+    let epoch_col = header.iter().position(|h| h == "epoch").unwrap();
+    let evaluated: Vec<&Vec<f64>> = rows.iter().filter(|r| !r[val_cols[0]].is_nan()).collect();
+    let epochs: Vec<usize> = evaluated
+        .iter()
+        .map(|r| r[epoch_col] as usize + 1)
+        .collect();
+    assert_eq!(epochs, vec![40, 80, 120, 160]);
+    let mut best = (f64::NEG_INFINITY, 0);
+    for (row, &epoch) in evaluated.iter().zip(&epochs) {
+        let logged: Vec<f64> = val_cols.iter().map(|&c| row[c]).collect();
+        let ckpt = out.join(format!("checkpoints/epoch_{epoch:04}.safetensors"));
+        let pred_e = tmp.path().join(format!("pred_{epoch}"));
+        run(Command::new(train)
+            .arg("predict")
+            .arg("--ckpt")
+            .arg(&ckpt)
+            .arg("--root")
+            .arg(&fixtures)
+            .args(["--split", "trainval", "--out"])
+            .arg(&pred_e));
+        let evaluated_files = eval_command_car_moderate(&labels, &pred_e);
+        eprintln!("epoch {epoch}: logged Car 2D/BEV/3D AP|R40 mod {logged:?}, eval of predict's files {evaluated_files:?}");
+        assert_eq!(
+            logged,
+            evaluated_files.to_vec(),
+            "epoch {epoch}: the validation logged is not eval's figure for the checkpoint"
+        );
+        if logged[2] > best.0 {
+            best = (logged[2], epoch);
+        }
+    }
+    // The last evaluation is of the final weights, which detect the cars.
+    let last = evaluated.last().unwrap();
+    assert_eq!(last[val_cols[0]], exact[1]);
+    assert!(last[val_cols[0]] > 50.0, "{:?}", last);
+    // best.safetensors: the first epoch with the highest 3D AP.
+    assert_eq!(checkpoint_epoch(&out.join("best.safetensors")), best.1);
+    let best_pred = tmp.path().join("pred_best");
+    run(Command::new(train)
+        .arg("predict")
+        .arg("--ckpt")
+        .arg(out.join("best.safetensors"))
+        .arg("--root")
+        .arg(&fixtures)
+        .args(["--split", "trainval", "--out"])
+        .arg(&best_pred));
+    assert_eq!(eval_command_car_moderate(&labels, &best_pred)[2], best.0);
 }
 
 #[test]
