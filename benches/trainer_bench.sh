@@ -5,6 +5,7 @@
 #
 #   cargo build --release -p kitti-prep -p kitti-train
 #   benches/trainer_bench.sh target/release     # or $CARGO_TARGET_DIR/release
+#   FIT_FLAGS=--cuda benches/trainer_bench.sh target/release   # on the GPU (a --features cuda build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN="${1:-target/release}"
@@ -16,10 +17,10 @@ echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 for geo in full none; do
     echo "fit --geo $geo, batch 2, $STEPS steps:"
     "$BIN/kitti-train" fit --targets "$W/targets/trainval" --images fixtures/kitti \
-        --out "$W/run_$geo" --batch 2 --max-steps "$STEPS" --geo "$geo" 2>&1 | tail -1
+        --out "$W/run_$geo" --batch 2 --max-steps "$STEPS" --geo "$geo" ${FIT_FLAGS:-} 2>&1 | tail -1
 done
 for i in 1 2 3; do
     "$BIN/kitti-train" predict --ckpt "$W/run_full/model.safetensors" --root fixtures/kitti \
-        --split trainval --out "$W/pred" 2>&1 | tail -1
+        --split trainval --out "$W/pred" ${FIT_FLAGS:-} 2>&1 | tail -1
 done
 echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"

@@ -58,7 +58,8 @@ pub struct PredictArgs {
 
     /// Also write the network's raw outputs of every frame into DIR
     /// (created): DIR/NNNNNN.safetensors with the normalised input image
-    /// (`input`, [1, 3, H, W]) and every output map at stride 4 (`heatmap`
+    /// (`input`, [1, 3, H, W]), the frame's `p2` [3, 4] and `affine` [2, 3]
+    /// (image pixel to input pixel), and every output map at stride 4 (`heatmap`
     /// logits, `offset_2d`, `size_2d`, `offset_3d`, `size_3d`, `heading`,
     /// `depth`, `log_sigma`, and `geo_depth` with the geometry module), for
     /// debugging and for comparing with another implementation of the
@@ -82,6 +83,10 @@ pub struct PredictSummary {
 pub struct FrameForward {
     /// The normalised input, `[1, 3, H, W]`.
     pub input: Tensor,
+    /// The frame's P2 (`[3, 4]`) and the affine resize, image pixel to
+    /// input pixel (`[2, 3]`), as the network saw them.
+    pub p2: Tensor,
+    pub affine_matrix: Tensor,
     pub outputs: Outputs,
     affine: Affine,
     camera: kitti_prep::geometry::projection::Camera,
@@ -95,6 +100,8 @@ impl FrameForward {
         let o = &self.outputs;
         let mut maps = vec![
             ("input", &self.input),
+            ("p2", &self.p2),
+            ("affine", &self.affine_matrix),
             ("heatmap", &o.heatmap),
             ("offset_2d", &o.offset_2d),
             ("size_2d", &o.size_2d),
@@ -153,10 +160,14 @@ pub fn forward_frame(
         affine.s as f32,
         affine.ty as f32,
     ];
+    let p2_tensor = Tensor::from_vec(p2f.clone(), (3, 4), device)?;
+    let affine_matrix = Tensor::from_vec(aff.clone(), (2, 3), device)?;
     let cams = CameraBatch::new(&[p2f], &[aff], device, DType::F32)?;
     let outputs = net.forward(&input, &cams, 1.0, false)?;
     Ok(FrameForward {
         input,
+        p2: p2_tensor,
+        affine_matrix,
         outputs,
         affine,
         camera,

@@ -104,6 +104,15 @@ fn car_2d_ap40(
         .collect()
 }
 
+/// `--cuda` when `KITTI_TRAIN_CUDA=1` (a `--features cuda` build on a
+/// machine with a GPU), so the same test checks the GPU path.
+fn device_flags() -> Vec<&'static str> {
+    match std::env::var("KITTI_TRAIN_CUDA").as_deref() {
+        Ok("1") => vec!["--cuda"],
+        _ => Vec::new(),
+    }
+}
+
 fn run(cmd: &mut Command) -> String {
     let out = cmd.output().expect("the command starts");
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -311,6 +320,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     let steps = 160;
     let summary = run(Command::new(train)
         .arg("fit")
+        .args(device_flags())
         .arg("--targets")
         .arg(targets.join("trainval"))
         .arg("--images")
@@ -388,6 +398,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     let pred = tmp.path().join("pred");
     run(Command::new(train)
         .arg("predict")
+        .args(device_flags())
         .arg("--ckpt")
         .arg(out.join("model.safetensors"))
         .arg("--root")
@@ -468,6 +479,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
         let pred_e = tmp.path().join(format!("pred_{epoch}"));
         run(Command::new(train)
             .arg("predict")
+            .args(device_flags())
             .arg("--ckpt")
             .arg(&ckpt)
             .arg("--root")
@@ -494,6 +506,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     let best_pred = tmp.path().join("pred_best");
     run(Command::new(train)
         .arg("predict")
+        .args(device_flags())
         .arg("--ckpt")
         .arg(out.join("best.safetensors"))
         .arg("--root")
@@ -524,6 +537,7 @@ fn bad_inputs_stop_with_a_message_naming_the_path() {
     std::fs::write(&ckpt, b"not a checkpoint").unwrap();
     let out = Command::new(train)
         .arg("predict")
+        .args(device_flags())
         .arg("--ckpt")
         .arg(&ckpt)
         .arg("--root")
