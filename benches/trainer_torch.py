@@ -480,10 +480,11 @@ def sh(cmd, env=None):
 
 
 def timed(cmd, env=None):
-    """Runs cmd under GNU time: (its stdout and stderr, peak RSS in MiB)."""
-    r = sh(["/usr/bin/time", "-f", "MAXRSS_KB %M"] + cmd, env)
-    kb = [int(l.split()[1]) for l in r.stderr.splitlines() if l.startswith("MAXRSS_KB")][-1]
-    return r.stdout + r.stderr, kb / 1024.0
+    """Runs cmd under GNU time: (its stdout and stderr, peak RSS in MiB, CPU
+    seconds user + system of the whole process)."""
+    r = sh(["/usr/bin/time", "-f", "TIME_KB_CPU %M %U %S"] + cmd, env)
+    line = [l.split() for l in r.stderr.splitlines() if l.startswith("TIME_KB_CPU")][-1]
+    return r.stdout + r.stderr, int(line[1]) / 1024.0, float(line[2]) + float(line[3])
 
 
 def mean_step_ms(log_csv):
@@ -566,7 +567,7 @@ def main():
             run = os.path.join(work, f"bench_{r}")
             shutil.rmtree(run, ignore_errors=True)
             before = loadavg()
-            err, rss_kt = timed([kt, "fit", "--targets", big, "--images", FIXTURES, "--out", run,
+            err, rss_kt, cpu_kt = timed([kt, "fit", "--targets", big, "--images", FIXTURES, "--out", run,
                                  "--batch", "2", "--width", "32", "--geo", "full", "--no-augment",
                                  "--max-steps", str(args.steps)], env_threads)
             kt_ms, kt_all = mean_step_ms(os.path.join(run, "log.csv"))
@@ -577,15 +578,16 @@ def main():
                 shutil.copy(os.path.join(run, "model.safetensors"), os.path.join(work, "model.safetensors"))
                 if not args.skip_agreement:
                     ok &= agree(os.path.join(run, "model.safetensors"), os.path.join(work, "maps1280"))
-            err_t, rss_t = timed([sys.executable, os.path.abspath(__file__), "--steps", str(args.steps),
+            err_t, rss_t, cpu_t = timed([sys.executable, os.path.abspath(__file__), "--steps", str(args.steps),
                                   "--threads", str(args.threads), "step", big,
                                   os.path.join(work, "model.safetensors"), os.path.join(work, "maps1280")])
             t_ms = float(_last_mean(err_t))
             after = loadavg()
             results.append((kt_ms, rss_kt, t_ms, rss_t, before, after))
             print(f"pair {r + 1}: kitti-train {kt_ms:.0f} ms a step ({' '.join(f'{x:.0f}' for x in kt_all)}), "
-                  f"peak RSS {rss_kt:.0f} MiB; PyTorch {t_ms:.0f} ms a step, peak RSS {rss_t:.0f} MiB; "
-                  f"kitti-train / PyTorch {kt_ms / t_ms:.2f}; load {before} -> {after}")
+                  f"peak RSS {rss_kt:.0f} MiB, {cpu_kt:.1f} CPU-s in all; PyTorch {t_ms:.0f} ms a step, "
+                  f"peak RSS {rss_t:.0f} MiB, {cpu_t:.1f} CPU-s in all; kitti-train / PyTorch "
+                  f"{kt_ms / t_ms:.2f}; load {before} -> {after}")
     finally:
         if not args.work:
             shutil.rmtree(work, ignore_errors=True)

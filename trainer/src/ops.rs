@@ -92,16 +92,27 @@ fn im2col<T: WithDType>(g: &ConvGeom, s: &CpuStorage, l: &Layout) -> Result<(Cpu
         let (c, tap) = (r / kk, r % kk);
         let (ky, kx) = (tap / g.k, tap % g.k);
         let (rows, ox0, ox1) = g.tap_rows(ky, kx);
+        if ox0 >= ox1 {
+            // The tap reads no column of the image: the row stays zero.
+            return;
+        }
         for bi in 0..g.b {
             let src = &x[(bi * g.c + c) * hw..(bi * g.c + c + 1) * hw];
             let dst = &mut row[bi * n..(bi + 1) * n];
+            // Input column of output column ox0; the tap then steps by the
+            // stride (a plain copy at stride 1).
+            let x0 = ox0 * g.stride + kx - g.pad;
             for &(oy, y) in &rows {
                 let (d, s) = (
-                    &mut dst[oy * ow..(oy + 1) * ow],
-                    &src[y * g.w..(y + 1) * g.w],
+                    &mut dst[oy * ow + ox0..oy * ow + ox1],
+                    &src[y * g.w + x0..(y + 1) * g.w],
                 );
-                for ox in ox0..ox1 {
-                    d[ox] = s[ox * g.stride + kx - g.pad];
+                if g.stride == 1 {
+                    d.copy_from_slice(&s[..d.len()]);
+                } else {
+                    for (dv, sv) in d.iter_mut().zip(s.iter().step_by(g.stride)) {
+                        *dv = *sv;
+                    }
                 }
             }
         }
@@ -120,15 +131,19 @@ fn col2im<T: WithDType>(g: &ConvGeom, s: &CpuStorage, l: &Layout) -> Result<(Cpu
         for tap in 0..kk {
             let (ky, kx) = (tap / g.k, tap % g.k);
             let (rows, ox0, ox1) = g.tap_rows(ky, kx);
+            if ox0 >= ox1 {
+                continue;
+            }
             let r = c * kk + tap;
             let col = &cols[r * bn + bi * n..r * bn + (bi + 1) * n];
+            let x0 = ox0 * g.stride + kx - g.pad;
             for &(oy, y) in &rows {
                 let (d, s) = (
-                    &mut img[y * g.w..(y + 1) * g.w],
-                    &col[oy * ow..(oy + 1) * ow],
+                    &mut img[y * g.w + x0..(y + 1) * g.w],
+                    &col[oy * ow + ox0..oy * ow + ox1],
                 );
-                for ox in ox0..ox1 {
-                    d[ox * g.stride + kx - g.pad] += s[ox];
+                for (dv, sv) in d.iter_mut().step_by(g.stride).zip(s) {
+                    *dv += *sv;
                 }
             }
         }
@@ -190,20 +205,30 @@ pub fn conv2d(x: &Tensor, weight: &Tensor, stride: usize) -> Result<Tensor> {
         .contiguous()
 }
 
-/// Per-channel sums over (B, H, W) of `[B, C, H*W]` data, of `f(i)` for
-/// the element index `i`: one value per channel.
-fn channel_sums(b: usize, c: usize, hw: usize, f: impl Fn(usize) -> f64 + Sync) -> Vec<f64> {
+/// Per-channel sums over (B, H, W) of `[B, C, H*W]` data, of `f(ch, i)`
+/// for the channel `ch` and the element index `i`: one value per channel.
+/// Eight partial sums per channel, so the additions do not wait on each
+/// other (a single running sum made these passes a seventh of a training
+/// step).
+fn channel_sums(b: usize, c: usize, hw: usize, f: impl Fn(usize, usize) -> f64 + Sync) -> Vec<f64> {
+    const LANES: usize = 8;
     (0..c)
         .into_par_iter()
         .map(|ch| {
-            let mut acc = 0.0;
+            let mut acc = [0.0f64; LANES];
             for bi in 0..b {
                 let base = (bi * c + ch) * hw;
-                for i in base..base + hw {
-                    acc += f(i);
+                let whole = base + hw / LANES * LANES;
+                for i in (base..whole).step_by(LANES) {
+                    for (k, a) in acc.iter_mut().enumerate() {
+                        *a += f(ch, i + k);
+                    }
+                }
+                for i in whole..base + hw {
+                    acc[0] += f(ch, i);
                 }
             }
-            acc
+            acc.iter().sum()
         })
         .collect()
 }
@@ -220,12 +245,12 @@ fn stats<T: WithDType>(s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)
     let x = slice::<T>(s, l)?;
     let (b, c, hw) = dims_bchw(l)?;
     let n = (b * hw) as f64;
-    let mean: Vec<f64> = channel_sums(b, c, hw, |i| x[i].to_f64())
+    let mean: Vec<f64> = channel_sums(b, c, hw, |_, i| x[i].to_f64())
         .iter()
         .map(|s| s / n)
         .collect();
-    let var = channel_sums(b, c, hw, |i| {
-        let d = x[i].to_f64() - mean[(i / hw) % c];
+    let var = channel_sums(b, c, hw, |ch, i| {
+        let d = x[i].to_f64() - mean[ch];
         d * d
     });
     let out: Vec<T> = mean
@@ -266,12 +291,12 @@ fn bn_fwd<T: WithDType>(
     let beta = slice::<T>(s3, l3)?;
     let (b, c, hw) = dims_bchw(l1)?;
     let n = (b * hw) as f64;
-    let mean: Vec<f64> = channel_sums(b, c, hw, |i| x[i].to_f64())
+    let mean: Vec<f64> = channel_sums(b, c, hw, |_, i| x[i].to_f64())
         .iter()
         .map(|s| s / n)
         .collect();
-    let var = channel_sums(b, c, hw, |i| {
-        let d = x[i].to_f64() - mean[(i / hw) % c];
+    let var = channel_sums(b, c, hw, |ch, i| {
+        let d = x[i].to_f64() - mean[ch];
         d * d
     });
     let inv: Vec<f64> = var.iter().map(|v| 1.0 / (v / n + eps).sqrt()).collect();
@@ -306,18 +331,18 @@ fn bn_grad<T: WithDType>(
     let gy = slice::<T>(s3, l3)?;
     let (b, c, hw) = dims_bchw(l1)?;
     let n = (b * hw) as f64;
-    let mean: Vec<f64> = channel_sums(b, c, hw, |i| x[i].to_f64())
+    let mean: Vec<f64> = channel_sums(b, c, hw, |_, i| x[i].to_f64())
         .iter()
         .map(|s| s / n)
         .collect();
-    let var = channel_sums(b, c, hw, |i| {
-        let d = x[i].to_f64() - mean[(i / hw) % c];
+    let var = channel_sums(b, c, hw, |ch, i| {
+        let d = x[i].to_f64() - mean[ch];
         d * d
     });
     let inv: Vec<f64> = var.iter().map(|v| 1.0 / (v / n + eps).sqrt()).collect();
-    let xhat = |i: usize| (x[i].to_f64() - mean[(i / hw) % c]) * inv[(i / hw) % c];
-    let sum_g = channel_sums(b, c, hw, |i| gy[i].to_f64());
-    let sum_gx = channel_sums(b, c, hw, |i| gy[i].to_f64() * xhat(i));
+    let xhat = |ch: usize, i: usize| (x[i].to_f64() - mean[ch]) * inv[ch];
+    let sum_g = channel_sums(b, c, hw, |_, i| gy[i].to_f64());
+    let sum_gx = channel_sums(b, c, hw, |ch, i| gy[i].to_f64() * xhat(ch, i));
     let total = x.len();
     let mut out = vec![T::zero(); total + 2 * c];
     out[..total]
@@ -328,7 +353,7 @@ fn bn_grad<T: WithDType>(
             let k = gamma[ch].to_f64() * inv[ch] / n;
             for (j, v) in o.iter_mut().enumerate() {
                 let i = bc * hw + j;
-                *v = T::from_f64(k * (n * gy[i].to_f64() - sum_g[ch] - xhat(i) * sum_gx[ch]));
+                *v = T::from_f64(k * (n * gy[i].to_f64() - sum_g[ch] - xhat(ch, i) * sum_gx[ch]));
             }
         });
     for ch in 0..c {
@@ -436,8 +461,8 @@ fn affine_grad<T: WithDType>(
                 *v = *g * a;
             }
         });
-    let ds = channel_sums(b, c, hw, |i| gy[i].to_f64() * x[i].to_f64());
-    let dt = channel_sums(b, c, hw, |i| gy[i].to_f64());
+    let ds = channel_sums(b, c, hw, |_, i| gy[i].to_f64() * x[i].to_f64());
+    let dt = channel_sums(b, c, hw, |_, i| gy[i].to_f64());
     for ch in 0..c {
         out[total + ch] = T::from_f64(ds[ch]);
         out[total + c + ch] = T::from_f64(dt[ch]);
