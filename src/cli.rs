@@ -23,6 +23,7 @@ pub enum Command {
     Stats(crate::commands::stats::StatsArgs),
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
+    DepthEval(crate::commands::depth_eval::DepthEvalArgs),
     Show(crate::commands::show::ShowArgs),
     CheckAug(crate::commands::check_aug::CheckAugArgs),
 }
@@ -30,13 +31,14 @@ pub enum Command {
 /// Runs a subcommand. An `Err` is an error that stopped the command
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
-    use crate::commands::{check_aug, eval, fix_boxes, show, stats, targets, validate};
+    use crate::commands::{check_aug, depth_eval, eval, fix_boxes, show, stats, targets, validate};
     match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
         Command::Stats(args) => stats::run(&args),
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::DepthEval(args) => depth_eval::run(&args),
         Command::Show(args) => show::run(&args),
         Command::CheckAug(args) => check_aug::run(&args),
     }

@@ -10,7 +10,11 @@ use image::ImageEncoder;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use super::args::ReportFormat;
+use super::args::{parse_range, range_key, ReportFormat};
+use super::results::{
+    label_dataset, load_p2, load_results, load_truth, results_outside_split, LoadedResults,
+    LoadedTruth,
+};
 use super::Outcome;
 use crate::errln;
 use crate::eval::bootstrap::{
@@ -18,14 +22,14 @@ use crate::eval::bootstrap::{
 };
 use crate::eval::curve::{R11Source, RecallPoints, Sampling};
 use crate::eval::matches::{object_matches, MatchSet, MatchThreshold, Role};
+use crate::eval::oracle::{substitute, OracleField};
 use crate::eval::{
-    detections_of, evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty,
-    DifficultyRules, Evaluation, Frame, GroundTruth, Metric, Options, OverlapKind,
+    evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, DifficultyRules,
+    Evaluation, Frame, Metric, Options, OverlapKind,
 };
 use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::dataset::Split;
-use crate::kitti::label::{parse_labels, ScoreField};
-use crate::kitti::{Dataset, LabelFile, ObjectClass};
+use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::{Problem, Severity};
 use crate::targets::objects::ColumnType;
 
@@ -126,10 +130,19 @@ pub struct EvalArgs {
     #[arg(long, value_name = "EDGES", value_delimiter = ',', num_args = 1..)]
     pub depth_bins: Vec<f64>,
 
-    /// With --depth-bins, which side the bin filters: `gt`, ground truth
-    /// only (the rule of DEVIANT's per-distance devkits), or `both`,
-    /// detections whose z is outside the bin are also left out (CLOCs'
-    /// rule).
+    /// Also evaluate in depth ranges that may overlap: `lo-hi` in metres,
+    /// comma-separated (`0-15,0-30` gives CaDDN's cumulative "15m" and
+    /// "30m"; `--depth-bins 0,15,30` gives the disjoint bins instead). Each
+    /// range (lo, hi] has the rule of --depth-bins: a ground-truth object
+    /// whose label z is outside it is ignored. JSON gets `"by_range":
+    /// {"0-15": {<class>: ...}, ...}`, text one table per range.
+    #[arg(long, value_name = "RANGES", value_delimiter = ',', num_args = 1.., value_parser = parse_range)]
+    pub depth_ranges: Vec<(f64, f64)>,
+
+    /// With --depth-bins or --depth-ranges, which side the bin filters:
+    /// `gt`, ground truth only (the rule of DEVIANT's per-distance
+    /// devkits), or `both`, detections whose z is outside the bin are also
+    /// left out (CLOCs' rule).
     #[arg(long, value_enum, default_value_t = DepthFilterArg::Gt)]
     pub depth_filter: DepthFilterArg,
 
@@ -175,6 +188,43 @@ pub struct EvalArgs {
     /// fp, fn, ignored, below_threshold). FILE ends in .csv or .parquet.
     #[arg(long, value_name = "FILE")]
     pub matches: Option<PathBuf>,
+
+    /// Error analysis, comma-separated: `depth`, `dims`, `heading`,
+    /// `location`. Each gives its own evaluation beside the plain one, where
+    /// every detection paired one-to-one with a ground-truth object of its
+    /// class (highest 2D IoU, at least 0.5, greedy) takes that field from
+    /// it: `depth` slides the 3D centre along its viewing ray (through P2's
+    /// camera centre, so its projection stays) to the object's z; `dims`
+    /// takes h, w, l; `heading` rotation_y and alpha; `location` x, y, z.
+    /// Unpaired detections stay as they are. JSON gets `"oracle": {"depth":
+    /// <the usual object>, ...}`, text one set of tables each and a summary
+    /// (3D and BEV AP|R40 at the official IoU). One --pred, no --bootstrap.
+    #[arg(long, value_enum, value_name = "FIELDS", value_delimiter = ',', num_args = 1..)]
+    pub oracle: Vec<OracleArg>,
+
+    /// Calibration folder (NNNNNN.txt) for `--oracle depth`; default
+    /// `calib/` beside LABEL_DIR.
+    #[arg(long, value_name = "DIR")]
+    pub calib: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OracleArg {
+    Depth,
+    Dims,
+    Heading,
+    Location,
+}
+
+impl From<OracleArg> for OracleField {
+    fn from(a: OracleArg) -> Self {
+        match a {
+            OracleArg::Depth => OracleField::Depth,
+            OracleArg::Dims => OracleField::Dims,
+            OracleArg::Heading => OracleField::Heading,
+            OracleArg::Location => OracleField::Location,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -234,16 +284,90 @@ fn depth_bins(edges: &[f64], filter: DepthFilterArg) -> anyhow::Result<Vec<Depth
         .collect())
 }
 
+/// The ranges `(lo, hi]` of `--depth-ranges`, in the order given.
+fn depth_ranges(ranges: &[(f64, f64)], filter: DepthFilterArg) -> anyhow::Result<Vec<DepthRange>> {
+    let mut out: Vec<DepthRange> = Vec::new();
+    for &(lo, hi) in ranges {
+        let r = DepthRange {
+            lo,
+            hi,
+            filter_detections: filter == DepthFilterArg::Both,
+        };
+        if out.contains(&r) {
+            anyhow::bail!("--depth-ranges: {} given twice", bin_key(&r));
+        }
+        out.push(r);
+    }
+    Ok(out)
+}
+
+/// Which group of evaluations by distance a range belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SectionKind {
+    /// `--depth-bins`: JSON `by_depth`.
+    Bin,
+    /// `--depth-ranges`: JSON `by_range`.
+    Range,
+}
+
+/// One evaluation by distance beside the plain one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Section {
+    pub kind: SectionKind,
+    pub range: DepthRange,
+}
+
+impl Section {
+    fn group(&self) -> &'static str {
+        match self.kind {
+            SectionKind::Bin => "by_depth",
+            SectionKind::Range => "by_range",
+        }
+    }
+
+    fn heading(&self) -> String {
+        let b = &self.range;
+        format!(
+            "\n==== depth {}({}, {}] m{} ====\n",
+            match self.kind {
+                SectionKind::Bin => "",
+                SectionKind::Range => "range ",
+            },
+            b.lo,
+            b.hi,
+            if b.filter_detections {
+                ", detections filtered too"
+            } else {
+                ""
+            }
+        )
+    }
+}
+
+/// The plain object of `--format json` with `by_depth` and `by_range`
+/// added: `of(0)` is the plain evaluation's object, `of(i + 1)` that of
+/// `sections[i]`.
+fn with_sections(sections: &[Section], of: &dyn Fn(usize) -> Value) -> Value {
+    let mut doc = of(0);
+    for group in ["by_depth", "by_range"] {
+        let entries: Map<String, Value> = sections
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.group() == group)
+            .map(|(i, s)| (bin_key(&s.range), of(i + 1)))
+            .collect();
+        if !entries.is_empty() {
+            doc.as_object_mut()
+                .expect("an object")
+                .insert(group.into(), Value::Object(entries));
+        }
+    }
+    doc
+}
+
 /// The JSON key of a bin: `lo-hi`, integers written without a fraction.
 pub fn bin_key(r: &DepthRange) -> String {
-    let num = |v: f64| {
-        if v.fract() == 0.0 && v.abs() < 1e15 {
-            format!("{v:.0}")
-        } else {
-            format!("{v}")
-        }
-    };
-    format!("{}-{}", num(r.lo), num(r.hi))
+    range_key(r.lo, r.hi)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -277,18 +401,6 @@ impl From<R11Arg> for R11Source {
     }
 }
 
-/// Where named splits are looked up for a label folder: an `ImageSets`
-/// folder beside it or one level higher (`training/label_2` ->
-/// `ImageSets` next to `training`).
-pub fn imagesets_for(gt: &Path) -> Option<PathBuf> {
-    let parent = gt.parent()?;
-    let mut candidates = vec![parent.join("ImageSets")];
-    if let Some(grand) = parent.parent() {
-        candidates.push(grand.join("ImageSets"));
-    }
-    candidates.into_iter().find(|p| p.is_dir())
-}
-
 /// The evaluated classes of `--classes`, each once, in the order given.
 pub fn class_specs(classes: &[ObjectClass]) -> anyhow::Result<Vec<ClassSpec>> {
     let mut out: Vec<ClassSpec> = Vec::new();
@@ -309,160 +421,16 @@ pub fn class_specs(classes: &[ObjectClass]) -> anyhow::Result<Vec<ClassSpec>> {
     Ok(out)
 }
 
-/// One frame's ground truth as read: the objects with their line numbers.
-struct LoadedTruth {
-    ground_truth: Vec<GroundTruth>,
-    lines: Vec<usize>,
-    problems: Vec<Problem>,
-}
-
-/// One frame's detections from one result folder, with line numbers.
-struct LoadedResults {
-    detections: Vec<Detection>,
-    lines: Vec<usize>,
-    problems: Vec<Problem>,
-    missing: bool,
-}
-
-fn read_labels(path: &Path, score: ScoreField) -> Result<Option<LabelFile>, String> {
-    match std::fs::read(path) {
-        Ok(bytes) => Ok(Some(parse_labels(bytes, score))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(format!("cannot read: {e}")),
-    }
-}
-
-fn error(path: &Path, id: &str, check: &'static str, msg: impl Into<String>) -> Problem {
-    let mut p = Problem::new(Severity::Error, check, Some(path), msg);
-    p.frame = Some(id.to_string());
-    p
-}
-
-fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
-    let mut out = LoadedTruth {
-        ground_truth: Vec::new(),
-        lines: Vec::new(),
-        problems: Vec::new(),
-    };
-    let gt_path = gt_dir.join(format!("{id}.txt"));
-    match read_labels(&gt_path, ScoreField::Optional) {
-        Ok(Some(f)) => {
-            out.problems.extend(
-                f.problems
-                    .iter()
-                    .cloned()
-                    .map(|p| p.in_file(&gt_path, Some(id))),
-            );
-            for (n, l) in f.objects() {
-                if let Some(g) = GroundTruth::from_label(l) {
-                    out.ground_truth.push(g);
-                    out.lines.push(n);
-                }
-            }
-        }
-        Ok(None) => out.problems.push(error(
-            &gt_path,
-            id,
-            "missing_file",
-            "label file does not exist",
-        )),
-        Err(msg) => out.problems.push(error(&gt_path, id, "missing_file", msg)),
-    }
-    out
-}
-
-fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
-    let mut out = LoadedResults {
-        detections: Vec::new(),
-        lines: Vec::new(),
-        problems: Vec::new(),
-        missing: false,
-    };
-    let pred_path = pred_dir.join(format!("{id}.txt"));
-    match read_labels(&pred_path, ScoreField::Required) {
-        Ok(Some(f)) => {
-            let (detections, lines, problems) = detections_of(&f);
-            out.detections = detections;
-            out.lines = lines;
-            out.problems = problems
-                .into_iter()
-                .map(|p| p.in_file(&pred_path, Some(id)))
-                .collect();
-        }
-        Ok(None) => out.missing = true,
-        Err(msg) => out
-            .problems
-            .push(error(&pred_path, id, "missing_file", msg)),
-    }
-    out
-}
-
-/// At most this many result files outside the split are named one by one;
-/// the rest are counted in one more line.
-const OUTSIDE_SPLIT_NAMED: usize = 10;
-
-/// The result files (`*.txt`) in `pred_dir` for frames not in the split,
-/// as warnings: they are not evaluated, so a misnamed file (`1.txt` for
-/// `000001.txt`) or results against the wrong split do not pass unnoticed.
-/// Not errors: evaluating a subset of a result folder (val results on a
-/// smaller split) is ordinary, and the figures are those of the split.
-fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<Problem>> {
-    let ids: std::collections::HashSet<&str> = split.ids.iter().map(String::as_str).collect();
-    let mut outside: Vec<PathBuf> = Vec::new();
-    let entries = std::fs::read_dir(pred_dir)
-        .with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
-    for entry in entries {
-        let entry = entry.with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
-        let path = entry.path();
-        let stem = path.file_stem().and_then(|s| s.to_str());
-        let is_txt = path.extension().is_some_and(|e| e == "txt");
-        // The listing's own file type: no stat per file (a split has
-        // thousands), and a link to a result file still counts.
-        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
-        if is_txt && !is_dir && !stem.is_some_and(|s| ids.contains(s)) {
-            outside.push(path);
-        }
-    }
-    outside.sort();
-    let mut problems: Vec<Problem> = outside
-        .iter()
-        .take(OUTSIDE_SPLIT_NAMED)
-        .map(|path| {
-            let stem = path.file_stem().unwrap_or_default().to_string_lossy();
-            Problem::new(
-                Severity::Warning,
-                "frame",
-                Some(path),
-                format!(
-                    "frame '{stem}' is not in split {}: this result file is not evaluated",
-                    split.name
-                ),
-            )
-        })
-        .collect();
-    if outside.len() > OUTSIDE_SPLIT_NAMED {
-        problems.push(Problem::new(
-            Severity::Warning,
-            "frame",
-            Some(pred_dir),
-            format!(
-                "{} more result files are for frames not in split {} (not evaluated)",
-                outside.len() - OUTSIDE_SPLIT_NAMED,
-                split.name
-            ),
-        ));
-    }
-    Ok(problems)
-}
-
 /// One result folder's frames and what was reported reading them.
 struct Run {
     dir: PathBuf,
     frames: Vec<Frame>,
     /// Per frame, the line of each detection.
     det_lines: Vec<Vec<usize>>,
-    /// Plain evaluation, then one per depth bin.
+    /// Plain evaluation, then one per section (bin, range).
     evaluations: Vec<Evaluation>,
+    /// Those of `--oracle`, each laid out as `evaluations`.
+    oracles: Vec<OracleRun>,
     /// Frames without a result file (counted as without detections).
     missing: usize,
 }
@@ -503,15 +471,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
             }
         }
     }
+    if !args.oracle.is_empty() && (several || args.bootstrap.is_some()) {
+        anyhow::bail!("--oracle evaluates one run: give a single --pred and no --bootstrap");
+    }
     let pred_dirs: Vec<&Path> = args.pred.iter().map(PathBuf::as_path).collect();
-    let Setup {
-        specs,
-        options,
-        option_sets,
-        bins,
-        split,
-        sweep,
-    } = setup(args, &pred_dirs)?;
+    let setup = setup(args, &pred_dirs)?;
+    let (specs, options, option_sets, split) = (
+        &setup.specs,
+        setup.options,
+        &setup.option_sets,
+        &setup.split,
+    );
     let mut inputs = vec![args.gt.as_path()];
     inputs.extend(args.pred.iter().map(PathBuf::as_path));
     inputs.extend(split.file.as_deref());
@@ -539,7 +509,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     }
     let mut runs: Vec<Run> = Vec::with_capacity(args.pred.len());
     for dir in &args.pred {
-        let (run, problems) = load_run(dir, &split, &truth, &specs, &option_sets)?;
+        let (run, problems) = load_run(dir, &setup, &truth)?;
         if run.missing > 0 {
             errln!(
                 "note: {} of {} frames have no result file in {}: counted as frames without detections",
@@ -564,26 +534,26 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let boot = args.bootstrap.map(|n| {
         let sets: Vec<Resampler> = runs
             .iter()
-            .map(|r| Resampler::new(&r.frames, &specs, &option_sets))
+            .map(|r| Resampler::new(&r.frames, specs, option_sets))
             .collect();
         bootstrap(&sets, n as usize, args.seed)
     });
 
     let doc = Report {
         runs: &runs,
-        bins: &bins,
+        sections: &setup.sections,
         boot: boot.as_ref(),
     };
     let text = match args.format {
         ReportFormat::Json => serde_json::to_string_pretty(&doc.json())? + "\n",
-        ReportFormat::Text => doc.text(&split.name, sweep),
+        ReportFormat::Text => doc.text(&split.name, setup.sweep),
     };
     write_stdout(&text)?;
     if let Some(dir) = &args.out {
         write_curves(&runs[0].evaluations[0], dir)?;
     }
     if let (Some(path), Some(format)) = (&args.matches, matches_format) {
-        write_matches(path, format, &split.ids, &truth, &runs[0], &specs, options)?;
+        write_matches(path, format, &split.ids, &truth, &runs[0], specs, options)?;
     }
     if errors > 0 {
         errln!(
@@ -601,12 +571,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
 struct Setup {
     specs: Vec<ClassSpec>,
     options: Options,
-    /// `options`, then one per bin of `bins`.
+    /// `options`, then one per section of `sections`.
     option_sets: Vec<Options>,
-    bins: Vec<DepthRange>,
+    /// The bins of `--depth-bins`, then the ranges of `--depth-ranges`.
+    sections: Vec<Section>,
     split: Split,
     /// `--iou` was given (tables titled by threshold only).
     sweep: bool,
+    /// `--oracle`'s fields, each once, in the order given.
+    oracles: Vec<OracleField>,
+    /// The label folder's dataset (splits, calibrations).
+    dataset: Dataset,
 }
 
 fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
@@ -631,6 +606,24 @@ fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
         difficulty: args.difficulty.into(),
     };
     let bins = depth_bins(&args.depth_bins, args.depth_filter)?;
+    let ranges = depth_ranges(&args.depth_ranges, args.depth_filter)?;
+    let sections: Vec<Section> = bins
+        .into_iter()
+        .map(|range| Section {
+            kind: SectionKind::Bin,
+            range,
+        })
+        .chain(ranges.into_iter().map(|range| Section {
+            kind: SectionKind::Range,
+            range,
+        }))
+        .collect();
+    let mut oracles: Vec<OracleField> = Vec::new();
+    for &o in &args.oracle {
+        if !oracles.contains(&o.into()) {
+            oracles.push(o.into());
+        }
+    }
     if !args.gt.is_dir() {
         anyhow::bail!("--gt {}: not a directory", args.gt.display());
     }
@@ -639,23 +632,20 @@ fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
             anyhow::bail!("--pred {}: not a directory", dir.display());
         }
     }
-    let data_dir = args.gt.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let ds = Dataset {
-        label_dir: args.gt.clone(),
-        calib_dir: data_dir.join("calib"),
-        image_dir: data_dir.join("image_2"),
-        imagesets_dir: imagesets_for(&args.gt),
-        data_dir,
-        // Evaluation never reads images.
-        pngs: Default::default(),
-    };
-    let split = ds.split(args.split.as_deref())?;
+    let dataset = label_dataset(&args.gt, args.calib.as_deref());
+    if oracles.contains(&OracleField::Depth) && !dataset.calib_dir.is_dir() {
+        anyhow::bail!(
+            "--oracle depth needs the calibrations: {} is not a directory (give --calib DIR)",
+            dataset.calib_dir.display()
+        );
+    }
+    let split = dataset.split(args.split.as_deref())?;
     if split.ids.is_empty() {
         anyhow::bail!("split '{}' has no frames", split.name);
     }
     let option_sets: Vec<Options> = std::iter::once(options)
-        .chain(bins.iter().map(|&b| Options {
-            depth: Some(b),
+        .chain(sections.iter().map(|s| Options {
+            depth: Some(s.range),
             ..options
         }))
         .collect();
@@ -663,9 +653,11 @@ fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
         specs,
         options,
         option_sets,
-        bins,
+        sections,
         split,
         sweep,
+        oracles,
+        dataset,
     })
 }
 
@@ -680,15 +672,20 @@ pub enum Predictions<'a> {
     Given(&'a std::collections::HashMap<String, Vec<Detection>>),
 }
 
+/// The evaluations of one `--oracle` field: plain, then one per section.
+pub type OracleRun = (OracleField, Vec<Evaluation>);
+
 /// One evaluation as `eval` computes it before it prints: the evaluation,
-/// one per `--depth-bins` bin, and the problems of the files read.
+/// one per `--depth-bins` bin and `--depth-ranges` range, those of
+/// `--oracle`, and the problems of the files read.
 #[derive(Debug, Clone)]
 pub struct EvalReport {
     pub split: Split,
-    pub bins: Vec<DepthRange>,
+    pub sections: Vec<Section>,
     pub evaluation: Evaluation,
-    /// One evaluation per bin of `bins`.
-    pub by_depth: Vec<Evaluation>,
+    /// One evaluation per section of `sections`.
+    pub by_section: Vec<Evaluation>,
+    pub oracles: Vec<OracleRun>,
     /// Every problem of the label and result files, in frame order.
     pub problems: Vec<Problem>,
     /// Frames without a result file (counted as without detections).
@@ -705,22 +702,35 @@ impl EvalReport {
     }
 
     /// The document of `--format json` for one run: [`to_json`] of the
-    /// evaluation, with `"by_depth"` when there are bins.
+    /// evaluation, with `"by_depth"` and `"by_range"` when there are
+    /// sections and `"oracle"` with `--oracle`.
     pub fn json(&self) -> Value {
-        let mut doc = to_json(&self.evaluation);
-        if !self.by_depth.is_empty() {
-            let bins: Map<String, Value> = self
-                .bins
-                .iter()
-                .zip(&self.by_depth)
-                .map(|(b, e)| (bin_key(b), to_json(e)))
-                .collect();
-            doc.as_object_mut()
-                .expect("an object")
-                .insert("by_depth".into(), Value::Object(bins));
-        }
+        let evaluations: Vec<Evaluation> = std::iter::once(self.evaluation.clone())
+            .chain(self.by_section.iter().cloned())
+            .collect();
+        let mut doc = with_sections(&self.sections, &|i| to_json(&evaluations[i]));
+        add_oracles(&mut doc, &self.sections, &self.oracles);
         doc
     }
+}
+
+/// `"oracle": {"<field>": <the usual object>}` added to a run's document.
+fn add_oracles(doc: &mut Value, sections: &[Section], oracles: &[OracleRun]) {
+    if oracles.is_empty() {
+        return;
+    }
+    let entries: Map<String, Value> = oracles
+        .iter()
+        .map(|(field, evaluations)| {
+            (
+                field.key().to_string(),
+                with_sections(sections, &|i| to_json(&evaluations[i])),
+            )
+        })
+        .collect();
+    doc.as_object_mut()
+        .expect("an object")
+        .insert("oracle".into(), Value::Object(entries));
 }
 
 /// Reads the ground truth of `args.gt` and the detections of `preds` over
@@ -732,27 +742,23 @@ pub fn evaluate_split(args: &EvalArgs, preds: Predictions) -> anyhow::Result<Eva
         Predictions::Dir(d) => vec![d],
         Predictions::Given(_) => Vec::new(),
     };
-    let Setup {
-        specs,
-        option_sets,
-        bins,
-        split,
-        ..
-    } = setup(args, &dirs)?;
-    let truth: Vec<LoadedTruth> = split
+    let setup = setup(args, &dirs)?;
+    let truth: Vec<LoadedTruth> = setup
+        .split
         .ids
         .par_iter()
         .map(|id| load_truth(&args.gt, id))
         .collect();
     let mut problems: Vec<Problem> = truth.iter().flat_map(|t| t.problems.clone()).collect();
-    let (mut evaluations, missing) = match preds {
+    let (mut evaluations, oracles, missing) = match preds {
         Predictions::Dir(dir) => {
-            let (run, run_problems) = load_run(dir, &split, &truth, &specs, &option_sets)?;
+            let (run, run_problems) = load_run(dir, &setup, &truth)?;
             problems.extend(run_problems);
-            (run.evaluations, run.missing)
+            (run.evaluations, run.oracles, run.missing)
         }
         Predictions::Given(by_frame) => {
-            let frames: Vec<Frame> = split
+            let frames: Vec<Frame> = setup
+                .split
                 .ids
                 .iter()
                 .zip(&truth)
@@ -761,30 +767,91 @@ pub fn evaluate_split(args: &EvalArgs, preds: Predictions) -> anyhow::Result<Eva
                     detections: by_frame.get(id).cloned().unwrap_or_default(),
                 })
                 .collect();
-            (evaluate_each(&frames, &specs, &option_sets), 0)
+            let (oracles, oracle_problems) = oracle_runs(&frames, &setup);
+            problems.extend(oracle_problems);
+            (
+                evaluate_each(&frames, &setup.specs, &setup.option_sets),
+                oracles,
+                0,
+            )
         }
     };
-    let by_depth = evaluations.split_off(1);
+    let by_section = evaluations.split_off(1);
     let evaluation = evaluations.pop().expect("the plain run");
     Ok(EvalReport {
-        split,
-        bins,
+        split: setup.split,
+        sections: setup.sections,
         evaluation,
-        by_depth,
+        by_section,
+        oracles,
         problems,
         missing,
     })
+}
+
+/// The evaluations of every `--oracle` field over `frames`, and the
+/// problems of the calibrations read (`depth` only; a frame whose P2
+/// cannot be read keeps its detections' depths).
+fn oracle_runs(frames: &[Frame], setup: &Setup) -> (Vec<OracleRun>, Vec<Problem>) {
+    if setup.oracles.is_empty() {
+        return (Vec::new(), Vec::new());
+    }
+    let mut problems = Vec::new();
+    let eyes: Vec<Option<[f64; 3]>> = if setup.oracles.contains(&OracleField::Depth) {
+        let read: Vec<Result<[f64; 12], Vec<Problem>>> = setup
+            .split
+            .ids
+            .par_iter()
+            .map(|id| load_p2(&setup.dataset, id))
+            .collect();
+        read.into_iter()
+            .map(|r| match r {
+                Ok(p2) => {
+                    let calib = crate::kitti::Calib {
+                        p: [None, None, Some(p2), None],
+                        ..Default::default()
+                    };
+                    calib.p2_offset().map(|o| o.map(|v| -v))
+                }
+                Err(p) => {
+                    problems.extend(p);
+                    None
+                }
+            })
+            .collect()
+    } else {
+        vec![None; frames.len()]
+    };
+    let classes: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
+    let runs = setup
+        .oracles
+        .iter()
+        .map(|&field| {
+            let changed: Vec<Frame> = frames
+                .par_iter()
+                .zip(&eyes)
+                .map(|(f, &eye)| Frame {
+                    ground_truth: f.ground_truth.clone(),
+                    detections: substitute(f, &classes, field, eye),
+                })
+                .collect();
+            (
+                field,
+                evaluate_each(&changed, &setup.specs, &setup.option_sets),
+            )
+        })
+        .collect();
+    (runs, problems)
 }
 
 /// Reads one result folder for the split's frames and evaluates it: the
 /// run, and the problems found (its lines, its files outside the split).
 fn load_run(
     dir: &Path,
-    split: &Split,
+    setup: &Setup,
     truth: &[LoadedTruth],
-    specs: &[ClassSpec],
-    option_sets: &[Options],
 ) -> anyhow::Result<(Run, Vec<Problem>)> {
+    let split = &setup.split;
     let loaded: Vec<LoadedResults> = split
         .ids
         .par_iter()
@@ -804,12 +871,15 @@ fn load_run(
         det_lines.push(l.lines);
     }
     problems.extend(results_outside_split(dir, split)?);
-    let evaluations = evaluate_each(&frames, specs, option_sets);
+    let evaluations = evaluate_each(&frames, &setup.specs, &setup.option_sets);
+    let (oracles, oracle_problems) = oracle_runs(&frames, setup);
+    problems.extend(oracle_problems);
     let run = Run {
         dir: dir.to_path_buf(),
         frames,
         det_lines,
         evaluations,
+        oracles,
         missing,
     };
     Ok((run, problems))
@@ -936,7 +1006,7 @@ impl MatchesTable<'_> {
 /// The report of one or more runs, with the bootstrap if asked for.
 struct Report<'a> {
     runs: &'a [Run],
-    bins: &'a [DepthRange],
+    sections: &'a [Section],
     boot: Option<&'a Bootstrap>,
 }
 
@@ -980,19 +1050,7 @@ impl Report<'_> {
                 value(at[i] + pos)
             })
         };
-        let mut doc = of(0);
-        if !self.bins.is_empty() {
-            let bins: Map<String, Value> = self
-                .bins
-                .iter()
-                .enumerate()
-                .map(|(b, r)| (bin_key(r), of(b + 1)))
-                .collect();
-            doc.as_object_mut()
-                .expect("an object")
-                .insert("by_depth".into(), Value::Object(bins));
-        }
-        doc
+        with_sections(self.sections, &of)
     }
 
     fn intervals(&self, ci: &[Option<Interval>]) -> Value {
@@ -1009,6 +1067,7 @@ impl Report<'_> {
             .flat_map(Evaluation::figures)
             .collect();
         let mut doc = self.nested(&|k| figures[k]);
+        add_oracles(&mut doc, self.sections, &self.runs[r].oracles);
         if let Some(b) = self.boot {
             doc.as_object_mut().expect("an object").insert(
                 "bootstrap".into(),
@@ -1061,7 +1120,7 @@ impl Report<'_> {
         let at = offsets(evaluations);
         for (i, e) in evaluations.iter().enumerate() {
             if i > 0 {
-                s.push_str(&bin_heading(&self.bins[i - 1]));
+                s.push_str(&self.sections[i - 1].heading());
             }
             let keys = e.figure_keys();
             class_tables(s, e, sweep, false, width, &|k| {
@@ -1077,9 +1136,33 @@ impl Report<'_> {
                 s.push('\n');
             }
             s.push_str(&to_text(&run.evaluations[0], split, &run.dir, sweep));
-            for (b, e) in self.bins.iter().zip(&run.evaluations[1..]) {
-                s.push_str(&bin_heading(b));
+            for (b, e) in self.sections.iter().zip(&run.evaluations[1..]) {
+                s.push_str(&b.heading());
                 s.push_str(&to_text(e, split, &run.dir, sweep));
+            }
+            for (field, evaluations) in &run.oracles {
+                for (i, e) in evaluations.iter().enumerate() {
+                    s.push_str(&format!(
+                        "\n==== oracle {}{}: paired detections take the ground truth's {} ====\n",
+                        field.key(),
+                        match i {
+                            0 => String::new(),
+                            _ => format!(
+                                ", {}",
+                                self.sections[i - 1]
+                                    .heading()
+                                    .trim()
+                                    .trim_matches('=')
+                                    .trim()
+                            ),
+                        },
+                        oracle_what(*field)
+                    ));
+                    s.push_str(&to_text(e, split, &run.dir, sweep));
+                }
+            }
+            if !run.oracles.is_empty() {
+                s.push_str(&error_analysis(&run.evaluations[0], &run.oracles));
             }
             if let Some(b) = self.boot {
                 s.push_str(&format!(
@@ -1126,17 +1209,57 @@ impl Report<'_> {
     }
 }
 
-fn bin_heading(b: &DepthRange) -> String {
-    format!(
-        "\n==== depth ({}, {}] m{} ====\n",
-        b.lo,
-        b.hi,
-        if b.filter_detections {
-            ", detections filtered too"
-        } else {
-            ""
+/// What an oracle field replaces, in words.
+fn oracle_what(field: OracleField) -> &'static str {
+    match field {
+        OracleField::Depth => "depth (the 3D centre moved along its viewing ray)",
+        OracleField::Dims => "dimensions h, w, l",
+        OracleField::Heading => "rotation_y and alpha",
+        OracleField::Location => "location x, y, z",
+    }
+}
+
+/// The seed paper's error-analysis table: per class, 3D and BEV AP|R40 at
+/// the first IoU threshold (the official one), easy / moderate / hard, for
+/// the plain run and each oracle.
+fn error_analysis(plain: &Evaluation, oracles: &[OracleRun]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "\n==== error analysis: AP|R40 with ground-truth fields substituted ===="
+    );
+    for (c, class) in plain.classes.iter().enumerate() {
+        let iou = iou_key(class.spec.ious[0]);
+        let _ = write!(s, "\n{:<16}", format!("{} @{iou}", class.spec.class.name()));
+        for metric in ["3D", "BEV"] {
+            for d in levels(plain) {
+                let level = match (levels(plain).len(), d) {
+                    (1, _) => "all",
+                    (_, Difficulty::Easy) => "easy",
+                    (_, Difficulty::Moderate) => "mod.",
+                    (_, Difficulty::Hard) => "hard",
+                };
+                let _ = write!(s, "{:>10}", format!("{metric} {level}"));
+            }
         }
-    )
+        s.push('\n');
+        let row = |s: &mut String, name: &str, e: &Evaluation| {
+            let _ = write!(s, "{name:<16}");
+            for metric in [Metric::ThreeD, Metric::Bev] {
+                for &d in levels(e) {
+                    let v = e.classes[c].ap(metric, 0, d, Sampling::R40);
+                    let _ = write!(s, "{:>10}", v.map_or("-".into(), |v| format!("{v:.2}")));
+                }
+            }
+            s.push('\n');
+        };
+        row(&mut s, "baseline", plain);
+        for (field, evaluations) in oracles {
+            row(&mut s, &format!("w/ gt {}", field.key()), &evaluations[0]);
+        }
+    }
+    s
 }
 
 /// The IoU threshold as written in the JSON keys and the text ("0.7").

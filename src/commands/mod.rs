@@ -2,13 +2,16 @@
 //! a typed configuration once, and its `run` wires the formats and the
 //! library's rules together and returns an [`Outcome`]. A command never
 //! imports another command: what two of them share lives in [`args`] (flag
-//! groups), [`frame`] (reading one frame) or the library.
+//! groups), [`frame`] (reading one frame), [`results`] (reading label and
+//! result folders for evaluation) or the library.
 
 pub mod args;
 pub mod check_aug;
+pub mod depth_eval;
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
+pub mod results;
 pub mod show;
 pub mod stats;
 pub mod targets;

@@ -12,6 +12,12 @@
 //!   the spread of several runs.
 //! - [`matches`](mod@matches): the assignment object by object (`--matches`, `show
 //!   --pred`).
+//! - [`pairing`]: one-to-one greedy pairing of objects and detections
+//!   (`depth-eval`, `--oracle`); [`oracle`]: the ground-truth
+//!   substitution of `--oracle`.
+//! - [`depth_metrics`]: SILog, absRel, sqRel and iRMSE of object depths;
+//!   [`object_depths`]: the per-object depth rows of `kitti-train predict
+//!   --depth-at-gt`.
 //!
 //! How the work is organised for speed, without changing any result: the
 //! overlaps of every frame are computed once and shared by all difficulties
@@ -21,9 +27,13 @@
 
 pub mod bootstrap;
 pub mod curve;
+pub mod depth_metrics;
 pub mod matches;
 pub mod matching;
+pub mod object_depths;
+pub mod oracle;
 pub mod overlap;
+pub mod pairing;
 
 use rayon::prelude::*;
 

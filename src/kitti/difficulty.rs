@@ -134,8 +134,15 @@ pub const MONODLE_DEPTH_RANGE: (f64, f64) = (2.0, 65.0);
 /// known difficulty by its `y2 - y1 + 1` height and a depth within
 /// [`MONODLE_DEPTH_RANGE`] (shared/docs/conventions.md, section 6).
 pub fn monodle_keeps(label: &Label) -> bool {
+    monodle_keeps_values(label.truncated, label.occluded, &label.bbox, label.z)
+}
+
+/// [`monodle_keeps`] from the fields it reads.
+pub fn monodle_keeps_values(truncation: f64, occlusion: i32, bbox: &Rect, z: f64) -> bool {
     let (near, far) = MONODLE_DEPTH_RANGE;
-    difficulty(label, HeightRule::PlusOne).is_some() && label.z >= near && label.z <= far
+    difficulty_of(truncation, occlusion, bbox, HeightRule::PlusOne).is_some()
+        && z >= near
+        && z <= far
 }
 
 #[cfg(test)]
