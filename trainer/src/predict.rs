@@ -7,13 +7,18 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Tensor};
 use clap::Args;
+use kitti_prep::eval::object_depths::{to_csv, ObjectDepth};
 use kitti_prep::geometry::projection::Divisor;
+use kitti_prep::geometry::Camera;
 use kitti_prep::kitti::calib::parse_calib;
-use kitti_prep::kitti::Dataset;
+use kitti_prep::kitti::label::{parse_labels, ScoreField};
+use kitti_prep::kitti::{Calib, Dataset, Label, ObjectClass};
+use kitti_prep::problem::Severity;
+use kitti_prep::targets::encode::{encode_frame, TargetConfig};
 
 use crate::decode::{decode, result_line, FrameMaps};
 use crate::image::{read_rgb, warp_normalise, Affine};
-use crate::model::{CameraBatch, Network};
+use crate::model::{CameraBatch, ModelConfig, Network};
 use crate::nn::Builder;
 
 /// Detect objects with a trained checkpoint and write one KITTI result file
@@ -54,6 +59,71 @@ pub struct PredictArgs {
     /// Run on the first CUDA GPU (needs a build with `--features cuda`).
     #[arg(long)]
     pub cuda: bool,
+
+    /// Also write the network's depth at each ground-truth object's heatmap
+    /// cell into FILE (CSV, written once all frames are done): one row per
+    /// label object of the network's classes whose cell lies on the output
+    /// map, `frame,line,class,z_gt,z_pred`, the cell being that of the
+    /// object's projected 3D centre as `kitti-prep targets` places it by
+    /// default (pinhole projection with P2, the resize to the input, floor
+    /// of the centre in output cells). `kitti-prep depth-eval --pred-depths
+    /// FILE` reads it. Needs ROOT's label_2.
+    #[arg(long, value_name = "FILE")]
+    pub depth_at_gt: Option<PathBuf>,
+}
+
+/// The network's depth at the heatmap cell of every label object of
+/// `config`'s classes in frame `id` whose cell lies on the `out_w` x
+/// `out_h` map (`depth`: the depth channel, row-major).
+#[allow(clippy::too_many_arguments)]
+fn depths_at_labels(
+    ds: &Dataset,
+    id: &str,
+    calib: &Calib,
+    cam: &Camera,
+    image: (u32, u32),
+    config: &ModelConfig,
+    (out_w, out_h): (usize, usize),
+    depth: &[f32],
+) -> anyhow::Result<Vec<ObjectDepth>> {
+    let path = ds.label_path(id);
+    let bytes = std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let file = parse_labels(bytes, ScoreField::Optional);
+    if let Some(p) = file.problems.iter().find(|p| p.severity == Severity::Error) {
+        bail!("{}", p.clone().in_file(&path, Some(id)));
+    }
+    let classes: Vec<ObjectClass> = config
+        .classes
+        .iter()
+        .filter_map(|n| ObjectClass::from_name(n))
+        .collect();
+    let cfg = TargetConfig {
+        input: config.input,
+        stride: config.stride,
+        classes: classes.clone(),
+        ..Default::default()
+    };
+    let labels: Vec<(usize, &Label)> = file.objects().collect();
+    let by_line: std::collections::HashMap<usize, &Label> = labels.iter().copied().collect();
+    let mut rows: Vec<ObjectDepth> = encode_frame(&labels, cam, calib, image, &cfg)
+        .iter()
+        .filter_map(|t| {
+            let label = by_line[&t.line];
+            let class = label.class.filter(|c| classes.contains(c))?;
+            let (col, row) = t.cell;
+            // A centre at or behind the camera has no cell.
+            let on_map = col >= 0 && row >= 0 && (col as usize) < out_w && (row as usize) < out_h;
+            (label.z > 0.0 && on_map).then(|| ObjectDepth {
+                frame: id.to_string(),
+                line: t.line,
+                class,
+                z_gt: label.z,
+                z_pred: depth[row as usize * out_w + col as usize] as f64,
+            })
+        })
+        .collect();
+    rows.sort_by_key(|r| r.line);
+    Ok(rows)
 }
 
 /// Frames written and frames that failed.
@@ -81,6 +151,7 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let started = Instant::now();
     let (mut written, mut failed, mut detections) = (0, 0, 0);
+    let mut depth_rows: Vec<ObjectDepth> = Vec::new();
     let progress = indicatif::ProgressBar::new(split.ids.len() as u64);
     progress.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames {elapsed}")
@@ -92,7 +163,7 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
         progress.inc(1);
         // A frame that cannot be read is a data error: reported, counted
         // and skipped.
-        let frame = (|| -> anyhow::Result<String> {
+        let frame = (|| -> anyhow::Result<(String, Vec<ObjectDepth>)> {
             let calib_path = ds.calib_path(id);
             let bytes = std::fs::read(&calib_path)
                 .with_context(|| format!("{}: cannot read", calib_path.display()))?;
@@ -169,10 +240,17 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
                 text.push_str(&result_line(d, &config.classes[d.class]));
                 text.push('\n');
             }
-            Ok(text)
+            let rows = match &args.depth_at_gt {
+                Some(_) => {
+                    depths_at_labels(&ds, id, &calib, &cam, (w, h), &config, (ow, oh), &depth)?
+                }
+                None => Vec::new(),
+            };
+            Ok((text, rows))
         })();
         match frame {
-            Ok(text) => {
+            Ok((text, rows)) => {
+                depth_rows.extend(rows);
                 detections += text.lines().count();
                 let path = args.out.join(format!("{id}.txt"));
                 kitti_prep::io::write_atomic(&path, text.as_bytes())
@@ -186,6 +264,16 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
         }
     }
     progress.finish_and_clear();
+    if let Some(path) = &args.depth_at_gt {
+        let csv = to_csv(&depth_rows).map_err(|e| anyhow!("--depth-at-gt: {e}"))?;
+        kitti_prep::io::write_atomic(path, &csv)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+        kitti_prep::errln!(
+            "predict: {} ground-truth depths written to {}",
+            depth_rows.len(),
+            path.display()
+        );
+    }
     let secs = started.elapsed().as_secs_f64();
     kitti_prep::errln!(
         "predict: {written} frames written ({failed} failed), {detections} detections, {:.2} images/s, results in {}",

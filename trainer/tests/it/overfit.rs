@@ -311,6 +311,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     }
 
     let pred = tmp.path().join("pred");
+    let depths = tmp.path().join("depth_at_gt.csv");
     run(Command::new(train)
         .arg("predict")
         .arg("--ckpt")
@@ -318,9 +319,12 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
         .arg("--root")
         .arg(&fixtures)
         .args(["--split", "trainval", "--out"])
-        .arg(&pred));
+        .arg(&pred)
+        .arg("--depth-at-gt")
+        .arg(&depths));
     let ids: Vec<String> = (0..6).map(|i| format!("{i:06}")).collect();
     let labels = fixtures.join("training/label_2");
+    depths_at_gt_are_the_memorised_depths(&labels, &ids, &depths);
     let ap = car_ap40_2d(&labels, &pred, &ids);
     eprintln!("Car 2D AP|R40 moderate (test's computation): {ap:.2}");
     assert!(ap > 50.0, "Car 2D AP|R40 {ap:.2}");
@@ -366,6 +370,56 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
             "kitti-prep's evaluator: {ours:?} below the labels' own {ceiling:?}"
         );
     }
+}
+
+/// `predict --depth-at-gt`: one row per fixture car (every one has its
+/// projected centre on the map), keyed by its label line, with the label's
+/// z; the memorised network's depth there within 25 % of it on average;
+/// and `kitti-prep depth-eval --pred-depths` reads the file without a
+/// problem.
+fn depths_at_gt_are_the_memorised_depths(labels: &Path, ids: &[String], depths: &Path) {
+    use kitti_prep::eval::object_depths::parse_csv;
+    let (rows, problems) = parse_csv(&std::fs::read(depths).unwrap());
+    assert!(problems.is_empty(), "{problems:?}");
+    let mut cars = 0;
+    let mut rel = 0.0;
+    for id in ids {
+        let file = read_labels(&labels.join(format!("{id}.txt")), ScoreField::Optional);
+        for (line, l) in file.objects() {
+            if l.class != Some(ObjectClass::Car) {
+                continue;
+            }
+            let (_, r) = rows
+                .iter()
+                .find(|(_, r)| &r.frame == id && r.line == line)
+                .unwrap_or_else(|| panic!("no depth row for frame {id} line {line}"));
+            assert_eq!((r.class, r.z_gt), (ObjectClass::Car, l.z));
+            cars += 1;
+            rel += (r.z_pred - l.z).abs() / l.z;
+        }
+    }
+    assert!(cars >= 3, "{cars} cars");
+    let abs_rel = rel / cars as f64;
+    eprintln!(
+        "depth at the cars' heatmap cells: absRel {:.1} % over {cars} cars",
+        100.0 * abs_rel
+    );
+    assert!(abs_rel < 0.25, "absRel {abs_rel}");
+    let argv = [
+        "kitti-prep".as_ref(),
+        "depth-eval".as_ref(),
+        "--gt".as_ref(),
+        labels.as_os_str(),
+        "--pred-depths".as_ref(),
+        depths.as_os_str(),
+        "--split".as_ref(),
+        "trainval".as_ref(),
+        "--format".as_ref(),
+        "json".as_ref(),
+    ];
+    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
+    let outcome = kitti_prep::cli::run(cli.command).unwrap_or_else(|e| panic!("{e:#}"));
+    assert_eq!(outcome, Outcome::Success);
 }
 
 #[test]
