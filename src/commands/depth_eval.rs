@@ -107,9 +107,9 @@ pub struct DepthEvalArgs {
     /// Which ground-truth objects count: `monodle`, those MonoDLE's loader
     /// keeps (a known difficulty by its `y2 - y1 + 1` height, occlusion <=
     /// 2, truncation <= 0.5, and 2 <= z <= 65 m: on val 11,178 cars, the
-    /// seed paper's count); `devkit`, those of a devkit difficulty (height
-    /// > 25 px, occlusion <= 2, truncation <= 0.5); `all`, every object of
-    /// the class.
+    /// seed paper's count); `devkit`, those of a devkit difficulty (2D
+    /// height above 25 px, occlusion <= 2, truncation <= 0.5); `all`, every
+    /// object of the class.
     #[arg(long, value_enum, default_value_t = ObjectsArg::Monodle)]
     pub objects: ObjectsArg,
 

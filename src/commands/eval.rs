@@ -823,9 +823,11 @@ fn oracle_runs(frames: &[Frame], setup: &Setup) -> (Vec<OracleRun>, Vec<Problem>
         vec![None; frames.len()]
     };
     let classes: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
+    // The oracles are independent evaluations: run side by side, so that
+    // each one's serial parts overlap the others' parallel ones.
     let runs = setup
         .oracles
-        .iter()
+        .par_iter()
         .map(|&field| {
             let changed: Vec<Frame> = frames
                 .par_iter()

@@ -175,7 +175,7 @@ mod tests {
                     abc,000001,3,Car,9.5\n\
                     10,000001,0,Car,9.5\n\
                     10,000001,4,Truckk,9.5\n\
-                    10,1,4,Car,9.5\n\
+                    10,a/b,4,Car,9.5\n\
                     11,000001,2,Car,9.5\n";
         let (rows, problems) = parse_csv(text.as_bytes());
         assert_eq!(rows.len(), 1);
