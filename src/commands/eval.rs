@@ -24,8 +24,8 @@ use crate::eval::curve::{R11Source, RecallPoints, Sampling};
 use crate::eval::matches::{object_matches, MatchSet, MatchThreshold, Role};
 use crate::eval::oracle::{substitute, OracleField};
 use crate::eval::{
-    evaluate_each, ClassResult, ClassSpec, DepthRange, Detection, Difficulty, DifficultyRules,
-    Evaluation, Frame, Metric, Options, OverlapKind,
+    evaluate_each, evaluate_each_3d_changed, ClassResult, ClassSpec, DepthRange, Detection,
+    Difficulty, DifficultyRules, Evaluation, Frame, Metric, Options, OverlapKind,
 };
 use crate::io::{refuse_overlap, write_stdout};
 use crate::kitti::dataset::Split;
@@ -767,13 +767,10 @@ pub fn evaluate_split(args: &EvalArgs, preds: Predictions) -> anyhow::Result<Eva
                     detections: by_frame.get(id).cloned().unwrap_or_default(),
                 })
                 .collect();
-            let (oracles, oracle_problems) = oracle_runs(&frames, &setup);
+            let evaluations = evaluate_each(&frames, &setup.specs, &setup.option_sets);
+            let (oracles, oracle_problems) = oracle_runs(&frames, &setup, &evaluations);
             problems.extend(oracle_problems);
-            (
-                evaluate_each(&frames, &setup.specs, &setup.option_sets),
-                oracles,
-                0,
-            )
+            (evaluations, oracles, 0)
         }
     };
     let by_section = evaluations.split_off(1);
@@ -792,7 +789,11 @@ pub fn evaluate_split(args: &EvalArgs, preds: Predictions) -> anyhow::Result<Eva
 /// The evaluations of every `--oracle` field over `frames`, and the
 /// problems of the calibrations read (`depth` only; a frame whose P2
 /// cannot be read keeps its detections' depths).
-fn oracle_runs(frames: &[Frame], setup: &Setup) -> (Vec<OracleRun>, Vec<Problem>) {
+fn oracle_runs(
+    frames: &[Frame],
+    setup: &Setup,
+    plain: &[Evaluation],
+) -> (Vec<OracleRun>, Vec<Problem>) {
     if setup.oracles.is_empty() {
         return (Vec::new(), Vec::new());
     }
@@ -823,6 +824,7 @@ fn oracle_runs(frames: &[Frame], setup: &Setup) -> (Vec<OracleRun>, Vec<Problem>
         vec![None; frames.len()]
     };
     let classes: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
+    let z_filters = setup.sections.iter().any(|s| s.range.filter_detections);
     // The oracles are independent evaluations: run side by side, so that
     // each one's serial parts overlap the others' parallel ones.
     let runs = setup
@@ -837,10 +839,17 @@ fn oracle_runs(frames: &[Frame], setup: &Setup) -> (Vec<OracleRun>, Vec<Problem>
                     detections: substitute(f, &classes, field, eye),
                 })
                 .collect();
-            (
-                field,
-                evaluate_each(&changed, &setup.specs, &setup.option_sets),
-            )
+            // Only heading changes alpha; the others leave the 2D boxes,
+            // scores and alphas, so the 2D and AOS curves are the plain
+            // ones, unless a section drops detections by their z
+            // (`--depth-filter both`), which depth and location move.
+            let moves_z = matches!(field, OracleField::Depth | OracleField::Location);
+            let evaluations = if field == OracleField::Heading || (moves_z && z_filters) {
+                evaluate_each(&changed, &setup.specs, &setup.option_sets)
+            } else {
+                evaluate_each_3d_changed(&changed, &setup.specs, &setup.option_sets, plain)
+            };
+            (field, evaluations)
         })
         .collect();
     (runs, problems)
@@ -874,7 +883,7 @@ fn load_run(
     }
     problems.extend(results_outside_split(dir, split)?);
     let evaluations = evaluate_each(&frames, &setup.specs, &setup.option_sets);
-    let (oracles, oracle_problems) = oracle_runs(&frames, setup);
+    let (oracles, oracle_problems) = oracle_runs(&frames, setup, &evaluations);
     problems.extend(oracle_problems);
     let run = Run {
         dir: dir.to_path_buf(),

@@ -954,7 +954,7 @@ impl SubView {
 /// say.
 pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], options: Options) -> Evaluation {
     let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
-    evaluate_prepared(frames, &prepared, classes, options)
+    evaluate_prepared(frames, &prepared, classes, options, None)
 }
 
 /// [`evaluate`] once per option set (one per depth bin, say), the frames'
@@ -962,15 +962,38 @@ pub fn evaluate(frames: &[Frame], classes: &[ClassSpec], options: Options) -> Ev
 pub fn evaluate_each(frames: &[Frame], classes: &[ClassSpec], runs: &[Options]) -> Vec<Evaluation> {
     let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
     runs.iter()
-        .map(|&options| evaluate_prepared(frames, &prepared, classes, options))
+        .map(|&options| evaluate_prepared(frames, &prepared, classes, options, None))
         .collect()
 }
 
+/// [`evaluate_each`] for frames whose detections differ from those of
+/// `same_2d` (evaluated with the same classes and option sets) only in
+/// their 3D boxes: the 2D boxes, classes, scores and alphas are the same
+/// (and the z too where an option set drops detections by depth), so the
+/// 2D and AOS curves are those of `same_2d` and are taken from it rather
+/// than recomputed (`eval --oracle depth`, `dims`, `location`).
+pub fn evaluate_each_3d_changed(
+    frames: &[Frame],
+    classes: &[ClassSpec],
+    runs: &[Options],
+    same_2d: &[Evaluation],
+) -> Vec<Evaluation> {
+    assert_eq!(runs.len(), same_2d.len(), "one evaluation per option set");
+    let prepared: Vec<Prepared> = frames.par_iter().map(|f| prepare(f, classes)).collect();
+    runs.iter()
+        .zip(same_2d)
+        .map(|(&options, e)| evaluate_prepared(frames, &prepared, classes, options, Some(e)))
+        .collect()
+}
+
+/// One evaluation; with `image_from`, the curves of the 2D overlap kind
+/// are copied from that evaluation of the same classes and options.
 fn evaluate_prepared(
     frames: &[Frame],
     prepared: &[Prepared],
     classes: &[ClassSpec],
     options: Options,
+    image_from: Option<&Evaluation>,
 ) -> Evaluation {
     let orientation_valid = frames
         .iter()
@@ -983,6 +1006,14 @@ fn evaluate_prepared(
         .map(|&(s, kind, iou)| {
             let spec = &classes[s / 3];
             let orientation = orientation_valid && kind == OverlapKind::Image;
+            if let (OverlapKind::Image, Some(e)) = (kind, image_from) {
+                let r = e.classes[s / 3]
+                    .results
+                    .iter()
+                    .find(|r| r.kind == kind && r.iou == spec.ious[iou])
+                    .expect("the same classes and thresholds");
+                return Some(r.curves[s % 3].clone());
+            }
             Some(slices[s].curves(kind, spec.ious[iou], orientation, options))
         })
         .collect();

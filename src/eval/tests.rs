@@ -712,3 +712,39 @@ fn labels_as_predictions_give_100_in_every_depth_bin() {
         }
     }
 }
+
+#[test]
+fn reusing_the_2d_curves_equals_recomputing_them_when_only_3d_boxes_change() {
+    // Random scores and 3D boxes moved and resized: the 2D boxes, scores
+    // and alphas stay, so every curve of the shortcut is the full one's.
+    let mut rng = Rng::from_state(11);
+    let plain = perfectly_detected_frames(5, 300, |k| 1.0 - 0.1 * k as f64);
+    let moved: Vec<Frame> = plain
+        .iter()
+        .map(|f| {
+            let mut f = f.clone();
+            for d in &mut f.detections {
+                d.box3d.z *= rng.range(0.9, 1.1);
+                d.box3d.h *= rng.range(0.85, 1.15);
+            }
+            f
+        })
+        .collect();
+    let runs = [
+        Options::default(),
+        Options {
+            depth: Some(DepthRange {
+                lo: 0.0,
+                hi: 30.0,
+                filter_detections: false,
+            }),
+            ..Options::default()
+        },
+    ];
+    let before = evaluate_each(&plain, &specs(), &runs);
+    let full = evaluate_each(&moved, &specs(), &runs);
+    let shortcut = evaluate_each_3d_changed(&moved, &specs(), &runs, &before);
+    assert_eq!(shortcut, full);
+    // And the 3D curves did change: the shortcut is not the plain run.
+    assert_ne!(shortcut, before);
+}

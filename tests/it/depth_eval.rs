@@ -518,6 +518,13 @@ fn shared_val_oracles_undo_what_was_perturbed() {
         50.0,
         "on the ray, oracle dims",
     );
+    // The 2D boxes, scores and alphas are the detections' own: 2D and AOS
+    // stay those of the plain run.
+    for o in ["depth", "location", "dims"] {
+        for m in ["2d", "aos"] {
+            assert_eq!(v["oracle"][o]["Car"][m], v["Car"][m], "{o} {m}");
+        }
+    }
     let v = go(&dims, "dims,depth");
     below(&car_3d(&v, "3d"), 90.0, "dims, plain");
     all_100(&car_3d(&v["oracle"]["dims"], "3d"), "dims, oracle dims");
