@@ -11,9 +11,11 @@ pub mod depth_eval;
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
+pub mod result_dir;
 pub mod results;
 pub mod show;
 pub mod stats;
+pub mod submit;
 pub mod targets;
 pub mod validate;
 

@@ -17,4 +17,5 @@ mod shared_data;
 mod show;
 mod stats_cli;
 mod stats_paper;
+mod submit;
 mod targets;
