@@ -12,6 +12,8 @@ OPTIONS = [
     {"depth_bins": [0, 20, 40, 80], "depth_filter": "both"},
     {"iou": [0.3, 0.7], "recall_points": "exact"},
     {"r11": "variant-11-steps", "difficulty": "height"},
+    {"depth_ranges": ["0-15", "0-30"]},
+    {"oracle": ["depth", "dims"]},
 ]
 
 
@@ -40,6 +42,11 @@ def test_evaluate_equals_the_cli_json(cli, val, options):
     assert got == want
     if "depth_bins" in options:
         assert list(got["by_depth"]) == ["0-20", "20-40", "40-80"]
+    if "depth_ranges" in options:
+        assert list(got["by_range"]) == ["0-15", "0-30"]
+    if "oracle" in options:
+        assert list(got["oracle"]) == ["depth", "dims"]
+        assert got["oracle"]["depth"]["Car"]["3d"]["0.7"]["ap40"] != got["Car"]["3d"]["0.7"]["ap40"]
 
 
 def test_evaluate_arrays_equals_evaluate(val, tmp_path):
