@@ -178,6 +178,11 @@ fn list_results(dir: &Path, expected: &Expected) -> anyhow::Result<(Vec<IdPath>,
     Ok((present, problems))
 }
 
+/// `N thing` or `N things`.
+fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 /// Lines of one kind summed over the folder, for a folder-level warning.
 #[derive(Default)]
 struct FolderCount {
@@ -198,8 +203,6 @@ impl FolderCount {
     /// `what in N lines of M files (first F:L): why`, `None` when empty.
     fn message(&self, what: &str, why: &str) -> Option<String> {
         let first = self.first.as_ref()?;
-        let plural =
-            |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
         Some(format!(
             "{what} in {} of {} (first {first}): {why}",
             plural(self.lines, "line", "lines"),
@@ -282,13 +285,8 @@ pub fn check_result_dir(
         problems.push(whole(
             "alpha_off",
             format!(
-                "alpha = -10 in {} {} (first {}): the benchmark reports no AOS",
-                alpha_off_files.len(),
-                if alpha_off_files.len() == 1 {
-                    "file"
-                } else {
-                    "files"
-                },
+                "alpha = -10 in {} (first {}): the benchmark reports no AOS",
+                plural(alpha_off_files.len(), "file", "files"),
                 alpha_off_files[0]
             ),
         ));

@@ -117,8 +117,7 @@ struct Tally {
     check: &'static str,
     field: &'static str,
     what: &'static str,
-    count: usize,
-    first: usize,
+    lines: LineCount,
 }
 
 impl Tally {
@@ -127,30 +126,26 @@ impl Tally {
             check,
             field,
             what,
-            count: 0,
-            first: 0,
+            lines: LineCount::default(),
         }
     }
 
     fn add(&mut self, line: usize) {
-        if self.count == 0 {
-            self.first = line;
-        }
-        self.count += 1;
+        self.lines.add(line);
     }
 
     fn report(self, out: &mut Vec<LineProblem>) {
-        if self.count == 0 {
+        let Some(first) = self.lines.first else {
             return;
-        }
-        let lines = if self.count == 1 {
+        };
+        let lines = if self.lines.lines == 1 {
             "1 line".to_string()
         } else {
-            format!("{} lines (the first shown)", self.count)
+            format!("{} lines (the first shown)", self.lines.lines)
         };
         out.push(LineProblem::warning(
             self.check,
-            Some(self.first),
+            Some(first),
             Some(self.field),
             format!("{}: {lines}", self.what),
         ));
@@ -283,7 +278,7 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
             });
         }
     }
-    let alpha_off_count = alpha_off.count;
+    let alpha_off_count = alpha_off.lines.lines;
     for t in [alpha_off, alpha_range, ry_range, not_evaluated, class_case] {
         t.report(&mut extra);
     }
