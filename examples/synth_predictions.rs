@@ -282,15 +282,15 @@ fn write_line(out: &mut String, d: &Det, decimals: usize, trailing_space: bool, 
 
 fn class_of_detection(c: ObjectClass, k: &Knobs, rng: &mut Rng) -> Option<&'static str> {
     match c {
-        ObjectClass::Car => Some("Car"),
+        ObjectClass::CAR => Some("Car"),
         // Neighbour classes detected as their evaluated class, sometimes.
-        ObjectClass::Van if rng.chance(0.3) => Some("Car"),
-        ObjectClass::Truck if rng.chance(k.confusion) => Some("Car"),
-        ObjectClass::PersonSitting if rng.chance(0.5) => Some("Pedestrian"),
-        ObjectClass::Pedestrian if rng.chance(k.confusion) => Some("Cyclist"),
-        ObjectClass::Pedestrian => Some("Pedestrian"),
-        ObjectClass::Cyclist if rng.chance(k.confusion) => Some("Pedestrian"),
-        ObjectClass::Cyclist => Some("Cyclist"),
+        ObjectClass::VAN if rng.chance(0.3) => Some("Car"),
+        ObjectClass::TRUCK if rng.chance(k.confusion) => Some("Car"),
+        ObjectClass::PERSON_SITTING if rng.chance(0.5) => Some("Pedestrian"),
+        ObjectClass::PEDESTRIAN if rng.chance(k.confusion) => Some("Cyclist"),
+        ObjectClass::PEDESTRIAN => Some("Pedestrian"),
+        ObjectClass::CYCLIST if rng.chance(k.confusion) => Some("Pedestrian"),
+        ObjectClass::CYCLIST => Some("Cyclist"),
         _ => None,
     }
 }
@@ -325,7 +325,7 @@ fn main() -> Result<(), String> {
         let mut dets = Vec::new();
         for (_, l) in labels.objects() {
             let Some(class) = l.class else { continue };
-            if class == ObjectClass::DontCare {
+            if class == ObjectClass::DONT_CARE {
                 if rng.chance(k.in_dontcare) {
                     // A detection inside the region, with its own 3D box.
                     let r = l.bbox;
@@ -355,9 +355,9 @@ fn main() -> Result<(), String> {
             }
             if args.profile == Profile::Exact {
                 let name = match class {
-                    ObjectClass::Car => "Car",
-                    ObjectClass::Pedestrian => "Pedestrian",
-                    ObjectClass::Cyclist => "Cyclist",
+                    ObjectClass::CAR => "Car",
+                    ObjectClass::PEDESTRIAN => "Pedestrian",
+                    ObjectClass::CYCLIST => "Cyclist",
                     _ => continue,
                 };
                 let mut b = l.box3d();

@@ -5,7 +5,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::commands::{is_broken_pipe, Outcome, EXIT_ERROR};
+use crate::outcome::{is_broken_pipe, Outcome, EXIT_ERROR};
+use crate::reference::render_reference;
 
 /// Turn the raw KITTI 3D object dataset into clean, verified training data
 /// for monocular 3D detectors.
@@ -73,28 +74,4 @@ pub fn markdown_reference() -> String {
          Generated from the clap definitions in `src/` (the same text as `--help`);\n\
          do not edit by hand: run `KITTI_PREP_UPDATE_DOCS=1 cargo test --test it docs`.\n\n",
     )
-}
-
-/// The Markdown reference of a clap command: `heading` (title and
-/// provenance), then the long help of the command and of each subcommand
-/// under a `## NAME SUB` heading, wrapped at 100 columns. Shared by the
-/// `kitti-prep` and `kitti-train` references.
-pub fn render_reference(cmd: clap::Command, heading: &str) -> String {
-    let mut cmd = cmd.term_width(100);
-    cmd.build();
-    let bin = cmd.get_name().to_string();
-    let mut out = String::from(heading);
-    out.push_str(&format!("## {bin}\n\n```text\n"));
-    out.push_str(&cmd.render_long_help().to_string());
-    out.push_str("```\n");
-    for sub in cmd.get_subcommands_mut() {
-        let name = sub.get_name().to_string();
-        if name == "help" {
-            continue;
-        }
-        out.push_str(&format!("\n## {bin} {name}\n\n```text\n"));
-        out.push_str(&sub.render_long_help().to_string());
-        out.push_str("```\n");
-    }
-    out
 }

@@ -3,11 +3,14 @@
 //!
 //! - [`geometry`]: pure math (boxes, projection, clipping, angles, depth).
 //! - [`kitti`]: the KITTI file formats and dataset layout.
+//! - [`profile`]: a dataset's conventions ([`profile::DatasetProfile`]).
 //! - [`targets`]: pure target encoders and the `.npy` writer.
 //! - [`stats`]: the object table and the statistics tables (polars).
 //! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
 //! - [`rng`]: the one seeded generator (SplitMix64).
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
+//! - [`outcome`]: exit codes and the closed-pipe rule of both binaries;
+//!   [`reference`]: the Markdown CLI reference from clap definitions.
 //! - [`commands`]: one module per subcommand, each a thin layer over these.
 
 pub mod cli;
@@ -17,8 +20,11 @@ pub mod eval;
 pub mod geometry;
 pub mod io;
 pub mod kitti;
+pub mod outcome;
 pub mod plot;
 pub mod problem;
+pub mod profile;
+pub mod reference;
 pub mod rng;
 pub mod stats;
 pub mod targets;

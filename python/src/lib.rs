@@ -18,8 +18,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use kitti_prep::commands::args::{ClipArg, DivisorArg};
-use kitti_prep::commands::eval::{evaluate_split, write_curves, EvalArgs, Predictions};
-use kitti_prep::commands::frame::load_frame;
+use kitti_prep::commands::eval::EvalArgs;
+use kitti_prep::eval::report::write_curves;
+use kitti_prep::eval::run::{evaluate_split, Predictions};
+use kitti_prep::kitti::frame::load_frame;
 use kitti_prep::commands::targets::TargetsArgs;
 use kitti_prep::eval::Detection;
 use kitti_prep::geometry::augment::{AugmentSampler, DepthConvention};
@@ -342,7 +344,7 @@ type EvalOutput = (String, Vec<String>, Vec<String>, usize);
 
 fn run_eval(py: Python<'_>, args: &EvalArgs, preds: Predictions) -> PyResult<EvalOutput> {
     py.detach(|| -> anyhow::Result<EvalOutput> {
-        let report = evaluate_split(args, preds)?;
+        let report = evaluate_split(&args.config(), preds)?;
         if let Some(dir) = &args.out {
             write_curves(&report.evaluation, dir)?;
         }
@@ -391,10 +393,7 @@ fn evaluate_arrays<'py>(
             let mut d = Detection::from_label(l);
             // As eval reads result files: class names compared ignoring
             // case, as the devkit does; any other type is an error.
-            d.class = ObjectClass::ALL
-                .iter()
-                .copied()
-                .find(|c| c.name().eq_ignore_ascii_case(&l.class_name));
+            d.class = kitti_prep::kitti::results::devkit_class(&l.class_name);
             if d.class.is_none() {
                 return Err(PyValueError::new_err(format!(
                     "predictions of frame {id}, row {row}: field type: '{}' is not a KITTI class",

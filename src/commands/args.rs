@@ -5,10 +5,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 
 use crate::geometry::augment::{Augment, DepthConvention};
+pub use crate::geometry::binning::{parse_range, range_key};
 use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
 
 /// Where image sizes come from when a frame's PNG is absent.
@@ -29,18 +29,7 @@ pub struct ImageSizeArgs {
 impl ImageSizeArgs {
     /// The size table read and the fallback size, as one lookup.
     pub fn load(&self) -> anyhow::Result<crate::kitti::ImageSizes> {
-        let table = match &self.image_sizes {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("{}: cannot read", path.display()))?;
-                crate::kitti::dataset::parse_size_table(&text, path).map_err(anyhow::Error::msg)?
-            }
-            None => Default::default(),
-        };
-        Ok(crate::kitti::ImageSizes {
-            table,
-            flag: self.image_size,
-        })
+        crate::kitti::ImageSizes::load(self.image_size, self.image_sizes.as_deref())
     }
 }
 
@@ -174,54 +163,9 @@ pub fn parse_augment_spec(s: &str) -> Result<AugmentSpec, String> {
     Ok(spec)
 }
 
-/// Parses a depth range `lo-hi` in metres (`0-15`, `2.5-40`): finite,
-/// `0 <= lo < hi`. Shared by `eval --depth-ranges` and `depth-eval
-/// --ranges`; each command says which end the range includes.
-pub fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (lo, hi) = s
-        .trim()
-        .split_once('-')
-        .ok_or_else(|| format!("'{s}' is not a range lo-hi in metres (e.g. 0-30)"))?;
-    let number = |t: &str| -> Result<f64, String> {
-        t.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("'{s}': '{t}' is not a number of metres"))
-    };
-    let (lo, hi) = (number(lo)?, number(hi)?);
-    if !(lo >= 0.0 && lo < hi) {
-        return Err(format!("'{s}': need 0 <= lo < hi"));
-    }
-    Ok((lo, hi))
-}
-
-/// The key of a range in JSON and text: `lo-hi`, integers written without
-/// a fraction (`0-15`, `2.5-40`).
-pub fn range_key(lo: f64, hi: f64) -> String {
-    let num = |v: f64| {
-        if v.fract() == 0.0 && v.abs() < 1e15 {
-            format!("{v:.0}")
-        } else {
-            format!("{v}")
-        }
-    };
-    format!("{}-{}", num(lo), num(hi))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ranges_parse_and_bad_ones_are_named() {
-        assert_eq!(parse_range("0-15"), Ok((0.0, 15.0)));
-        assert_eq!(parse_range(" 2.5-40 "), Ok((2.5, 40.0)));
-        assert!(parse_range("15").unwrap_err().contains("lo-hi"));
-        assert!(parse_range("30-15").unwrap_err().contains("lo < hi"));
-        assert!(parse_range("-5-10").unwrap_err().contains("'-5-10'"));
-        assert!(parse_range("0-x").unwrap_err().contains("'x'"));
-    }
 
     #[test]
     fn augment_specs_parse_and_bad_ones_are_named() {

@@ -10,12 +10,12 @@ use clap::Args;
 use rayon::prelude::*;
 
 use super::args::{parse_augment_spec, AugmentSpec, DepthConventionArg, ImageSizeArgs};
-use super::frame::load_frame;
 use super::Outcome;
 use crate::errln;
 use crate::geometry::augment::AugmentSampler;
 use crate::geometry::projection::Divisor;
 use crate::io::write_stdout;
+use crate::kitti::frame::load_frame;
 use crate::kitti::Dataset;
 use crate::problem::{Problem, Severity};
 use crate::targets::augment::{sample_consistency, seeded_samples};

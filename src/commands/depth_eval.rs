@@ -12,12 +12,12 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use super::args::{parse_range, range_key, ReportFormat};
-use super::results::{
-    label_dataset, load_p2, load_results, load_truth, results_outside_split, LoadedTruth,
-};
 use super::Outcome;
 use crate::errln;
 use crate::eval::depth_metrics::{depth_errors, DepthErrors, ZRange};
+use crate::eval::files::{
+    label_dataset, load_p2, load_results, load_truth, results_outside_split, LoadedTruth,
+};
 use crate::eval::object_depths::parse_csv;
 use crate::eval::overlap::{image_overlap, Normalise};
 use crate::eval::pairing::{centre_pairs, iou_pairs, MIN_PAIR_IOU};
@@ -78,7 +78,7 @@ pub struct DepthEvalArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_value = "Car,Pedestrian,Cyclist"
+        default_values_t = crate::profile::DatasetProfile::kitti().evaluated_classes()
     )]
     pub classes: Vec<ObjectClass>,
 
@@ -206,7 +206,7 @@ fn figures(rows: &[&ObjectRow], range: ZRange) -> RangeFigures {
 fn classes_of(given: &[ObjectClass]) -> anyhow::Result<Vec<ObjectClass>> {
     let mut out = Vec::new();
     for &c in given {
-        if c == ObjectClass::DontCare {
+        if c == ObjectClass::DONT_CARE {
             anyhow::bail!("--classes: DontCare marks regions, not objects with a depth");
         }
         if !out.contains(&c) {
@@ -585,7 +585,7 @@ mod tests {
     fn row(z_gt: f64, z_pred: Option<f64>) -> ObjectRow {
         ObjectRow {
             frame: 0,
-            class: ObjectClass::Car,
+            class: ObjectClass::CAR,
             line: 1,
             z_gt,
             det_line: None,

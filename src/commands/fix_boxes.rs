@@ -11,7 +11,6 @@ use rayon::prelude::*;
 use anyhow::Context as _;
 
 use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs};
-use super::frame::{dataset_inputs, load_frame, FrameParts};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::iou::iou_2d;
@@ -19,6 +18,7 @@ use crate::geometry::projection::{ClipMode, Divisor};
 use crate::geometry::Rect;
 use crate::io::{refuse_overlap, remove_stale_temp_files, write_atomic, write_stdout};
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
+use crate::kitti::frame::{dataset_inputs, load_frame, FrameParts};
 use crate::kitti::label::{format_coord, rewrite_boxes};
 use crate::kitti::repair::{fix_box, BoxFix, FixStatus};
 use crate::kitti::Dataset;
@@ -111,7 +111,7 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     let config = FixConfig::from(args);
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(args.split.as_deref())?;
-    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     refuse_overlap("--out", &args.out, &inputs)?;
     if let Some(report) = &args.report {

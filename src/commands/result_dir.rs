@@ -11,9 +11,10 @@ use rayon::prelude::*;
 
 use crate::io::read_small;
 use crate::kitti::png::read_png_size;
-use crate::kitti::results::{check_result_file, ResultCheck, BENCHMARK_CLASSES, MIN_HEIGHT_PX};
+use crate::kitti::results::{check_result_file, min_height_px, ResultCheck};
 use crate::kitti::{ImageSizeSource, ImageSizes};
 use crate::problem::{Problem, Severity};
+use crate::profile::DatasetProfile;
 
 /// The files a result folder must hold.
 #[derive(Debug, Clone)]
@@ -246,7 +247,7 @@ pub fn check_result_dir(
 
     let mut files = Vec::with_capacity(checked.len());
     let mut detections = 0;
-    let mut detected = [false; 3];
+    let mut detected = vec![false; DatasetProfile::kitti().evaluated.len()];
     let mut score_range: Option<(f64, f64)> = None;
     let mut alpha_off_files = Vec::new();
     let mut small = FolderCount::default();
@@ -254,7 +255,7 @@ pub fn check_result_dir(
     for (file, size_problem) in checked {
         let check = &file.check;
         detections += check.detections;
-        for (d, c) in detected.iter_mut().zip(check.detected) {
+        for (d, c) in detected.iter_mut().zip(&check.detected) {
             *d |= c;
         }
         if let Some((lo, hi)) = check.score_range {
@@ -292,7 +293,10 @@ pub fn check_result_dir(
         ));
     }
     let small_why = "never matched by the devkit";
-    if let Some(m) = small.message(&format!("2D height under {MIN_HEIGHT_PX} px"), small_why) {
+    if let Some(m) = small.message(
+        &format!("2D height under {} px", min_height_px()),
+        small_why,
+    ) {
         problems.push(whole("small_box", m));
     }
     let outside_why = "the annotated boxes are clipped to the image; clip the detections too";
@@ -300,7 +304,11 @@ pub fn check_result_dir(
         problems.push(whole("box_outside_image", m));
     }
     if !files.is_empty() {
-        for (class, found) in BENCHMARK_CLASSES.iter().zip(detected) {
+        for (class, found) in DatasetProfile::kitti()
+            .evaluated_classes()
+            .iter()
+            .zip(detected)
+        {
             if !found {
                 problems.push(whole(
                     "class_never_detected",

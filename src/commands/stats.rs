@@ -13,11 +13,11 @@ use serde_json::{json, Value};
 use anyhow::Context as _;
 
 use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
-use super::frame::{dataset_inputs, load_frame, FrameParts};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::binning::{centimetres, Rounding};
 use crate::io::{refuse_overlap, write_stdout};
+use crate::kitti::frame::{dataset_inputs, load_frame, FrameParts};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::Problem;
 use crate::stats::objects::{frame_records, frame_table, object_table, FrameRecord};
@@ -52,7 +52,7 @@ pub struct StatsArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_value = "Car,Pedestrian,Cyclist",
+        default_values_t = crate::profile::DatasetProfile::kitti().evaluated_classes(),
         conflicts_with = "all_classes"
     )]
     pub classes: Vec<ObjectClass>,
@@ -201,7 +201,7 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     }
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(args.split.as_deref())?;
-    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
     refuse_overlap("--out", &args.out, &inputs)?;
     let sizes = args.sizes.load()?;

@@ -8,12 +8,12 @@ use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 
 use super::args::{ClipArg, DepthConventionArg, ImageSizeArgs};
-use super::frame::{dataset_inputs, load_frame, LoadedFrame};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::augment::{AugmentSampler, MIRROR_CONVENTION};
 use crate::geometry::projection::Divisor;
 use crate::io::{refuse_overlap, write_atomic, StagingDir};
+use crate::kitti::frame::{dataset_inputs, load_frame, LoadedFrame};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
 use crate::targets::augment::seeded_samples;
@@ -79,8 +79,10 @@ pub struct TargetsArgs {
     #[arg(long, default_value_t = 50)]
     pub max_objects: usize,
 
-    /// Keep objects with MIN <= z <= MAX (metres).
-    #[arg(long, value_name = "MIN,MAX", default_value = "2,65", value_parser = parse_range)]
+    /// Keep objects with lo <= z <= hi, in metres, written `lo-hi` as every
+    /// range flag (the `MIN,MAX` form of earlier versions is still read,
+    /// with a deprecation note).
+    #[arg(long, value_name = "LO-HI", default_value = "2-65", value_parser = parse_depth_range)]
     pub depth_range: (f64, f64),
 
     /// Class mean sizes for the 3D size residuals.
@@ -205,22 +207,21 @@ impl From<MeanSizeArg> for MeanSizes {
     }
 }
 
-fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s
-        .split_once(',')
-        .ok_or_else(|| format!("'{s}' is not MIN,MAX"))?;
-    let a: f64 = a
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}': MIN is not a number"))?;
-    let b: f64 = b
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}': MAX is not a number"))?;
-    if a > b {
-        return Err(format!("'{s}': MIN is above MAX"));
+/// `--depth-range`: the one range syntax `lo-hi`
+/// ([`parse_range`](super::args::parse_range)); the `MIN,MAX` of earlier
+/// versions is still read, with a one-line deprecation note.
+fn parse_depth_range(s: &str) -> Result<(f64, f64), String> {
+    match s.split_once(',') {
+        Some((lo, hi)) => {
+            crate::errln!(
+                "note: --depth-range {s}: MIN,MAX is deprecated, write {}-{}",
+                lo.trim(),
+                hi.trim()
+            );
+            super::args::parse_range(&format!("{}-{}", lo.trim(), hi.trim()))
+        }
+        None => super::args::parse_range(s),
     }
-    Ok((a, b))
 }
 
 /// The encoder configuration of a `targets` run, checked once; `Err` for
@@ -243,10 +244,10 @@ impl TryFrom<&TargetsArgs> for TargetConfig {
         if args.classes.is_empty() {
             anyhow::bail!("--classes is empty");
         }
-        let car = args.classes.iter().position(|c| *c == ObjectClass::Car);
+        let car = args.classes.iter().position(|c| *c == ObjectClass::CAR);
         let merged = match (args.merge_classes, car) {
             (false, _) => vec![],
-            (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
+            (true, Some(ch)) => vec![(ObjectClass::VAN, ch), (ObjectClass::TRUCK, ch)],
             (true, None) => anyhow::bail!("--merge-classes needs Car among --classes"),
         };
         Ok(TargetConfig {
@@ -271,7 +272,7 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     let cfg = TargetConfig::try_from(args)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
-    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     refuse_overlap("--out", &args.out, &inputs)?;
     let sizes = args.sizes.load()?;
@@ -582,10 +583,10 @@ mod tests {
         let merged =
             TargetConfig::try_from(&parsed(&["--merge-classes", "--classes", "car,cyclist"]))
                 .unwrap();
-        assert_eq!(merged.classes, vec![ObjectClass::Car, ObjectClass::Cyclist]);
+        assert_eq!(merged.classes, vec![ObjectClass::CAR, ObjectClass::CYCLIST]);
         assert_eq!(
             merged.merged,
-            vec![(ObjectClass::Van, 0), (ObjectClass::Truck, 0)]
+            vec![(ObjectClass::VAN, 0), (ObjectClass::TRUCK, 0)]
         );
     }
 }

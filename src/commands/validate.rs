@@ -10,12 +10,12 @@ use serde::Serialize;
 use std::fmt::Write as _;
 
 use super::args::{ImageSizeArgs, ProjectionArgs, ReportFormat};
-use super::frame::load_frame;
 use super::result_dir::{check_result_dir, expected_ids, Expected, KnownSizes};
 use super::Outcome;
 use crate::geometry::projection::Divisor;
 use crate::io::write_stdout;
 use crate::kitti::checks::{check_object, ObjectChecks};
+use crate::kitti::frame::load_frame;
 use crate::kitti::{Dataset, ImageSizeSource, Split};
 use crate::problem::{Problem, Severity};
 

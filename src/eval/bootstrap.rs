@@ -584,7 +584,7 @@ mod tests {
                 detections: vec![no_alpha],
             },
         ];
-        let classes = vec![ClassSpec::of(ObjectClass::Car).unwrap()];
+        let classes = vec![ClassSpec::of(ObjectClass::CAR).unwrap()];
         let runs = [Options::default()];
         let r = Resampler::new(&frames, &classes, &runs);
         for w in [[2, 0], [0, 3], [1, 1], [3, 2]] {
@@ -681,7 +681,7 @@ mod tests {
                 detections: Vec::new(),
             })
             .collect();
-        let classes = vec![ClassSpec::of(ObjectClass::Car).unwrap()];
+        let classes = vec![ClassSpec::of(ObjectClass::CAR).unwrap()];
         let runs = [Options::default()];
         let same = [
             Resampler::new(&frames, &classes, &runs),

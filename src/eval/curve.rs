@@ -83,6 +83,21 @@ pub enum RecallPoints {
     Exact,
 }
 
+/// `--recall-points` of `eval` and `kitti-train fit --val-recall-points`:
+/// one parser for both binaries.
+impl clap::ValueEnum for RecallPoints {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[RecallPoints::Devkit, RecallPoints::Exact]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(match self {
+            RecallPoints::Devkit => "devkit",
+            RecallPoints::Exact => "exact",
+        }))
+    }
+}
+
 /// For each recall step `k` (of `points`, step 0 at recall 0) that some
 /// threshold reaches, the index of the first such threshold. `tp` holds the
 /// true positives at each threshold, highest threshold first (so it never

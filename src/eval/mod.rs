@@ -26,14 +26,18 @@
 //! 3 difficulties x 3 overlap kinds x 2 IoU thresholds) run in parallel.
 
 pub mod bootstrap;
+pub mod config;
 pub mod curve;
 pub mod depth_metrics;
+pub mod files;
 pub mod matches;
 pub mod matching;
 pub mod object_depths;
 pub mod oracle;
 pub mod overlap;
 pub mod pairing;
+pub mod report;
+pub mod run;
 
 use rayon::prelude::*;
 
@@ -139,20 +143,11 @@ pub struct ClassSpec {
 }
 
 impl ClassSpec {
-    /// Car (0.7 / 0.5, neighbour Van), Pedestrian (0.5 / 0.25, neighbour
-    /// Person_sitting), Cyclist (0.5 / 0.25); `None` for other classes.
+    /// The KITTI profile's evaluation of `class` (Car 0.7 / 0.5, neighbour
+    /// Van; Pedestrian 0.5 / 0.25, neighbour Person_sitting; Cyclist 0.5 /
+    /// 0.25); `None` for other classes.
     pub fn of(class: ObjectClass) -> Option<ClassSpec> {
-        let (neighbour, ious) = match class {
-            ObjectClass::Car => (Some(ObjectClass::Van), [0.7, 0.5]),
-            ObjectClass::Pedestrian => (Some(ObjectClass::PersonSitting), [0.5, 0.25]),
-            ObjectClass::Cyclist => (None, [0.5, 0.25]),
-            _ => return None,
-        };
-        Some(ClassSpec {
-            class,
-            neighbour,
-            ious: ious.to_vec(),
-        })
+        crate::profile::DatasetProfile::kitti().class_spec(class)
     }
 
     /// The same class at other IoU thresholds (`--iou`), in the order given.
@@ -160,12 +155,6 @@ impl ClassSpec {
         self.ious = ious.to_vec();
         self
     }
-
-    pub const EVALUATED: [ObjectClass; 3] = [
-        ObjectClass::Car,
-        ObjectClass::Pedestrian,
-        ObjectClass::Cyclist,
-    ];
 }
 
 /// How a detection and an object are compared.
@@ -477,7 +466,7 @@ fn prepare(frame: &Frame, specs: &[ClassSpec]) -> Prepared {
     let dontcare: Vec<&GroundTruth> = frame
         .ground_truth
         .iter()
-        .filter(|g| g.class == ObjectClass::DontCare)
+        .filter(|g| g.class == ObjectClass::DONT_CARE)
         .collect();
     let det_solids: Vec<Solid> = det
         .iter()

@@ -149,14 +149,14 @@ mod tests {
             ObjectDepth {
                 frame: "000001".into(),
                 line: 3,
-                class: ObjectClass::Car,
+                class: ObjectClass::CAR,
                 z_gt: 12.5,
                 z_pred: 13.0625,
             },
             ObjectDepth {
                 frame: "000007".into(),
                 line: 1,
-                class: ObjectClass::Pedestrian,
+                class: ObjectClass::PEDESTRIAN,
                 z_gt: 8.0,
                 z_pred: 7.75,
             },

@@ -168,7 +168,7 @@ mod tests {
 
     fn frame() -> Frame {
         let truth = GroundTruth {
-            class: ObjectClass::Car,
+            class: ObjectClass::CAR,
             bbox: Rect::new(500.0, 150.0, 700.0, 250.0),
             alpha: -0.4,
             truncation: 0.0,
@@ -184,7 +184,7 @@ mod tests {
             },
         };
         let paired = Detection {
-            class: Some(ObjectClass::Car),
+            class: Some(ObjectClass::CAR),
             bbox: Rect::new(505.0, 152.0, 702.0, 251.0),
             alpha: 0.3,
             box3d: Box3d {
@@ -209,7 +209,7 @@ mod tests {
     #[test]
     fn each_field_comes_from_the_paired_object_and_unpaired_detections_stay() {
         let f = frame();
-        let classes = [ObjectClass::Car];
+        let classes = [ObjectClass::CAR];
         let t = f.ground_truth[0].box3d;
         let d = f.detections[0].box3d;
         let dims = substitute(&f, &classes, OracleField::Dims, None);

@@ -151,22 +151,22 @@ mod tests {
         // [0,40]: 0.4 (not kept).
         let half = Rect::new(0.0, 0.0, 50.0, 100.0);
         let less = Rect::new(0.0, 0.0, 40.0, 100.0);
-        let g = [gt(ObjectClass::Car, a, 10.0)];
-        let classes = [ObjectClass::Car];
+        let g = [gt(ObjectClass::CAR, a, 10.0)];
+        let classes = [ObjectClass::CAR];
         assert_eq!(
-            iou_pairs(&g, &[det(ObjectClass::Car, half, 10.0)], &classes, 0.5),
+            iou_pairs(&g, &[det(ObjectClass::CAR, half, 10.0)], &classes, 0.5),
             vec![Some(0)]
         );
         assert_eq!(
-            iou_pairs(&g, &[det(ObjectClass::Car, less, 10.0)], &classes, 0.5),
+            iou_pairs(&g, &[det(ObjectClass::CAR, less, 10.0)], &classes, 0.5),
             vec![None]
         );
         assert_eq!(
-            iou_pairs(&g, &[det(ObjectClass::Pedestrian, a, 10.0)], &classes, 0.5),
+            iou_pairs(&g, &[det(ObjectClass::PEDESTRIAN, a, 10.0)], &classes, 0.5),
             vec![None]
         );
         assert_eq!(
-            iou_pairs(&g, &[det(ObjectClass::Car, a, 10.0)], &[], 0.5),
+            iou_pairs(&g, &[det(ObjectClass::CAR, a, 10.0)], &[], 0.5),
             vec![None]
         );
     }
@@ -179,17 +179,17 @@ mod tests {
         let cam = Camera::from_row_major(&p, Divisor::Homogeneous);
         // The object's centre (0, 0.95, 20) projects to (600, 213.25).
         let g = [gt(
-            ObjectClass::Car,
+            ObjectClass::CAR,
             Rect::new(560.0, 180.0, 640.0, 240.0),
             20.0,
         )];
-        let mut near = det(ObjectClass::Car, Rect::new(0.0, 0.0, 1.0, 1.0), 20.0);
+        let mut near = det(ObjectClass::CAR, Rect::new(0.0, 0.0, 1.0, 1.0), 20.0);
         near.box3d.x = 0.2; // u = 607
         let mut nearer = near.clone();
         nearer.box3d.x = 0.1; // u = 603.5
         let mut outside = near.clone();
         outside.box3d.x = 3.0; // u = 705, outside the box
-        let classes = [ObjectClass::Car];
+        let classes = [ObjectClass::CAR];
         let dets = [near.clone(), nearer, outside.clone()];
         assert_eq!(centre_pairs(&g, &dets, &classes, &cam), vec![Some(1)]);
         assert_eq!(centre_pairs(&g, &[outside], &classes, &cam), vec![None]);

@@ -5,7 +5,7 @@ use curve::R11Source;
 
 pub(super) fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
     GroundTruth {
-        class: ObjectClass::Car,
+        class: ObjectClass::CAR,
         bbox,
         alpha: 0.3,
         truncation: 0.0,
@@ -33,7 +33,8 @@ pub(super) fn as_detection(g: &GroundTruth, score: f64) -> Detection {
 }
 
 pub(super) fn specs() -> Vec<ClassSpec> {
-    ClassSpec::EVALUATED
+    crate::profile::DatasetProfile::kitti()
+        .evaluated_classes()
         .iter()
         .map(|&c| ClassSpec::of(c).unwrap())
         .collect()
@@ -45,13 +46,13 @@ pub(super) use crate::rng::Rng;
 /// Person_sitting and DontCare), 2D boxes loosely tied to the 3D position.
 pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
     let classes = [
-        ObjectClass::Car,
-        ObjectClass::Car,
-        ObjectClass::Pedestrian,
-        ObjectClass::Cyclist,
-        ObjectClass::Van,
-        ObjectClass::PersonSitting,
-        ObjectClass::DontCare,
+        ObjectClass::CAR,
+        ObjectClass::CAR,
+        ObjectClass::PEDESTRIAN,
+        ObjectClass::CYCLIST,
+        ObjectClass::VAN,
+        ObjectClass::PERSON_SITTING,
+        ObjectClass::DONT_CARE,
     ];
     (0..n)
         .map(|_| {
@@ -91,7 +92,7 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
                 .collect::<Vec<_>>();
             let mut detections: Vec<Detection> = Vec::new();
             for g in &ground_truth {
-                if g.class == ObjectClass::DontCare || rng.uniform() >= 0.8 {
+                if g.class == ObjectClass::DONT_CARE || rng.uniform() >= 0.8 {
                     continue;
                 }
                 detections.push({
@@ -104,7 +105,7 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
                     d.bbox.y2 += rng.range(-4.0, 4.0);
                     d.alpha += rng.range(-0.5, 0.5);
                     if rng.uniform() < 0.1 {
-                        d.class = Some(ObjectClass::Pedestrian);
+                        d.class = Some(ObjectClass::PEDESTRIAN);
                     }
                     d
                 });
@@ -169,7 +170,7 @@ pub(super) fn perfectly_detected_frames(
             let detections = f
                 .ground_truth
                 .iter()
-                .filter(|g| g.class != ObjectClass::DontCare)
+                .filter(|g| g.class != ObjectClass::DONT_CARE)
                 .enumerate()
                 .map(|(k, g)| as_detection(g, score(k)))
                 .collect();
@@ -286,10 +287,10 @@ fn vans_and_dontcare_are_neither_hits_nor_false_positives() {
         .map(|_| {
             let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 600.0, 230.0));
             let mut van = car_gt(-5.0, 30.0, Rect::new(200.0, 170.0, 280.0, 230.0));
-            van.class = ObjectClass::Van;
+            van.class = ObjectClass::VAN;
             // DontCare lines carry the -1 / -1000 / -10 sentinels.
             let mut dc = car_gt(0.0, 0.0, Rect::new(900.0, 170.0, 1000.0, 230.0));
-            dc.class = ObjectClass::DontCare;
+            dc.class = ObjectClass::DONT_CARE;
             dc.box3d = Box3d {
                 h: -1.0,
                 w: -1.0,
@@ -301,7 +302,7 @@ fn vans_and_dontcare_are_neither_hits_nor_false_positives() {
             };
             // A Car detection on the Van.
             let mut on_van = as_detection(&van, 9.0);
-            on_van.class = Some(ObjectClass::Car);
+            on_van.class = Some(ObjectClass::CAR);
             let mut in_dc = as_detection(&g, 5.0);
             in_dc.bbox = Rect::new(910.0, 175.0, 990.0, 225.0);
             in_dc.box3d.x = 10.0;
@@ -418,7 +419,7 @@ fn small_detections_of_other_classes_take_part_in_the_devkit_way() {
         .map(|_| {
             let g = car_gt(1.0, 20.0, Rect::new(500.0, 170.0, 560.0, 215.0));
             let mut ped = as_detection(&g, 5.0);
-            ped.class = Some(ObjectClass::Pedestrian);
+            ped.class = Some(ObjectClass::PEDESTRIAN);
             ped.bbox = Rect::new(500.0, 170.0, 530.0, 200.0);
             Frame {
                 detections: vec![as_detection(&g, 1.0), ped],

@@ -44,9 +44,55 @@ pub fn centimetres(metres: f64) -> i64 {
     (metres * 100.0).round() as i64
 }
 
+/// Parses a depth range `lo-hi` in metres (`0-15`, `2.5-40`): finite,
+/// `0 <= lo < hi`. Shared by `eval --depth-ranges`, `depth-eval
+/// --ranges` and `targets --depth-range`; each says which end the range
+/// includes. The one range syntax of the command line.
+pub fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s
+        .trim()
+        .split_once('-')
+        .ok_or_else(|| format!("'{s}' is not a range lo-hi in metres (e.g. 0-30)"))?;
+    let number = |t: &str| -> Result<f64, String> {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("'{s}': '{t}' is not a number of metres"))
+    };
+    let (lo, hi) = (number(lo)?, number(hi)?);
+    if !(lo >= 0.0 && lo < hi) {
+        return Err(format!("'{s}': need 0 <= lo < hi"));
+    }
+    Ok((lo, hi))
+}
+
+/// The key of a range in JSON and text: `lo-hi`, integers written without
+/// a fraction (`0-15`, `2.5-40`).
+pub fn range_key(lo: f64, hi: f64) -> String {
+    let num = |v: f64| {
+        if v.fract() == 0.0 && v.abs() < 1e15 {
+            format!("{v:.0}")
+        } else {
+            format!("{v}")
+        }
+    };
+    format!("{}-{}", num(lo), num(hi))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ranges_parse_and_bad_ones_are_named() {
+        assert_eq!(parse_range("0-15"), Ok((0.0, 15.0)));
+        assert_eq!(parse_range(" 2.5-40 "), Ok((2.5, 40.0)));
+        assert!(parse_range("15").unwrap_err().contains("lo-hi"));
+        assert!(parse_range("30-15").unwrap_err().contains("lo < hi"));
+        assert!(parse_range("-5-10").unwrap_err().contains("'-5-10'"));
+        assert!(parse_range("0-x").unwrap_err().contains("'x'"));
+    }
 
     #[test]
     fn rounding_rules_by_hand() {

@@ -7,14 +7,18 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use super::png::read_png_size;
+use crate::profile::DatasetProfile;
 
 /// The size used for a frame with no PNG, no table row and no
 /// `--image-size`: the most common KITTI size (recording day 2011_09_26).
 pub const DEFAULT_IMAGE_SIZE: (u32, u32) = (1242, 375);
 
-/// The folders of one KITTI split directory (`training/` or `testing/`).
+/// The folders of one KITTI split directory (`training/` or `testing/`),
+/// laid out as its profile says.
 #[derive(Debug, Clone)]
 pub struct Dataset {
+    /// The dataset's conventions (layout, extensions, classes, ...).
+    pub profile: &'static DatasetProfile,
     /// The folder holding `label_2/`, `calib/` and `image_2/`.
     pub data_dir: PathBuf,
     pub label_dir: PathBuf,
@@ -29,51 +33,65 @@ pub struct Dataset {
 
 impl Dataset {
     /// Accepts a folder with `label_2/`, `calib/`, `image_2/` or one with a
-    /// `training/` folder (and optionally `ImageSets/`).
+    /// `training/` folder (and optionally `ImageSets/`), as the KITTI
+    /// profile lays them out.
     pub fn open(root: &Path) -> anyhow::Result<Dataset> {
+        Dataset::open_as(root, DatasetProfile::kitti())
+    }
+
+    /// [`Dataset::open`] with the folders and extensions of `profile`.
+    pub fn open_as(root: &Path, profile: &'static DatasetProfile) -> anyhow::Result<Dataset> {
         if !root.is_dir() {
             anyhow::bail!("{}: not a directory", root.display());
         }
-        let has_data = |d: &Path| d.join("label_2").is_dir() || d.join("calib").is_dir();
+        let l = &profile.layout;
+        let has_data = |d: &Path| d.join(&l.label_dir).is_dir() || d.join(&l.calib_dir).is_dir();
         let (data_dir, imagesets_candidates) = if has_data(root) {
-            let mut c = vec![root.join("ImageSets")];
+            let mut c = vec![root.join(&l.imagesets_dir)];
             if let Some(parent) = root.parent() {
-                c.push(parent.join("ImageSets"));
+                c.push(parent.join(&l.imagesets_dir));
             }
             (root.to_path_buf(), c)
-        } else if has_data(&root.join("training")) {
+        } else if has_data(&root.join(&l.training_dir)) {
             (
-                root.join("training"),
+                root.join(&l.training_dir),
                 vec![
-                    root.join("ImageSets"),
-                    root.join("training").join("ImageSets"),
+                    root.join(&l.imagesets_dir),
+                    root.join(&l.training_dir).join(&l.imagesets_dir),
                 ],
             )
         } else {
             anyhow::bail!(
-                "{}: not a KITTI object dataset (expected label_2/ and calib/, or training/ holding them)",
-                root.display()
+                "{}: not a KITTI object dataset (expected {}/ and {}/, or {}/ holding them)",
+                root.display(),
+                l.label_dir,
+                l.calib_dir,
+                l.training_dir
             );
         };
-        let image_dir = data_dir.join("image_2");
+        let image_dir = data_dir.join(&l.image_dir);
         Ok(Dataset {
-            pngs: list_stems(&image_dir, "png").into_iter().collect(),
+            profile,
+            pngs: list_stems(&image_dir, &l.image_ext).into_iter().collect(),
             image_dir,
-            label_dir: data_dir.join("label_2"),
-            calib_dir: data_dir.join("calib"),
+            label_dir: data_dir.join(&l.label_dir),
+            calib_dir: data_dir.join(&l.calib_dir),
             imagesets_dir: imagesets_candidates.into_iter().find(|p| p.is_dir()),
             data_dir,
         })
     }
 
     pub fn label_path(&self, id: &str) -> PathBuf {
-        self.label_dir.join(format!("{id}.txt"))
+        self.label_dir
+            .join(format!("{id}.{}", self.profile.layout.text_ext))
     }
     pub fn calib_path(&self, id: &str) -> PathBuf {
-        self.calib_dir.join(format!("{id}.txt"))
+        self.calib_dir
+            .join(format!("{id}.{}", self.profile.layout.text_ext))
     }
     pub fn image_path(&self, id: &str) -> PathBuf {
-        self.image_dir.join(format!("{id}.png"))
+        self.image_dir
+            .join(format!("{id}.{}", self.profile.layout.image_ext))
     }
 
     /// Frame ids (file stems) of `*.txt` files in `label_2/`, or in `calib/`
@@ -84,7 +102,7 @@ impl Dataset {
         } else {
             &self.calib_dir
         };
-        list_stems(dir, "txt")
+        list_stems(dir, &self.profile.layout.text_ext)
     }
 
     /// Resolves `--split`: `None` means every frame on disk; a name is looked
@@ -235,6 +253,20 @@ pub struct ImageSizes {
 }
 
 impl ImageSizes {
+    /// The per-frame size table read from `table_file` (`--image-sizes`)
+    /// and the blanket `size` (`--image-size`), as one lookup.
+    pub fn load(size: Option<(u32, u32)>, table_file: Option<&Path>) -> anyhow::Result<ImageSizes> {
+        let table = match table_file {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("{}: cannot read", path.display()))?;
+                parse_size_table(&text, path).map_err(anyhow::Error::msg)?
+            }
+            None => Default::default(),
+        };
+        Ok(ImageSizes { table, flag: size })
+    }
+
     /// The size of frame `id`: from its PNG header when the PNG exists, else
     /// the most specific fallback. A PNG that exists but cannot be read is
     /// an error, never silently replaced by a fallback.

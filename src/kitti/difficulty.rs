@@ -33,17 +33,17 @@ impl Difficulty {
 
     /// Smallest 2D box height in pixels (40 / 25 / 25).
     pub fn min_height(self) -> f64 {
-        LIMITS[self.index()].0
+        crate::profile::DatasetProfile::kitti().difficulty.levels[self.index()].0
     }
 
     /// Largest occlusion state (0 / 1 / 2).
     pub fn max_occlusion(self) -> i32 {
-        LIMITS[self.index()].1
+        crate::profile::DatasetProfile::kitti().difficulty.levels[self.index()].1
     }
 
     /// Largest truncation (0.15 / 0.3 / 0.5).
     pub fn max_truncation(self) -> f64 {
-        LIMITS[self.index()].2
+        crate::profile::DatasetProfile::kitti().difficulty.levels[self.index()].2
     }
 
     /// Whether a ground-truth object of the evaluated class is too hard for
@@ -70,9 +70,6 @@ impl Difficulty {
 pub fn difficulty_name(d: Option<Difficulty>) -> &'static str {
     d.map_or("unknown", Difficulty::name)
 }
-
-/// (min 2D height px, max occlusion, max truncation) of easy, moderate, hard.
-pub const LIMITS: [(f64, i32, f64); 3] = [(40.0, 0, 0.15), (25.0, 1, 0.3), (25.0, 2, 0.5)];
 
 /// How the 2D height of a box is compared with a level's minimum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

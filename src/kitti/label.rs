@@ -8,64 +8,134 @@
 use crate::geometry::{Box3d, Rect};
 use crate::problem::LineProblem;
 
-/// The classes of the KITTI object benchmark.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum ObjectClass {
-    Car,
-    Van,
-    Truck,
-    Pedestrian,
-    PersonSitting,
-    Cyclist,
-    Tram,
-    Misc,
-    DontCare,
+/// An object class: one name of a dataset's class vocabulary. The
+/// vocabulary is an open set: KITTI's nine classes are the constants below,
+/// and a dataset profile ([`crate::profile::DatasetProfile`]) may name
+/// others ([`ObjectClass::intern`]). A class is cheap to copy and compare:
+/// its name is interned once, and classes order by their rank (KITTI's in
+/// the devkit's order, then others in the order they were first named).
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ObjectClass {
+    rank: u32,
+    name: &'static str,
 }
 
-impl ObjectClass {
-    pub const ALL: [ObjectClass; 9] = [
-        ObjectClass::Car,
-        ObjectClass::Van,
-        ObjectClass::Truck,
-        ObjectClass::Pedestrian,
-        ObjectClass::PersonSitting,
-        ObjectClass::Cyclist,
-        ObjectClass::Tram,
-        ObjectClass::Misc,
-        ObjectClass::DontCare,
-    ];
+/// At most this many classes beyond KITTI's can be named in one process:
+/// class names come from profiles, never from label lines, so this only
+/// bounds a runaway caller.
+pub const MAX_EXTRA_CLASSES: usize = 4096;
 
-    pub fn name(&self) -> &'static str {
-        match self {
-            ObjectClass::Car => "Car",
-            ObjectClass::Van => "Van",
-            ObjectClass::Truck => "Truck",
-            ObjectClass::Pedestrian => "Pedestrian",
-            ObjectClass::PersonSitting => "Person_sitting",
-            ObjectClass::Cyclist => "Cyclist",
-            ObjectClass::Tram => "Tram",
-            ObjectClass::Misc => "Misc",
-            ObjectClass::DontCare => "DontCare",
-        }
+static EXTRA_CLASSES: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
+
+impl ObjectClass {
+    pub const CAR: ObjectClass = ObjectClass::kitti(0, "Car");
+    pub const VAN: ObjectClass = ObjectClass::kitti(1, "Van");
+    pub const TRUCK: ObjectClass = ObjectClass::kitti(2, "Truck");
+    pub const PEDESTRIAN: ObjectClass = ObjectClass::kitti(3, "Pedestrian");
+    pub const PERSON_SITTING: ObjectClass = ObjectClass::kitti(4, "Person_sitting");
+    pub const CYCLIST: ObjectClass = ObjectClass::kitti(5, "Cyclist");
+    pub const TRAM: ObjectClass = ObjectClass::kitti(6, "Tram");
+    pub const MISC: ObjectClass = ObjectClass::kitti(7, "Misc");
+    pub const DONT_CARE: ObjectClass = ObjectClass::kitti(8, "DontCare");
+
+    const fn kitti(rank: u32, name: &'static str) -> ObjectClass {
+        ObjectClass { rank, name }
     }
 
-    /// Exact, case-sensitive KITTI spelling, as label files write it.
+    /// KITTI's vocabulary, in the devkit's order.
+    pub const KITTI: [ObjectClass; 9] = [
+        ObjectClass::CAR,
+        ObjectClass::VAN,
+        ObjectClass::TRUCK,
+        ObjectClass::PEDESTRIAN,
+        ObjectClass::PERSON_SITTING,
+        ObjectClass::CYCLIST,
+        ObjectClass::TRAM,
+        ObjectClass::MISC,
+        ObjectClass::DONT_CARE,
+    ];
+
+    /// The name as label files write it.
+    pub fn name(&self) -> &'static str {
+        self.name
+    }
+
+    /// The class's place in the order of classes (KITTI's 0..=8).
+    pub fn rank(&self) -> u32 {
+        self.rank
+    }
+
+    /// A KITTI class or one named before by [`ObjectClass::intern`], by its
+    /// exact, case-sensitive spelling.
     pub fn from_name(name: &str) -> Option<ObjectClass> {
-        ObjectClass::ALL.iter().copied().find(|c| c.name() == name)
+        if let Some(c) = ObjectClass::KITTI.iter().find(|c| c.name == name) {
+            return Some(*c);
+        }
+        let extra = EXTRA_CLASSES.lock().unwrap_or_else(|e| e.into_inner());
+        extra
+            .iter()
+            .position(|&n| n == name)
+            .map(|i| ObjectClass::kitti(ObjectClass::KITTI.len() as u32 + i as u32, extra[i]))
+    }
+
+    /// The class named `name`, added to the vocabulary if it is new (a
+    /// profile's own classes). `Err` past [`MAX_EXTRA_CLASSES`] or for a
+    /// name that is empty or holds white space (a label file could not
+    /// write it).
+    pub fn intern(name: &str) -> Result<ObjectClass, String> {
+        if name.is_empty() || name.chars().any(char::is_whitespace) {
+            return Err(format!(
+                "'{}' is not a class name: empty or with white space",
+                name.escape_debug()
+            ));
+        }
+        if let Some(c) = ObjectClass::from_name(name) {
+            return Ok(c);
+        }
+        let mut extra = EXTRA_CLASSES.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = extra.iter().position(|&n| n == name) {
+            return Ok(ObjectClass::kitti(
+                ObjectClass::KITTI.len() as u32 + i as u32,
+                extra[i],
+            ));
+        }
+        if extra.len() >= MAX_EXTRA_CLASSES {
+            return Err(format!(
+                "more than {MAX_EXTRA_CLASSES} class names beyond KITTI's"
+            ));
+        }
+        let leaked: &'static str = Box::leak(name.to_string().into_boxed_str());
+        extra.push(leaked);
+        Ok(ObjectClass::kitti(
+            (ObjectClass::KITTI.len() + extra.len() - 1) as u32,
+            leaked,
+        ))
     }
 
     /// The eight classes of objects (every class but DontCare, which marks
     /// regions, not objects).
     pub const OBJECTS: [ObjectClass; 8] = [
-        ObjectClass::Car,
-        ObjectClass::Van,
-        ObjectClass::Truck,
-        ObjectClass::Pedestrian,
-        ObjectClass::PersonSitting,
-        ObjectClass::Cyclist,
-        ObjectClass::Tram,
-        ObjectClass::Misc,
+        ObjectClass::CAR,
+        ObjectClass::VAN,
+        ObjectClass::TRUCK,
+        ObjectClass::PEDESTRIAN,
+        ObjectClass::PERSON_SITTING,
+        ObjectClass::CYCLIST,
+        ObjectClass::TRAM,
+        ObjectClass::MISC,
     ];
+}
+
+impl std::fmt::Debug for ObjectClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
+}
+
+impl std::fmt::Display for ObjectClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
 }
 
 /// The one parser of every `--classes` flag: the KITTI spelling of an
@@ -126,7 +196,7 @@ pub struct Label {
 
 impl Label {
     pub fn is_dontcare(&self) -> bool {
-        self.class == Some(ObjectClass::DontCare)
+        self.class == Some(ObjectClass::DONT_CARE)
     }
 
     pub fn box3d(&self) -> Box3d {
@@ -377,7 +447,7 @@ fn parse_line(
             Some("type"),
             format!(
                 "unknown class '{class_name}' (KITTI classes: {})",
-                ObjectClass::ALL
+                ObjectClass::KITTI
                     .iter()
                     .map(|c| c.name())
                     .collect::<Vec<_>>()
@@ -482,7 +552,7 @@ mod tests {
         assert!(f.problems.is_empty());
         let (n, l) = f.objects().next().unwrap();
         assert_eq!(n, 1);
-        assert_eq!(l.class, Some(ObjectClass::Pedestrian));
+        assert_eq!(l.class, Some(ObjectClass::PEDESTRIAN));
         assert_eq!(l.bbox, Rect::new(712.40, 143.00, 810.73, 307.92));
         assert_eq!(
             (l.h, l.w, l.l, l.x, l.y, l.z, l.ry),
@@ -502,9 +572,9 @@ mod tests {
         assert_eq!(
             objs,
             vec![
-                (2, ObjectClass::Car),
-                (4, ObjectClass::DontCare),
-                (5, ObjectClass::Van)
+                (2, ObjectClass::CAR),
+                (4, ObjectClass::DONT_CARE),
+                (5, ObjectClass::VAN)
             ]
         );
         assert_eq!(f.objects().last().unwrap().1.ry, 0.2);

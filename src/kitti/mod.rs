@@ -6,6 +6,7 @@ pub mod calib;
 pub mod checks;
 pub mod dataset;
 pub mod difficulty;
+pub mod frame;
 pub mod label;
 pub mod png;
 pub mod repair;

@@ -19,14 +19,12 @@
 use super::checks::{outside_image, BOUND_SLACK};
 use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
 use crate::problem::LineProblem;
+use crate::profile::DatasetProfile;
 
 /// The class the devkit reads a type name as: a KITTI class name in any
 /// case (it compares with `strcasecmp`), `None` for anything else.
 pub fn devkit_class(name: &str) -> Option<ObjectClass> {
-    ObjectClass::ALL
-        .iter()
-        .find(|c| c.name().eq_ignore_ascii_case(name))
-        .copied()
+    DatasetProfile::kitti().class_named_ignoring_case(name)
 }
 
 /// The lines of `file` whose type the devkit reads as a class in another
@@ -62,16 +60,12 @@ impl LineCount {
     }
 }
 
-/// The classes the benchmark evaluates.
-pub const BENCHMARK_CLASSES: [ObjectClass; 3] = [
-    ObjectClass::Car,
-    ObjectClass::Pedestrian,
-    ObjectClass::Cyclist,
-];
-
 /// The devkit's smallest evaluated 2D height (hard difficulty), in pixels:
-/// a detection below it is never matched.
-pub const MIN_HEIGHT_PX: f64 = 25.0;
+/// a detection below it is never matched. The KITTI profile's difficulty
+/// rule.
+pub fn min_height_px() -> f64 {
+    DatasetProfile::kitti().difficulty.smallest_height()
+}
 
 /// More detections than this in one frame are a warning.
 pub const MAX_DETECTIONS: usize = 100;
@@ -88,13 +82,14 @@ pub struct ResultCheck {
     pub problems: Vec<LineProblem>,
     /// Object lines read.
     pub detections: usize,
-    /// Whether each of [`BENCHMARK_CLASSES`] has a detection here.
-    pub detected: [bool; 3],
+    /// Whether each class the KITTI profile evaluates has a detection
+    /// here, in the profile's order.
+    pub detected: Vec<bool>,
     /// The smallest and largest score, `None` without detections.
     pub score_range: Option<(f64, f64)>,
     /// Lines with alpha = -10.
     pub alpha_off: usize,
-    /// Lines whose 2D box is under [`MIN_HEIGHT_PX`] high. Not in
+    /// Lines whose 2D box is under [`min_height_px`] high. Not in
     /// `problems`: small boxes are common (half the files of a real
     /// detector have one), so callers report them once per folder.
     pub small_boxes: LineCount,
@@ -234,14 +229,16 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
         "class not evaluated by the benchmark (only Car, Pedestrian, Cyclist are)",
     );
     let mut detections = 0;
-    let mut detected = [false; 3];
+    let evaluated = DatasetProfile::kitti().evaluated_classes();
+    let min_height = min_height_px();
+    let mut detected = vec![false; evaluated.len()];
     let mut score_range: Option<(f64, f64)> = None;
     let pi = std::f64::consts::PI;
     for (line, label) in file.objects() {
         detections += 1;
         line_errors(line, label, &mut extra);
         let b = &label.bbox;
-        if b.y1 < b.y2 && b.y2 - b.y1 < MIN_HEIGHT_PX {
+        if b.y1 < b.y2 && b.y2 - b.y1 < min_height {
             small_boxes.add(line);
         }
         // Detectors clipping to [0, W] (the image's edge, not the last
@@ -266,7 +263,7 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
             })
         });
         if let Some(c) = class {
-            match BENCHMARK_CLASSES.iter().position(|&k| k == c) {
+            match evaluated.iter().position(|&k| k == c) {
                 Some(i) => detected[i] = true,
                 None => not_evaluated.add(line),
             }
@@ -380,7 +377,7 @@ mod tests {
         assert_eq!(c.detected, [true, false, false]);
         assert_eq!(
             devkit_class("PERSON_SITTING"),
-            Some(ObjectClass::PersonSitting)
+            Some(ObjectClass::PERSON_SITTING)
         );
         assert_eq!(devkit_class("Automobile"), None);
     }

@@ -120,9 +120,7 @@ pub fn frame_records(
 
 /// Sort key of a class name: KITTI's class order, unknown names after.
 pub fn class_rank(name: &str) -> u32 {
-    ObjectClass::from_name(name)
-        .and_then(|c| ObjectClass::ALL.iter().position(|&a| a == c))
-        .unwrap_or(ObjectClass::ALL.len()) as u32
+    ObjectClass::from_name(name).map_or(ObjectClass::KITTI.len() as u32, |c| c.rank())
 }
 
 /// The depth-bin label `a-b` of a bin start.

@@ -85,22 +85,19 @@ pub enum MeanSizes {
 }
 
 impl MeanSizes {
+    /// The mean size `[h, w, l]` of `class`: the KITTI profile's table
+    /// (MonoDLE's), GUPNet's (the same but Car's length), or zeros. A class
+    /// outside the vocabulary gets the profile's Misc size.
     pub fn of(&self, class: ObjectClass) -> [f64; 3] {
+        let profile = crate::profile::DatasetProfile::kitti();
+        let table = |c: ObjectClass| profile.mean_size(c);
         match (class, self) {
             (_, MeanSizes::None) => [0.0; 3],
-            (ObjectClass::Pedestrian, _) => [1.76255119, 0.66068622, 0.84422524],
-            (ObjectClass::Cyclist, _) => [1.73698127, 0.59706367, 1.76282397],
-            (ObjectClass::Car, MeanSizes::Monodle) => {
-                [1.52563191462, 1.62856739989, 3.52588311640418]
-            }
-            (ObjectClass::Car, MeanSizes::Gupnet) => [1.52563191462, 1.62856739989, 3.88311640418],
-            (ObjectClass::Van, _) => [2.20532825, 1.9007158, 5.06763659],
-            (ObjectClass::Truck, _) => [3.2520595, 2.58549199, 10.13586957],
-            (ObjectClass::PersonSitting, _) => [1.27450867, 0.5983815, 0.80057803],
-            (ObjectClass::Tram, _) => [3.53079012, 2.53246914, 16.17150617],
-            (ObjectClass::Misc, _) | (ObjectClass::DontCare, _) => {
-                [1.92320313, 1.54298177, 3.64300781]
-            }
+            // GUPNet's Car length; MonoDLE's 3.526 m is a typo of it.
+            (ObjectClass::CAR, MeanSizes::Gupnet) => [1.52563191462, 1.62856739989, 3.88311640418],
+            (c, _) => table(c)
+                .or_else(|| table(ObjectClass::MISC))
+                .unwrap_or([0.0; 3]),
         }
     }
 }
@@ -184,9 +181,9 @@ impl Default for TargetConfig {
             input: (1280, 384),
             stride: 4,
             classes: vec![
-                ObjectClass::Pedestrian,
-                ObjectClass::Car,
-                ObjectClass::Cyclist,
+                ObjectClass::PEDESTRIAN,
+                ObjectClass::CAR,
+                ObjectClass::CYCLIST,
             ],
             merged: vec![],
             center: CenterMode::Projected3d,
@@ -784,7 +781,7 @@ mod tests {
                 (t.cell.1 as f64 + t.offset_3d.1) * 4.0,
             );
             let centre = cam.back_project(cu, cv, t.depth);
-            let mean = cfg.mean_sizes.of(ObjectClass::Car);
+            let mean = cfg.mean_sizes.of(ObjectClass::CAR);
             let size: Vec<f64> = (0..3).map(|k| t.size_3d_residual[k] + mean[k]).collect();
             let alpha = heading_from_bin(t.heading_bin, t.heading_res);
             let ry = crate::geometry::angles::ry_from_alpha(alpha, centre.x, centre.z);
@@ -836,7 +833,7 @@ mod tests {
             ]
         );
         let mut cfg = config();
-        cfg.merged = vec![(ObjectClass::Van, 1)];
+        cfg.merged = vec![(ObjectClass::VAN, 1)];
         cfg.max_objects = 0;
         let got: Vec<_> = encode_frame(&labels[..1], &cam, &calib, (1280, 384), &cfg)
             .iter()

@@ -133,10 +133,10 @@ impl TargetOptions {
                 ObjectClass::from_name(c).ok_or_else(|| format!("options.classes: '{c}' unknown"))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let car = classes.iter().position(|c| *c == ObjectClass::Car);
+        let car = classes.iter().position(|c| *c == ObjectClass::CAR);
         let merged = match (self.merge_classes, car) {
             (false, _) => vec![],
-            (true, Some(ch)) => vec![(ObjectClass::Van, ch), (ObjectClass::Truck, ch)],
+            (true, Some(ch)) => vec![(ObjectClass::VAN, ch), (ObjectClass::TRUCK, ch)],
             (true, None) => {
                 return Err("options.merge_classes without Car among the classes".into())
             }

@@ -6,9 +6,9 @@
 use rayon::prelude::*;
 
 use kitti_prep::commands::args::ImageSizeArgs;
-use kitti_prep::commands::frame::load_frame;
 use kitti_prep::geometry::augment::{AugmentSampler, DepthConvention};
 use kitti_prep::geometry::projection::Divisor;
+use kitti_prep::kitti::frame::load_frame;
 use kitti_prep::kitti::Dataset;
 use kitti_prep::targets::augment::{sample_consistency, seeded_samples};
 use kitti_prep::targets::encode::{SampleSpec, TargetConfig};

@@ -13,7 +13,7 @@ use crate::model::{GeoMode, ModelConfig, Network};
 use crate::nn::Builder;
 use crate::optim::{geo_warmup, step_lr, Adam};
 use crate::val::{ValScores, Validator};
-use kitti_prep::commands::eval::RecallPointsArg;
+use kitti_prep::eval::curve::RecallPoints;
 use kitti_prep::rng::Rng;
 
 /// Train the seed paper's geometry-guided network on the targets of one
@@ -150,8 +150,8 @@ pub struct FitArgs {
     /// Recall sampling of the validation AP, as `eval --recall-points`:
     /// `devkit` (what papers report) or `exact` (for small splits, where the
     /// devkit's sampling caps AP).
-    #[arg(long, value_enum, default_value_t = RecallPointsArg::Devkit)]
-    pub val_recall_points: RecallPointsArg,
+    #[arg(long, value_enum, default_value_t = RecallPoints::Devkit)]
+    pub val_recall_points: RecallPoints,
 
     /// Run on the first CUDA GPU (needs a build with `--features cuda`).
     #[arg(long)]

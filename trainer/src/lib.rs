@@ -30,7 +30,7 @@ pub mod predict;
 pub mod val;
 
 use clap::{Parser, Subcommand};
-use kitti_prep::commands::{is_broken_pipe, Outcome, EXIT_ERROR};
+use kitti_prep::outcome::{is_broken_pipe, Outcome, EXIT_ERROR};
 
 /// The bundled reference trainer of kitti-prep: the seed paper's
 /// geometry-guided monocular 3D detector, trained on `kitti-prep targets`
@@ -95,7 +95,7 @@ pub fn exit_code(result: anyhow::Result<Outcome>) -> u8 {
 /// test compares them; `KITTI_PREP_UPDATE_DOCS=1` rewrites it).
 pub fn markdown_reference() -> String {
     use clap::CommandFactory;
-    kitti_prep::cli::render_reference(
+    kitti_prep::reference::render_reference(
         Cli::command(),
         "# kitti-train command-line reference\n\n\
          Generated from the clap definitions in `trainer/src/` (the same text as `--help`);\n\

@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 use candle_core::Device;
-use clap::Parser;
-use kitti_prep::commands::eval::{evaluate_split, EvalArgs, Predictions, RecallPointsArg};
-use kitti_prep::eval::curve::Sampling;
+use kitti_prep::eval::config::EvalConfig;
+use kitti_prep::eval::curve::{RecallPoints, Sampling};
+use kitti_prep::eval::run::{evaluate_split, Predictions};
 use kitti_prep::eval::{detections_of, Detection, Difficulty, Evaluation, Metric};
 use kitti_prep::kitti::label::{parse_labels, ScoreField};
 use kitti_prep::kitti::{Dataset, ObjectClass};
@@ -47,7 +47,7 @@ impl ValScores {
 
     /// The figures of `e` (evaluated with Car among its classes).
     fn of(e: &Evaluation) -> ValScores {
-        let car = e.classes.iter().find(|c| c.spec.class == ObjectClass::Car);
+        let car = e.classes.iter().find(|c| c.spec.class == ObjectClass::CAR);
         let ap = |m: Metric| {
             car.and_then(|c| c.ap(m, 0, Difficulty::Moderate, Sampling::R40))
                 .unwrap_or(f64::NAN)
@@ -60,21 +60,13 @@ impl ValScores {
     }
 }
 
-/// `kitti-prep eval`'s flags, parsed by its own definitions.
-#[derive(Parser)]
-#[command(name = "eval")]
-struct EvalCli {
-    #[command(flatten)]
-    args: EvalArgs,
-}
-
 /// A validation split: its frames, where their images and calibs are, and
 /// the `eval` command line that scores them.
 pub struct Validator {
     ds: Dataset,
     split_name: String,
     ids: Vec<String>,
-    eval: EvalArgs,
+    eval: EvalConfig,
     top_k: usize,
     threshold: f64,
 }
@@ -89,7 +81,7 @@ impl Validator {
         root: &Path,
         split: &str,
         gt: Option<&Path>,
-        recall_points: RecallPointsArg,
+        recall_points: RecallPoints,
     ) -> anyhow::Result<Validator> {
         let ds = Dataset::open(root).context("--val-root")?;
         let resolved = ds.split(Some(split)).context("--val-split")?;
@@ -100,22 +92,15 @@ impl Validator {
             bail!("--val-split {split}: no frames");
         }
         let gt: PathBuf = gt.map(Path::to_path_buf).unwrap_or(ds.label_dir.clone());
-        let argv: [&std::ffi::OsStr; 9] = [
-            "eval".as_ref(),
-            "--gt".as_ref(),
-            gt.as_os_str(),
-            // Not read: the detections are given per frame.
-            "--pred".as_ref(),
-            gt.as_os_str(),
-            "--split".as_ref(),
-            file.as_os_str(),
-            "--classes".as_ref(),
-            "Car".as_ref(),
-        ];
-        let mut eval = EvalCli::try_parse_from(argv)
-            .context("validation: the eval command line")?
-            .args;
-        eval.recall_points = recall_points;
+        let file = file
+            .to_str()
+            .with_context(|| format!("--val-split {}: the path is not UTF-8", file.display()))?;
+        let eval = EvalConfig {
+            split: Some(file.to_string()),
+            classes: vec![ObjectClass::CAR],
+            recall_points,
+            ..EvalConfig::new(gt)
+        };
         let v = Validator {
             ds,
             split_name: resolved.name,

@@ -29,11 +29,11 @@ use image::RgbImage;
 use rayon::prelude::*;
 
 use super::args::{parse_augment_spec, AugmentSpec, DepthConventionArg, ImageSizeArgs};
-use super::frame::load_frame;
 use super::Outcome;
 use crate::errln;
 use crate::io::{refuse_overlap, write_atomic, write_stdout};
 use crate::kitti::dataset::check_frame_id;
+use crate::kitti::frame::load_frame;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, ImageSizeSource};
 use crate::problem::Severity;

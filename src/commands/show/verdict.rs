@@ -39,7 +39,8 @@ impl Verdict {
             ground_truth,
             detections,
         };
-        let specs: Vec<ClassSpec> = ClassSpec::EVALUATED
+        let specs: Vec<ClassSpec> = crate::profile::DatasetProfile::kitti()
+            .evaluated_classes()
             .iter()
             .filter_map(|&c| ClassSpec::of(c))
             .collect();

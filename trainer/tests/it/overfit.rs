@@ -14,12 +14,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use clap::Parser;
-use kitti_prep::commands::Outcome;
 use kitti_prep::eval::curve::{RecallPoints, Sampling};
 use kitti_prep::eval::Difficulty;
 use kitti_prep::eval::{evaluate, ClassSpec, Detection, Frame, GroundTruth, Metric, Options};
 use kitti_prep::kitti::label::{parse_labels, LabelFile, ScoreField};
 use kitti_prep::kitti::{Dataset, ObjectClass};
+use kitti_prep::outcome::Outcome;
 
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -83,7 +83,7 @@ fn car_2d_ap40(
             }
         })
         .collect();
-    let spec = ClassSpec::of(ObjectClass::Car).unwrap();
+    let spec = ClassSpec::of(ObjectClass::CAR).unwrap();
     assert_eq!(spec.ious[0], 0.7);
     let options = Options {
         recall_points,
@@ -94,7 +94,7 @@ fn car_2d_ap40(
     let [car] = evaluation.classes.as_slice() else {
         panic!("one class evaluated, got {}", evaluation.classes.len())
     };
-    assert_eq!(car.spec.class, ObjectClass::Car);
+    assert_eq!(car.spec.class, ObjectClass::CAR);
     Difficulty::ALL
         .iter()
         .map(|&d| {
@@ -149,13 +149,13 @@ fn car_ap40_2d(labels: &Path, results: &Path, ids: &[String]) -> f64 {
         for (_, l) in gt.objects() {
             let b = [l.bbox.x1, l.bbox.y1, l.bbox.x2, l.bbox.y2];
             match l.class {
-                Some(ObjectClass::Car) => {
+                Some(ObjectClass::CAR) => {
                     let moderate = b[3] - b[1] >= 25.0 && l.occluded <= 1 && l.truncated <= 0.3;
                     positives += moderate as usize;
                     g.push((b, moderate));
                 }
-                Some(ObjectClass::Van) => g.push((b, false)),
-                Some(ObjectClass::DontCare) => dc.push(b),
+                Some(ObjectClass::VAN) => g.push((b, false)),
+                Some(ObjectClass::DONT_CARE) => dc.push(b),
                 _ => {}
             }
         }
@@ -167,7 +167,7 @@ fn car_ap40_2d(labels: &Path, results: &Path, ids: &[String]) -> f64 {
         );
         assert!(res.problems.is_empty(), "{id}: {:?}", res.problems);
         for (_, d) in res.objects() {
-            if d.class == Some(ObjectClass::Car) {
+            if d.class == Some(ObjectClass::CAR) {
                 dets.push((
                     d.score.unwrap(),
                     f,
@@ -276,9 +276,9 @@ fn eval_command_car_moderate(labels: &Path, results: &Path) -> [f64; 3] {
     let kitti_prep::cli::Command::Eval(args) = cli.command else {
         panic!("not the eval command")
     };
-    let report = kitti_prep::commands::eval::evaluate_split(
-        &args,
-        kitti_prep::commands::eval::Predictions::Dir(results),
+    let report = kitti_prep::eval::run::evaluate_split(
+        &args.config(),
+        kitti_prep::eval::run::Predictions::Dir(results),
     )
     .unwrap();
     assert_eq!(report.errors(), 0, "{:?}", report.problems);
@@ -553,14 +553,14 @@ fn depths_at_gt_are_the_memorised_depths(
         let file = read_labels(&labels.join(format!("{id}.txt")), ScoreField::Optional);
         let dets = read_labels(&results.join(format!("{id}.txt")), ScoreField::Required);
         for (line, l) in file.objects() {
-            if l.class != Some(ObjectClass::Car) {
+            if l.class != Some(ObjectClass::CAR) {
                 continue;
             }
             let (_, r) = rows
                 .iter()
                 .find(|(_, r)| &r.frame == id && r.line == line)
                 .unwrap_or_else(|| panic!("no depth row for frame {id} line {line}"));
-            assert_eq!((r.class, r.z_gt), (ObjectClass::Car, l.z));
+            assert_eq!((r.class, r.z_gt), (ObjectClass::CAR, l.z));
             cars += 1;
             eprintln!(
                 "frame {id} line {line}: z {} depth at its cell {:.3} (trained: {})",
@@ -577,7 +577,7 @@ fn depths_at_gt_are_the_memorised_depths(
             let on_it = dets
                 .objects()
                 .map(|(_, d)| d)
-                .filter(|d| d.class == Some(ObjectClass::Car))
+                .filter(|d| d.class == Some(ObjectClass::CAR))
                 .max_by(|a, c| {
                     let iou_of = |d: &kitti_prep::kitti::Label| {
                         iou([d.bbox.x1, d.bbox.y1, d.bbox.x2, d.bbox.y2], b)

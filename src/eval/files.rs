@@ -1,4 +1,4 @@
-//! Reading the label and result folders of the evaluation commands
+//! Reading the label and result folders of the evaluations
 //! (`eval`, `depth-eval`) frame by frame, every problem placed in its file
 //! and line: one rule for both, so they see the same objects and
 //! detections.
@@ -14,15 +14,17 @@ use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::results::result_line_errors;
 use crate::kitti::{Dataset, LabelFile};
 use crate::problem::{Problem, Severity};
+use crate::profile::DatasetProfile;
 
 /// Where named splits are looked up for a label folder: an `ImageSets`
 /// folder beside it or one level higher (`training/label_2` ->
 /// `ImageSets` next to `training`).
 pub fn imagesets_for(gt: &Path) -> Option<PathBuf> {
     let parent = gt.parent()?;
-    let mut candidates = vec![parent.join("ImageSets")];
+    let sets = &DatasetProfile::kitti().layout.imagesets_dir;
+    let mut candidates = vec![parent.join(sets)];
     if let Some(grand) = parent.parent() {
-        candidates.push(grand.join("ImageSets"));
+        candidates.push(grand.join(sets));
     }
     candidates.into_iter().find(|p| p.is_dir())
 }
@@ -187,12 +189,14 @@ pub fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<V
 /// named splits found by [`imagesets_for`]. Evaluation never reads images.
 pub fn label_dataset(gt: &Path, calib_dir: Option<&Path>) -> Dataset {
     let data_dir = gt.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let profile = DatasetProfile::kitti();
     Dataset {
+        profile,
         label_dir: gt.to_path_buf(),
         calib_dir: calib_dir
             .map(Path::to_path_buf)
-            .unwrap_or_else(|| data_dir.join("calib")),
-        image_dir: data_dir.join("image_2"),
+            .unwrap_or_else(|| data_dir.join(&profile.layout.calib_dir)),
+        image_dir: data_dir.join(&profile.layout.image_dir),
         imagesets_dir: imagesets_for(gt),
         data_dir,
         pngs: Default::default(),

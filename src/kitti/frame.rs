@@ -1,5 +1,5 @@
 //! Reading one frame (label, calib, image size) with every problem located,
-//! shared by the subcommands. One frame's failure never stops the others.
+//! shared by the subcommands, the trainer and the Python package. One frame's failure never stops the others.
 
 use crate::kitti::calib::parse_calib;
 use crate::kitti::checks::object_errors;
@@ -70,11 +70,12 @@ impl LoadedFrame {
 }
 
 /// Everything a command reads of a dataset: its three folders, the split
-/// file and the size table, for [`refuse_overlap`](crate::io::refuse_overlap).
+/// file and the size table (`size_table`, `--image-sizes`), for
+/// [`refuse_overlap`](crate::io::refuse_overlap).
 pub fn dataset_inputs(
     ds: &Dataset,
     split: &Split,
-    sizes: &super::args::ImageSizeArgs,
+    size_table: Option<&std::path::Path>,
 ) -> Vec<std::path::PathBuf> {
     let mut inputs = vec![
         ds.label_dir.clone(),
@@ -82,7 +83,7 @@ pub fn dataset_inputs(
         ds.image_dir.clone(),
     ];
     inputs.extend(split.file.clone());
-    inputs.extend(sizes.image_sizes.clone());
+    inputs.extend(size_table.map(std::path::Path::to_path_buf));
     inputs
 }
 
