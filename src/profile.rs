@@ -116,6 +116,11 @@ pub const KITTI_DIFFICULTY: DifficultyRule = DifficultyRule {
     levels: [(40.0, 0, 0.15), (25.0, 1, 0.3), (25.0, 2, 0.5)],
 };
 
+/// The KITTI profile's evaluated classes as a `--classes` value: the
+/// flags' default (clap needs a string; a test checks it is the profile's
+/// list).
+pub const KITTI_EVALUATED_NAMES: &str = "Car,Pedestrian,Cyclist";
+
 static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
     let c = |class: ObjectClass, mean_size: [f64; 3], colour: [u8; 3]| ClassConvention {
         class,

@@ -78,7 +78,7 @@ pub struct DepthEvalArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_values_t = crate::profile::DatasetProfile::kitti().evaluated_classes()
+        default_value = crate::profile::KITTI_EVALUATED_NAMES
     )]
     pub classes: Vec<ObjectClass>,
 

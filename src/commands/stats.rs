@@ -52,7 +52,7 @@ pub struct StatsArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_values_t = crate::profile::DatasetProfile::kitti().evaluated_classes(),
+        default_value = crate::profile::KITTI_EVALUATED_NAMES,
         conflicts_with = "all_classes"
     )]
     pub classes: Vec<ObjectClass>,
