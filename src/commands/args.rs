@@ -199,14 +199,7 @@ pub fn parse_range(s: &str) -> Result<(f64, f64), String> {
 /// The key of a range in JSON and text: `lo-hi`, integers written without
 /// a fraction (`0-15`, `2.5-40`).
 pub fn range_key(lo: f64, hi: f64) -> String {
-    let num = |v: f64| {
-        if v.fract() == 0.0 && v.abs() < 1e15 {
-            format!("{v:.0}")
-        } else {
-            format!("{v}")
-        }
-    };
-    format!("{}-{}", num(lo), num(hi))
+    crate::eval::depth_metrics::ZRange { lo, hi }.key()
 }
 
 #[cfg(test)]

@@ -75,6 +75,19 @@ impl ZRange {
     pub fn contains(&self, z: f64) -> bool {
         z >= self.lo && z < self.hi
     }
+
+    /// The range's key in JSON and text: `lo-hi`, integers written without
+    /// a fraction (`0-15`, `2.5-40`).
+    pub fn key(&self) -> String {
+        let num = |v: f64| {
+            if v.fract() == 0.0 && v.abs() < 1e15 {
+                format!("{v:.0}")
+            } else {
+                format!("{v}")
+            }
+        };
+        format!("{}-{}", num(self.lo), num(self.hi))
+    }
 }
 
 #[cfg(test)]
