@@ -17,7 +17,9 @@
 //!   substitution of `--oracle`.
 //! - [`depth_metrics`]: SILog, absRel, sqRel and iRMSE of object depths;
 //!   [`object_depths`]: the per-object depth rows of `kitti-train predict
-//!   --depth-at-gt`.
+//!   --depth-at-gt`; [`depth_eval`]: `depth-eval`'s configuration, pairing
+//!   and figures per class and range, [`depth_report`]: their text, JSON,
+//!   CSV and Parquet.
 //!
 //! How the work is organised for speed, without changing any result: the
 //! overlaps of every frame are computed once and shared by all difficulties
@@ -27,7 +29,9 @@
 
 pub mod bootstrap;
 pub mod curve;
+pub mod depth_eval;
 pub mod depth_metrics;
+pub mod depth_report;
 pub mod matches;
 pub mod matching;
 pub mod object_depths;
