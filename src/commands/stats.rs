@@ -2,13 +2,11 @@
 //! of annotated and projected boxes and the error of the paper's depth
 //! formulas, as Markdown or JSON, CSV and Parquet tables and PNG plots.
 
-use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
-use polars::prelude::*;
+use polars::prelude::PolarsError;
 use rayon::prelude::*;
-use serde_json::{json, Value};
 
 use anyhow::Context as _;
 
@@ -16,14 +14,13 @@ use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::frame::{dataset_inputs, load_frame, FrameParts};
 use super::Outcome;
 use crate::errln;
-use crate::geometry::binning::{centimetres, Rounding};
+use crate::geometry::binning::Rounding;
 use crate::io::{refuse_overlap, write_stdout};
-use crate::kitti::{Dataset, ObjectClass};
+use crate::kitti::{Dataset, ImageSizes, ObjectClass};
 use crate::problem::Problem;
-use crate::stats::objects::{frame_records, frame_table, object_table, FrameRecord};
-use crate::stats::render::{json_rows, markdown, write_parquet, write_table, FloatStyle};
-use crate::stats::spread::paper_layout;
-use crate::stats::{plots, tables, BoxSource, SpreadHeight, StatsOptions};
+use crate::stats::objects::{frame_records, FrameRecord, ObjectRecord};
+use crate::stats::report::{compute_tables, json_report, markdown_report, RunInfo, StatsConfig};
+use crate::stats::{BoxSource, SpreadHeight, StatsOptions};
 
 /// Depth statistics, 2D/3D box misalignment and depth-formula error tables
 /// (the seed paper's analyses), with plots.
@@ -167,75 +164,69 @@ impl From<RoundingArg> for Rounding {
     }
 }
 
-/// The tables of one run, in output order: file stem, title, frame.
-struct Tables {
-    list: Vec<(&'static str, &'static str, DataFrame)>,
-}
-
-impl Tables {
-    fn get(&self, name: &str) -> &DataFrame {
-        &self.list.iter().find(|t| t.0 == name).expect("table").2
-    }
-}
-
-pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
-    // An empty list means every class.
-    let classes: Vec<String> = if args.all_classes {
-        Vec::new()
-    } else {
-        let mut names: Vec<String> = Vec::new();
-        for c in &args.classes {
-            if !names.iter().any(|n| n == c.name()) {
-                names.push(c.name().to_string());
+impl StatsArgs {
+    /// The library's configuration of these flags, checked.
+    pub fn config(&self) -> anyhow::Result<StatsConfig> {
+        // An empty list means every class.
+        let classes: Vec<String> = if self.all_classes {
+            Vec::new()
+        } else {
+            let mut names: Vec<String> = Vec::new();
+            for c in &self.classes {
+                if !names.iter().any(|n| n == c.name()) {
+                    names.push(c.name().to_string());
+                }
             }
-        }
-        names
-    };
-    for (flag, v) in [
-        ("--depth-bin", args.depth_bin),
-        ("--coarse-bin", args.coarse_bin),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            anyhow::bail!("{flag} must be a positive number of metres, got {v}");
-        }
+            names
+        };
+        let config = StatsConfig {
+            options: StatsOptions {
+                divisor: self.projection.projection.into(),
+                clip: self.clip.into(),
+                near: self.projection.near,
+                spread_height: SpreadHeight {
+                    source: self.spread_box.into(),
+                    rounding: self.spread_rounding.into(),
+                    count_rows: self.spread_count_rows,
+                },
+                depth_bin_m: self.depth_bin,
+                coarse_bin_m: self.coarse_bin,
+            },
+            classes,
+            print_spread: self.print_spread.clone(),
+            spread_heights_m: self.spread_heights.clone(),
+            spread_top: self.spread_top,
+            plots: !self.no_plots,
+        };
+        config.check()?;
+        Ok(config)
     }
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(args.split.as_deref())?;
-    let inputs = dataset_inputs(&ds, &split, &args.sizes);
-    let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
-    refuse_overlap("--out", &args.out, &inputs)?;
-    let sizes = args.sizes.load()?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let opts = StatsOptions {
-        divisor: args.projection.projection.into(),
-        clip: args.clip.into(),
-        near: args.projection.near,
-        spread_height: SpreadHeight {
-            source: args.spread_box.into(),
-            rounding: args.spread_rounding.into(),
-            count_rows: args.spread_count_rows,
-        },
-        depth_bin_m: args.depth_bin,
-        coarse_bin_m: args.coarse_bin,
-    };
+}
 
-    type FrameResult = Result<
-        (
-            FrameRecord,
-            Vec<crate::stats::objects::ObjectRecord>,
-            Vec<Problem>,
-        ),
-        Vec<Problem>,
-    >;
-    let results: Vec<FrameResult> = split
-        .ids
+/// The frames of a split as read: one record per frame and per object,
+/// the frames that could not be read and the objects left out (both
+/// reported on stderr).
+struct ReadFrames {
+    frames: Vec<FrameRecord>,
+    records: Vec<ObjectRecord>,
+    failed: usize,
+    invalid: usize,
+}
+
+fn read_frames(
+    ds: &Dataset,
+    ids: &[String],
+    sizes: &ImageSizes,
+    opts: &StatsOptions,
+) -> ReadFrames {
+    type FrameResult = Result<(FrameRecord, Vec<ObjectRecord>, Vec<Problem>), Vec<Problem>>;
+    let results: Vec<FrameResult> = ids
         .par_iter()
         .map(|id| {
-            let frame = load_frame(&ds, id, &sizes);
+            let frame = load_frame(ds, id, sizes);
             let invalid = frame
                 .parts()
-                .map(|p| p.invalid_objects(&ds, id))
+                .map(|p| p.invalid_objects(ds, id))
                 .unwrap_or_default();
             let FrameParts {
                 labels,
@@ -243,7 +234,7 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
                 size,
                 size_source: source,
             } = frame.parts()?;
-            let records = frame_records(id, labels, calib, size, &opts);
+            let records = frame_records(id, labels, calib, size, opts);
             let dontcare = labels.objects().filter(|(_, l)| l.is_dontcare()).count();
             Ok((
                 FrameRecord {
@@ -258,430 +249,77 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
             ))
         })
         .collect();
-    let mut frames = Vec::new();
-    let mut records = Vec::new();
-    let mut failed = 0usize;
-    let mut invalid = 0usize;
+    let mut out = ReadFrames {
+        frames: Vec::new(),
+        records: Vec::new(),
+        failed: 0,
+        invalid: 0,
+    };
     for r in results {
         match r {
             Ok((f, rs, problems)) => {
-                frames.push(f);
-                records.extend(rs);
+                out.frames.push(f);
+                out.records.extend(rs);
                 for p in problems {
-                    invalid += 1;
+                    out.invalid += 1;
                     errln!("{p} (left out of the tables)");
                 }
             }
             Err(problems) => {
-                failed += 1;
+                out.failed += 1;
                 for p in problems {
                     errln!("{p}");
                 }
             }
         }
     }
+    out
+}
 
+pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
+    let config = args.config()?;
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(args.split.as_deref())?;
+    let inputs = dataset_inputs(&ds, &split, &args.sizes);
+    let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
+    refuse_overlap("--out", &args.out, &inputs)?;
+    let sizes = args.sizes.load()?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+
+    let read = read_frames(&ds, &split.ids, &sizes, &config.options);
     let pe = |e: PolarsError| anyhow::anyhow!("stats: {e}");
-    let objects = object_table(&records, &classes, &opts).map_err(pe)?;
-    let frames_df = frame_table(&frames).map_err(pe)?;
-    let selected = tables::where_true(&objects, "selected").map_err(pe)?;
-    let t = Tables {
-        list: vec![
-            (
-                "summary",
-                "1. Dataset summary",
-                tables::dataset_summary(&frames_df, &objects, split.ids.len()).map_err(pe)?,
-            ),
-            (
-                "class_difficulty",
-                "1. Objects per class and devkit difficulty",
-                tables::class_difficulty(&objects).map_err(pe)?,
-            ),
-            (
-                "depth_bins",
-                "2. Depth distribution per class",
-                tables::depth_bins(&selected, opts.depth_bin_m).map_err(pe)?,
-            ),
-            (
-                "depth_percentiles",
-                "2. Depth percentiles per class",
-                tables::depth_percentiles(&selected).map_err(pe)?,
-            ),
-            (
-                "spread_same_h_H",
-                "3. Depth spread of objects with the same h and H",
-                tables::spread_same_h_big_h(&selected).map_err(pe)?,
-            ),
-            (
-                "misalignment",
-                "4. Annotated against projected 2D boxes",
-                tables::misalignment(&selected).map_err(pe)?,
-            ),
-            (
-                "formula_error",
-                "5. Depth formula error against the labelled z",
-                tables::formula_error(&selected).map_err(pe)?,
-            ),
-            (
-                "formula_cases",
-                "5. Objects per geometric case",
-                tables::formula_cases(&selected).map_err(pe)?,
-            ),
-        ],
-    };
-    for (name, _, df) in &t.list {
-        write_table(df, &args.out, name)?;
-    }
-    write_parquet(&objects, &args.out.join("objects.parquet"))?;
-
-    let means = tables::class_mean_height(&selected).map_err(pe)?;
-    let heights_cm: Vec<i64> = args
-        .spread_heights
-        .iter()
-        .map(|m| centimetres(*m))
-        .collect();
-    let spread_classes: Vec<String> = if classes.is_empty() {
-        means
-            .column("class")
-            .and_then(|c| c.str().cloned())
-            .map_err(pe)?
-            .iter()
-            .flatten()
-            .map(str::to_owned)
-            .collect()
-    } else {
-        classes.clone()
-    };
-    let layouts = if args.print_spread.is_empty() {
-        Vec::new()
-    } else {
-        spread_classes
-            .iter()
-            .map(|c| {
-                paper_layout(
-                    t.get("spread_same_h_H"),
-                    &means,
-                    c,
-                    &args.print_spread,
-                    &heights_cm,
-                )
-            })
-            .collect::<PolarsResult<Vec<_>>>()
-            .map_err(pe)?
-    };
-
-    let mut written: Vec<PathBuf> = Vec::new();
-    if !args.no_plots {
-        let p = |n: &str| args.out.join(n);
-        plots::depth_histogram(
-            &p("depth_histogram.png"),
-            t.get("depth_bins"),
-            opts.depth_bin_m,
-        )
-        .map_err(anyhow::Error::msg)?;
-        written.push(p("depth_histogram.png"));
-        plots::formula_error_vs_depth(
-            &p("formula_error_vs_depth.png"),
-            &selected,
-            opts.depth_bin_m,
-        )
-        .map_err(anyhow::Error::msg)?;
-        written.push(p("formula_error_vs_depth.png"));
-        plots::iou_vs_depth(
-            &p("misalignment_iou_vs_depth.png"),
-            &selected,
-            opts.depth_bin_m,
-        )
-        .map_err(anyhow::Error::msg)?;
-        written.push(p("misalignment_iou_vs_depth.png"));
-        if classes.is_empty() || classes.iter().any(|c| c == "Car") {
-            plots::h_vs_z(
-                &p("h_vs_z_car.png"),
-                &selected,
-                "Car",
-                &opts.spread_height.describe(),
-            )
-            .map_err(anyhow::Error::msg)?;
-            written.push(p("h_vs_z_car.png"));
-        }
-    }
-
-    let class_list = if classes.is_empty() {
-        "all".to_string()
-    } else {
-        classes.join(",")
+    let t = compute_tables(&read.records, &read.frames, split.ids.len(), &config).map_err(pe)?;
+    t.write_files(&args.out)?;
+    let layouts = t.paper_layouts(&config).map_err(pe)?;
+    let written = t.write_plots(&args.out, &config)?;
+    let info = RunInfo {
+        root: &args.root,
+        split: &split.name,
+        frames_in_split: split.ids.len(),
+        frames_failed: read.failed,
+        out: &args.out,
     };
     match args.format {
         ReportFormat::Json => {
-            let mut tabs = serde_json::Map::new();
-            for (name, _, df) in &t.list {
-                tabs.insert(name.to_string(), json_rows(df));
-            }
-            let doc = json!({
-                "root": args.root.display().to_string(),
-                "split": split.name,
-                "frames_in_split": split.ids.len(),
-                "frames_failed": failed,
-                "classes": class_list,
-                "h_definition": opts.spread_height.describe(),
-                "out": args.out.display().to_string(),
-                "tables": Value::Object(tabs),
-                "paper_spread": layouts.iter().map(|l| l.json()).collect::<Vec<_>>(),
-                "plots": written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-            });
+            let doc = json_report(&info, &config, &t.tables, &layouts, &written);
             write_stdout(&(serde_json::to_string_pretty(&doc)? + "\n"))?;
         }
         ReportFormat::Text => {
-            let text = markdown_report(args, &split.name, &class_list, &opts, &t, &layouts, failed)
-                .map_err(pe)?;
+            let text = markdown_report(&info, &config, &t.tables, &layouts).map_err(pe)?;
             write_stdout(&text)?;
         }
     }
-    if failed > 0 {
+    if read.failed > 0 {
         errln!(
-            "kitti-prep: {failed} of {} frames could not be read and are not in the tables",
+            "kitti-prep: {} of {} frames could not be read and are not in the tables",
+            read.failed,
             split.ids.len()
         );
     }
-    Ok(if failed == 0 && invalid == 0 {
+    Ok(if read.failed == 0 && read.invalid == 0 {
         Outcome::Success
     } else {
         Outcome::DataErrors
     })
-}
-
-fn markdown_report(
-    args: &StatsArgs,
-    split: &str,
-    classes: &str,
-    opts: &StatsOptions,
-    t: &Tables,
-    layouts: &[crate::stats::spread::PaperLayout],
-    failed: usize,
-) -> PolarsResult<String> {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "# kitti-prep stats: {}, split {split}, classes {classes}\n",
-        args.root.display()
-    );
-    if failed > 0 {
-        let _ = writeln!(s, "{failed} frames could not be read (see stderr).\n");
-    }
-    let section = |s: &mut String, title: &str, body: String| {
-        let _ = writeln!(s, "## {title}\n\n{body}");
-    };
-    let int_style = FloatStyle {
-        decimals: 2,
-        integral_as_int: true,
-    };
-    section(
-        &mut s,
-        "1. Dataset summary",
-        markdown(t.get("summary"), int_style),
-    );
-    section(
-        &mut s,
-        "1. Objects per class and devkit difficulty",
-        markdown(t.get("class_difficulty"), FloatStyle::fixed(0)),
-    );
-    section(
-        &mut s,
-        &format!("2. Objects per {} m depth bin", opts.depth_bin_m),
-        markdown(&depth_bins_wide(t.get("depth_bins"))?, FloatStyle::fixed(0)),
-    );
-    section(
-        &mut s,
-        "2. Depth percentiles (m) and shares",
-        markdown(t.get("depth_percentiles"), FloatStyle::fixed(2)),
-    );
-    let spread = t.get("spread_same_h_H");
-    let mut body = format!(
-        "h = {}; H as labelled (cm). {} groups; the {} largest depth spreads per class \
-         (all groups in spread_same_h_H.csv):\n\n",
-        opts.spread_height.describe(),
-        spread.height(),
-        args.spread_top
-    );
-    body.push_str(&markdown(
-        &top_spreads(spread, args.spread_top)?,
-        FloatStyle::fixed(2),
-    ));
-    for l in layouts {
-        let _ = write!(
-            body,
-            "\n{} in the paper's layout (depth in m; avg. = the group at the class's mean H):\n\n{}",
-            l.class,
-            l.markdown()
-        );
-    }
-    section(
-        &mut s,
-        "3. Depth spread of objects with the same h and H",
-        body,
-    );
-    section(
-        &mut s,
-        "4. Annotated against projected 2D boxes (shift = projected - annotated, px)",
-        markdown(t.get("misalignment"), FloatStyle::fixed(3)),
-    );
-    section(
-        &mut s,
-        "5. Depth formula |error| against the labelled z (m): median / mean / p95",
-        markdown(
-            &formula_error_wide(t.get("formula_error"))?,
-            FloatStyle::fixed(3),
-        ),
-    );
-    section(
-        &mut s,
-        "5. Objects per geometric case (median |error|, m)",
-        markdown(t.get("formula_cases"), FloatStyle::fixed(3)),
-    );
-    let _ = writeln!(
-        s,
-        "Tables written to {} (CSV and Parquet).",
-        args.out.display()
-    );
-    Ok(s)
-}
-
-/// Table 2a with one column per class.
-fn depth_bins_wide(bins: &DataFrame) -> PolarsResult<DataFrame> {
-    let c = bins.column("class")?.str()?;
-    let from = bins.column("depth_from")?.f64()?;
-    let to = bins.column("depth_to")?.f64()?;
-    let n = bins.column("count")?.idx()?;
-    let mut classes: Vec<String> = Vec::new();
-    let mut edges: Vec<(f64, f64)> = Vec::new();
-    for i in 0..bins.height() {
-        let cl = c.get(i).unwrap_or("").to_string();
-        if !classes.contains(&cl) {
-            classes.push(cl);
-        }
-        let e = (from.get(i).unwrap_or(0.0), to.get(i).unwrap_or(0.0));
-        if !edges.contains(&e) {
-            edges.push(e);
-        }
-    }
-    edges.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut cols = vec![Column::new(
-        "depth (m)".into(),
-        edges
-            .iter()
-            .map(|(a, b)| format!("{a}-{b}"))
-            .collect::<Vec<_>>(),
-    )];
-    for cl in &classes {
-        let v: Vec<u64> = edges
-            .iter()
-            .map(|e| {
-                (0..bins.height())
-                    .find(|&i| c.get(i) == Some(cl.as_str()) && from.get(i) == Some(e.0))
-                    .and_then(|i| n.get(i))
-                    .unwrap_or(0) as u64
-            })
-            .collect();
-        cols.push(Column::new(cl.as_str().into(), v));
-    }
-    DataFrame::new(edges.len(), cols)
-}
-
-/// The `n` largest depth spreads of each class, classes in table order.
-fn top_spreads(spread: &DataFrame, n: usize) -> PolarsResult<DataFrame> {
-    let c = spread.column("class")?.str()?;
-    let mut order: Vec<&str> = Vec::new();
-    for cl in c.iter().flatten() {
-        if !order.contains(&cl) {
-            order.push(cl);
-        }
-    }
-    let rank: Vec<u32> = c
-        .iter()
-        .map(|cl| order.iter().position(|o| Some(*o) == cl).unwrap_or(0) as u32)
-        .collect();
-    let mut ranked = spread.clone();
-    ranked.with_column(Column::new("rank".into(), rank))?;
-    let sorted = ranked.sort(
-        ["rank", "depth_diff"],
-        SortMultipleOptions::default()
-            .with_order_descending_multi([false, true])
-            .with_maintain_order(true),
-    )?;
-    let r = sorted.column("rank")?.u32()?;
-    let mut keep = Vec::with_capacity(sorted.height());
-    let (mut last, mut k) = (None, 0);
-    for v in r.iter() {
-        if v != last {
-            last = v;
-            k = 0;
-        }
-        keep.push(k < n);
-        k += 1;
-    }
-    sorted
-        .filter(&BooleanChunked::from_slice("keep".into(), &keep))?
-        .drop("rank")
-}
-
-/// Table 5a with one `median / mean / p95` column per variant.
-fn formula_error_wide(long: &DataFrame) -> PolarsResult<DataFrame> {
-    let c = long.column("class")?.str()?;
-    let d = long.column("depth")?.str()?;
-    let b = long.column("boxes")?.str()?;
-    let v = long.column("variant")?.str()?;
-    let n = long.column("count")?.idx()?;
-    let med = long.column("median")?.f64()?;
-    let mean = long.column("mean")?.f64()?;
-    let p95 = long.column("p95")?.f64()?;
-    let mut keys: Vec<(String, String, String)> = Vec::new();
-    let mut counts: Vec<u64> = Vec::new();
-    let mut cells: Vec<[String; 4]> = Vec::new();
-    for i in 0..long.height() {
-        let key = (
-            c.get(i).unwrap_or("").to_string(),
-            d.get(i).unwrap_or("").to_string(),
-            b.get(i).unwrap_or("").to_string(),
-        );
-        let row = match keys.iter().position(|k| *k == key) {
-            Some(r) => r,
-            None => {
-                keys.push(key);
-                counts.push(0);
-                cells.push(Default::default());
-                keys.len() - 1
-            }
-        };
-        let vi = tables::VARIANTS
-            .iter()
-            .position(|(name, _)| Some(*name) == v.get(i))
-            .unwrap_or(0);
-        if vi == 3 {
-            counts[row] = n.get(i).unwrap_or(0) as u64;
-        }
-        let f = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.3}"));
-        cells[row][vi] = format!("{} / {} / {}", f(med.get(i)), f(mean.get(i)), f(p95.get(i)));
-    }
-    let mut cols = vec![
-        Column::new(
-            "class".into(),
-            keys.iter().map(|k| k.0.clone()).collect::<Vec<_>>(),
-        ),
-        Column::new(
-            "depth (m)".into(),
-            keys.iter().map(|k| k.1.clone()).collect::<Vec<_>>(),
-        ),
-        Column::new(
-            "boxes".into(),
-            keys.iter().map(|k| k.2.clone()).collect::<Vec<_>>(),
-        ),
-        Column::new("objects".into(), counts),
-    ];
-    for (k, (name, _)) in tables::VARIANTS.iter().enumerate() {
-        cols.push(Column::new(
-            (*name).into(),
-            cells.iter().map(|c| c[k].clone()).collect::<Vec<_>>(),
-        ));
-    }
-    DataFrame::new(keys.len(), cols)
 }

@@ -1,12 +1,14 @@
 //! The statistics behind `kitti-prep stats`: an object table (labels,
 //! calibs and projected boxes) as a polars DataFrame, the five tables
 //! grouped from it, their Markdown / JSON / CSV / Parquet forms and the
-//! PNG plots. The math lives in `crate::geometry`; this module only
+//! PNG plots ([`report`]: the command's configuration and its whole
+//! report). The math lives in `crate::geometry`; this module only
 //! assembles and groups.
 
 pub mod objects;
 pub mod plots;
 pub mod render;
+pub mod report;
 pub mod spread;
 pub mod tables;
 
