@@ -9,7 +9,8 @@ use crate::draw::raster::{
 };
 use crate::draw::text::{draw_text, measure};
 
-use super::scene::{stroke, GtObject, SecondObject};
+use super::marks::stroke;
+use super::objects::{GtObject, SecondObject};
 use crate::geometry::wireframe::footprint;
 use crate::geometry::Camera;
 
@@ -38,58 +39,7 @@ pub(super) fn render_bev(
         .collect();
     let view = BevView::fit(&points, BEV_SIZE);
     let mut img = RgbImage::from_pixel(BEV_SIZE, BEV_SIZE, BEV_BACKGROUND);
-    let s = BEV_SIZE as f64;
-    let (xs, zs) = view.grid();
-    for &x in &xs {
-        let [px, _] = view.to_px(x, 0.0);
-        let c = if x == 0.0 { Rgb([90, 90, 104]) } else { GRID };
-        draw_line(&mut img, [px, 0.0], [px, s], c, 1.0);
-    }
-    for &z in &zs {
-        let [_, py] = view.to_px(0.0, z);
-        let c = if z == 0.0 { Rgb([90, 90, 104]) } else { GRID };
-        draw_line(&mut img, [0.0, py], [s, py], c, 1.0);
-    }
-    // Field of view: the rays through the image's left and right edges.
-    let far = view.range * 2.0;
-    for u in [-0.5, image_w as f64 - 0.5] {
-        let dir = (u - cam.cu()) / cam.fu();
-        let o = view.to_px(0.0, 0.0);
-        let e = view.to_px(dir * far, far);
-        stroke_line(
-            &mut img,
-            o,
-            e,
-            &Stroke::solid(Rgb([120, 120, 135]), 1.0).dashed_if(true, (6.0, 6.0)),
-        );
-    }
-    let [cx, cy] = view.to_px(0.0, 0.0);
-    fill_convex_polygon(
-        &mut img,
-        &[[cx, cy - 9.0], [cx + 6.0, cy + 4.0], [cx - 6.0, cy + 4.0]],
-        TEXT,
-        1.0,
-    );
-    // Grid labels: z along the left edge, x along the bottom.
-    for &z in zs.iter().filter(|z| **z > 0.0) {
-        let [_, py] = view.to_px(0.0, z);
-        draw_text(
-            &mut img,
-            4.0,
-            py - 15.0,
-            &format!("{z:.0} m"),
-            12.0,
-            DIM_TEXT,
-        );
-    }
-    for &x in xs.iter().filter(|x| **x != 0.0) {
-        let [px, _] = view.to_px(x, 0.0);
-        let t = format!("{x:.0}");
-        let w = measure(&t, 12.0).width;
-        if px - w / 2.0 >= 2.0 && px + w / 2.0 <= s - 2.0 {
-            draw_text(&mut img, px - w / 2.0, s - 16.0, &t, 12.0, DIM_TEXT);
-        }
-    }
+    draw_grid(&mut img, &view, cam, image_w);
     for (o, f) in &gt_fp {
         let poly: Vec<[f64; 2]> = f.iter().map(|p| view.to_px(p[0], p[1])).collect();
         let dashed = o.skipped().is_some();
@@ -136,4 +86,55 @@ pub(super) fn render_bev(
     );
     draw_text(&mut img, 6.0, 4.0, &title, 13.0, TEXT);
     img
+}
+
+/// The grid with its labels (z along the left edge, x along the bottom),
+/// the field of view through the image's left and right edges, and the
+/// camera.
+fn draw_grid(img: &mut RgbImage, view: &BevView, cam: &Camera, image_w: u32) {
+    let s = BEV_SIZE as f64;
+    let (xs, zs) = view.grid();
+    for &x in &xs {
+        let [px, _] = view.to_px(x, 0.0);
+        let c = if x == 0.0 { Rgb([90, 90, 104]) } else { GRID };
+        draw_line(img, [px, 0.0], [px, s], c, 1.0);
+    }
+    for &z in &zs {
+        let [_, py] = view.to_px(0.0, z);
+        let c = if z == 0.0 { Rgb([90, 90, 104]) } else { GRID };
+        draw_line(img, [0.0, py], [s, py], c, 1.0);
+    }
+    // Field of view: the rays through the image's left and right edges.
+    let far = view.range * 2.0;
+    for u in [-0.5, image_w as f64 - 0.5] {
+        let dir = (u - cam.cu()) / cam.fu();
+        let o = view.to_px(0.0, 0.0);
+        let e = view.to_px(dir * far, far);
+        stroke_line(
+            img,
+            o,
+            e,
+            &Stroke::solid(Rgb([120, 120, 135]), 1.0).dashed_if(true, (6.0, 6.0)),
+        );
+    }
+    let [cx, cy] = view.to_px(0.0, 0.0);
+    fill_convex_polygon(
+        img,
+        &[[cx, cy - 9.0], [cx + 6.0, cy + 4.0], [cx - 6.0, cy + 4.0]],
+        TEXT,
+        1.0,
+    );
+    // Grid labels: z along the left edge, x along the bottom.
+    for &z in zs.iter().filter(|z| **z > 0.0) {
+        let [_, py] = view.to_px(0.0, z);
+        draw_text(img, 4.0, py - 15.0, &format!("{z:.0} m"), 12.0, DIM_TEXT);
+    }
+    for &x in xs.iter().filter(|x| **x != 0.0) {
+        let [px, _] = view.to_px(x, 0.0);
+        let t = format!("{x:.0}");
+        let w = measure(&t, 12.0).width;
+        if px - w / 2.0 >= 2.0 && px + w / 2.0 <= s - 2.0 {
+            draw_text(img, px - w / 2.0, s - 16.0, &t, 12.0, DIM_TEXT);
+        }
+    }
 }

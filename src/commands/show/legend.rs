@@ -9,10 +9,9 @@ use crate::draw::raster::{
 };
 use crate::draw::text::{draw_text, measure};
 
-use super::scene::{
-    draw_center, stroke, FrameInput, FrameSummary, GtObject, SecondObject, ShowOptions,
-};
-use super::Layer;
+use super::marks::{draw_center, stroke};
+use super::objects::{GtObject, SecondObject};
+use super::options::{FrameInput, FrameSummary, Layer, ShowOptions};
 use crate::geometry::iou::iou_2d;
 use crate::kitti::difficulty::difficulty_name;
 
@@ -56,6 +55,24 @@ pub(super) fn info_for(
         )),
     }
     let summary = vec![(s.to_string(), DIM_TEXT)];
+    let legend = legend_entries(input, opts);
+    let (lines, second_lines) = if opts.bev {
+        object_lines(input, gt, second)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    Info {
+        header,
+        summary,
+        legend,
+        lines,
+        second_lines,
+    }
+}
+
+/// The legend: one entry per drawn layer, the dashed and DontCare
+/// entries, the second set's (or the verdict's) colours and the heatmap.
+fn legend_entries(input: &FrameInput, opts: &ShowOptions) -> Vec<(Swatch, String)> {
     let mut legend = Vec::new();
     if opts.has(Layer::Annotated) {
         legend.push((
@@ -112,65 +129,68 @@ pub(super) fn info_for(
             "targets heatmap, 0 to 1 (max over classes)".into(),
         ));
     }
+    legend
+}
+
+/// The object lines of the `--bev` panel: one per ground-truth object
+/// (line, class, depth, truncation, occlusion, difficulty, the target slot
+/// or skip reason), then one per second-set object.
+fn object_lines(
+    input: &FrameInput,
+    gt: &[GtObject],
+    second: &[SecondObject],
+) -> (Vec<Line>, Vec<Line>) {
     let mut lines = Vec::new();
     let mut second_lines = Vec::new();
-    if opts.bev {
-        for o in gt {
-            let l = o.label;
-            let mut line = vec![(
-                format!(
-                    "#{} {}  z {:.2} m  trunc {:.2} occ {}  {}",
-                    o.line,
-                    l.class_name,
-                    l.z,
-                    l.truncated,
-                    l.occluded,
-                    difficulty_name(o.target.difficulty)
-                ),
-                TEXT,
-            )];
-            match (o.target.skip, o.target.slot) {
-                (Some(r), _) => line.push((format!("  skip: {}", r.as_str()), SKIP_TEXT)),
-                (None, Some(slot)) => line.push((format!("  target slot {slot}"), DIM_TEXT)),
-                (None, None) => {}
-            }
-            if o.missed {
-                line.push(("  missed".into(), MISSED));
-            }
-            lines.push(line);
+    for o in gt {
+        let l = o.label;
+        let mut line = vec![(
+            format!(
+                "#{} {}  z {:.2} m  trunc {:.2} occ {}  {}",
+                o.line,
+                l.class_name,
+                l.z,
+                l.truncated,
+                l.occluded,
+                difficulty_name(o.target.difficulty)
+            ),
+            TEXT,
+        )];
+        match (o.target.skip, o.target.slot) {
+            (Some(r), _) => line.push((format!("  skip: {}", r.as_str()), SKIP_TEXT)),
+            (None, Some(slot)) => line.push((format!("  target slot {slot}"), DIM_TEXT)),
+            (None, None) => {}
         }
-        for o in second {
-            let l = o.label;
-            let text = match o.same_as.map(|k| &gt[k]) {
-                Some(g) => format!(
-                    "second: #{} same 3D box; 2D box {:.1} px from annotated (IoU {:.3})",
-                    g.line,
-                    l.bbox.max_edge_shift(&g.label.bbox),
-                    iou_2d(&l.bbox, &g.label.bbox)
-                ),
-                None => {
-                    let score = l
-                        .score
-                        .map(|s| format!("  score {s:.2}"))
-                        .unwrap_or_default();
-                    format!("second: {} {:.2} m{score}", l.class_name, l.z)
-                }
-            };
-            let text = match (&input.verdict, o.status) {
-                (Some(_), Some(s)) => format!("{text}  {}", s.key()),
-                (Some(_), None) => format!("{text}  not evaluated"),
-                (None, _) => text,
-            };
-            second_lines.push(vec![(text, o.colour)]);
+        if o.missed {
+            line.push(("  missed".into(), MISSED));
         }
+        lines.push(line);
     }
-    Info {
-        header,
-        summary,
-        legend,
-        lines,
-        second_lines,
+    for o in second {
+        let l = o.label;
+        let text = match o.same_as.map(|k| &gt[k]) {
+            Some(g) => format!(
+                "second: #{} same 3D box; 2D box {:.1} px from annotated (IoU {:.3})",
+                g.line,
+                l.bbox.max_edge_shift(&g.label.bbox),
+                iou_2d(&l.bbox, &g.label.bbox)
+            ),
+            None => {
+                let score = l
+                    .score
+                    .map(|s| format!("  score {s:.2}"))
+                    .unwrap_or_default();
+                format!("second: {} {:.2} m{score}", l.class_name, l.z)
+            }
+        };
+        let text = match (&input.verdict, o.status) {
+            (Some(_), Some(s)) => format!("{text}  {}", s.key()),
+            (Some(_), None) => format!("{text}  not evaluated"),
+            (None, _) => text,
+        };
+        second_lines.push(vec![(text, o.colour)]);
     }
+    (lines, second_lines)
 }
 
 pub(super) const SWATCH_W: f64 = 34.0;

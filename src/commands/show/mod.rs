@@ -7,15 +7,22 @@
 //! projected box from the fix-boxes repair ([`fix_box`]), skip reasons,
 //! centres and heatmaps from the target encoders with
 //! [`TargetConfig::default`] (`kitti-prep targets` without flags). The
-//! drawing is split by part: [`scene`] (one frame), [`legend`] (the panel
-//! below it), [`bev`] (bird's-eye view) and [`palette`] (colours and
-//! sizes), over the pure helpers in [`crate::draw`].
+//! drawing is split by part: [`options`] (what is drawn and what was read,
+//! the summary), [`objects`] (a frame's objects as drawn), [`scene`] (one
+//! frame), [`legend`] (the panel below it), [`bev`] (bird's-eye view),
+//! [`marks`] (strokes and centre markers shared by these) and [`palette`]
+//! (colours and sizes), over the pure helpers in [`crate::draw`]. Each
+//! depends only on the ones named before it (and on [`palette`]), so
+//! the parts import one another one way.
 //!
 //! [`fix_box`]: crate::kitti::repair::fix_box
 //! [`TargetConfig::default`]: crate::targets::encode::TargetConfig
 
 pub mod bev;
 pub mod legend;
+pub mod marks;
+pub mod objects;
+pub mod options;
 pub mod palette;
 pub mod scene;
 pub mod verdict;
@@ -24,7 +31,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
-use clap::{Args, ValueEnum};
+use clap::Args;
 use image::RgbImage;
 use rayon::prelude::*;
 
@@ -38,8 +45,9 @@ use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, ImageSizeSource};
 use crate::problem::Severity;
 use crate::targets::encode::{SampleSpec, TargetConfig};
+pub use options::{FrameInput, FrameSummary, Layer, ShowOptions, MAX_DRAWN_OBJECTS};
 pub use palette::*;
-pub use scene::{render, FrameInput, FrameSummary, ShowOptions};
+pub use scene::render;
 use verdict::Verdict;
 
 /// Draw frames with their labels, repaired boxes and training targets, one
@@ -121,22 +129,6 @@ pub struct ShowArgs {
 
     #[command(flatten)]
     pub sizes: ImageSizeArgs,
-}
-
-/// A layer of `--boxes`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Layer {
-    /// The 2D boxes as annotated (for --labels: as in that file).
-    Annotated,
-    /// The 2D box of the projected 3D box, as fix-boxes writes it.
-    Projected,
-    /// The 3D box as a wireframe, its front face red with a cross.
-    #[value(name = "3d")]
-    ThreeD,
-    /// The projected 3D centre (the targets' heatmap centre).
-    Center,
-    /// The targets' heatmaps (max over classes), scaled to the image.
-    Heatmap,
 }
 
 /// Encodes a PNG in memory. The default compression level: `Best` made

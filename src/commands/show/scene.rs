@@ -2,245 +2,27 @@
 //! a blank canvas), with the legend panel below and, with `--bev`, the
 //! bird's-eye view beside it.
 
-use std::collections::{BTreeMap, HashMap};
-
 use image::RgbImage;
 
 use super::bev::render_bev;
-use super::legend::{draw_info, info_for};
+use super::legend::{draw_info, info_for, Info};
+use super::marks::{draw_center, stroke};
+use super::objects::{frame_objects, FrameObjects, GtObject, SecondObject};
+use super::options::{FrameInput, FrameSummary, Layer, ShowOptions};
 use super::palette::*;
-use super::verdict::Verdict;
-use super::Layer;
 use crate::draw::place::LabelPlacer;
 use crate::draw::raster::{
-    draw_ring, fill_disc, fill_rect, hatch_rect, overlay_heat, stroke_line, stroke_rect, Colour,
-    Stroke,
+    fill_disc, fill_rect, hatch_rect, overlay_heat, stroke_line, stroke_rect, Colour, Stroke,
 };
 use crate::draw::text::{draw_label, label_size};
-use crate::eval::matches::Status;
-use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
+use crate::geometry::projection::{Divisor, DEFAULT_NEAR_PLANE};
 use crate::geometry::wireframe::{project_wireframe, EdgeKind};
 use crate::geometry::{Camera, Rect};
-use crate::kitti::repair::fix_box;
-use crate::kitti::{Calib, ImageSizeSource, Label, LabelFile};
+use crate::kitti::Label;
 use crate::targets::augment::{augment_frame, target_in_sample, transform_label_file, warp_rgb8};
 use crate::targets::encode::{
-    encode_frame, encode_sample, heatmaps, ImageTransform, ObjectTarget, SampleSpec, SkipReason,
-    TargetConfig,
+    encode_frame, encode_sample, heatmaps, ImageTransform, ObjectTarget, TargetConfig,
 };
-
-/// What is drawn, for every frame.
-#[derive(Debug, Clone)]
-pub struct ShowOptions {
-    pub layers: Vec<Layer>,
-    pub bev: bool,
-    pub targets: TargetConfig,
-    /// Draw this augmented sample of each frame instead of the frame.
-    pub sample: Option<SampleSpec>,
-    /// The name of the second label set in the legend.
-    pub second_name: Option<String>,
-}
-
-impl ShowOptions {
-    pub(super) fn has(&self, l: Layer) -> bool {
-        self.layers.contains(&l)
-    }
-}
-
-/// Everything read for one frame.
-#[derive(Debug, Clone)]
-pub struct FrameInput {
-    pub id: String,
-    /// The image, or the plain canvas of the frame's size.
-    pub image: RgbImage,
-    /// Where the canvas size came from when there is no image.
-    pub canvas: Option<ImageSizeSource>,
-    pub labels: LabelFile,
-    pub calib: Calib,
-    pub second: Option<LabelFile>,
-    /// With `--pred` (then `second` holds the results): the devkit's
-    /// verdict on them.
-    pub verdict: Option<Verdict>,
-}
-
-/// At most this many objects of each label set are drawn in a frame (the
-/// first ones in file order); the summary still counts them all. A KITTI
-/// frame has at most 24 label lines, so only synthetic or broken files
-/// reach it: 10^5 labels on a 1242x375 image cover it many times over, and
-/// drawing them would take seconds for an unreadable picture.
-pub const MAX_DRAWN_OBJECTS: usize = 1000;
-
-/// What a frame's picture shows, for the summary line.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct FrameSummary {
-    pub objects: usize,
-    pub kept: usize,
-    pub skipped: BTreeMap<&'static str, usize>,
-    pub dontcare: usize,
-    pub second: Option<usize>,
-    /// The objects drawn when [`MAX_DRAWN_OBJECTS`] cut a label set (of
-    /// the ground truth, of the second set), `None` when all were drawn.
-    pub drawn: Option<(usize, Option<usize>)>,
-    /// With `--pred`: true positives, false positives, missed objects.
-    pub verdict: Option<(usize, usize, usize)>,
-}
-
-impl std::fmt::Display for FrameSummary {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let skipped: usize = self.skipped.values().sum();
-        write!(
-            f,
-            "{}: {} kept, {} skipped",
-            plural(self.objects, "object", "objects"),
-            self.kept,
-            skipped
-        )?;
-        if skipped > 0 {
-            let parts: Vec<String> = self
-                .skipped
-                .iter()
-                .map(|(r, n)| format!("{r} {n}"))
-                .collect();
-            write!(f, " ({})", parts.join(", "))?;
-        }
-        write!(f, "; {} DontCare", self.dontcare)?;
-        match (self.second, self.verdict) {
-            (Some(n), Some((tp, fp, missed))) => write!(
-                f,
-                "; {}: {tp} true positive, {fp} false positive, {missed} missed",
-                plural(n, "detection", "detections")
-            )?,
-            (Some(n), None) => write!(f, "; second set {}", plural(n, "object", "objects"))?,
-            _ => {}
-        }
-        if let Some((gt, second)) = self.drawn {
-            write!(f, "; crowded frame: drew the first {gt}")?;
-            if let Some(n) = second {
-                write!(f, " and {n} of the second set")?;
-            }
-            write!(f, " (at most {MAX_DRAWN_OBJECTS} per set)")?;
-        }
-        Ok(())
-    }
-}
-
-/// One ground-truth object as drawn.
-pub(super) struct GtObject<'a> {
-    pub(super) line: usize,
-    pub(super) label: &'a Label,
-    pub(super) target: &'a ObjectTarget,
-    /// The projected 2D box (fix-boxes' rounding), `None` when kept as
-    /// annotated.
-    pub(super) projected: Option<Rect>,
-    /// With `--pred`: no detection took it (a false negative).
-    pub(super) missed: bool,
-}
-
-impl GtObject<'_> {
-    pub(super) fn skipped(&self) -> Option<SkipReason> {
-        self.target.skip
-    }
-    pub(super) fn has_box(&self) -> bool {
-        self.label.box3d().has_volume()
-    }
-}
-
-/// One object of the second label set as drawn.
-pub(super) struct SecondObject<'a> {
-    pub(super) label: &'a Label,
-    /// Its colour: [`SECOND`], or with `--pred` its verdict's.
-    pub(super) colour: Colour,
-    /// With `--pred`: the devkit's verdict (`None`: a class it does not
-    /// evaluate).
-    pub(super) status: Option<Status>,
-    /// The first ground-truth object (its index in the frame's ground
-    /// truth, not its line) with the same class and 3D box (a repaired
-    /// folder from fix-boxes changes only 2D boxes): then only the 2D box
-    /// is drawn, the rest would hide the ground truth's.
-    pub(super) same_as: Option<usize>,
-}
-
-/// Whether two labels describe the same object in 3D.
-pub(super) fn same_3d(a: &Label, b: &Label) -> bool {
-    let close = |x: f64, y: f64| (x - y).abs() < 1e-6;
-    a.class_name == b.class_name
-        && close(a.h, b.h)
-        && close(a.w, b.w)
-        && close(a.l, b.l)
-        && close(a.x, b.x)
-        && close(a.y, b.y)
-        && close(a.z, b.z)
-        && close(a.ry, b.ry)
-}
-
-/// The ground-truth labels by class and 3D box quantised to buckets of
-/// 1/1024 (shifted off the two-decimal grid of label files), to find the
-/// first one [`same_3d`] as a label among the few in neighbouring buckets
-/// instead of scanning them all.
-pub(super) struct Same3dIndex<'a> {
-    labels: Vec<&'a Label>,
-    buckets: HashMap<(&'a str, [i64; 7]), Vec<usize>>,
-}
-
-fn box_values(l: &Label) -> [f64; 7] {
-    [l.h, l.w, l.l, l.x, l.y, l.z, l.ry]
-}
-
-/// The bucket of a value: values closer than 1e-6 share it or are in
-/// adjacent ones.
-fn bucket(v: f64) -> i64 {
-    (v * 1024.0 + 0.3718).floor() as i64
-}
-
-impl<'a> Same3dIndex<'a> {
-    pub(super) fn new(labels: impl IntoIterator<Item = &'a Label>) -> Self {
-        let labels: Vec<&Label> = labels.into_iter().collect();
-        let mut buckets: HashMap<(&str, [i64; 7]), Vec<usize>> = HashMap::new();
-        for (k, l) in labels.iter().enumerate() {
-            let key = box_values(l).map(bucket);
-            buckets
-                .entry((l.class_name.as_str(), key))
-                .or_default()
-                .push(k);
-        }
-        Same3dIndex { labels, buckets }
-    }
-
-    /// The index of the first label [`same_3d`] as `l`, as
-    /// `labels.iter().position(|g| same_3d(g, l))` finds it.
-    pub(super) fn find(&self, l: &Label) -> Option<usize> {
-        // Each value's possible buckets: one, or two near a bucket edge
-        // (the margin covers the rounding of the scaling).
-        let ranges = box_values(l).map(|v| (bucket(v - 2e-6), bucket(v + 2e-6)));
-        let mut key = ranges.map(|r| r.0);
-        let mut first: Option<usize> = None;
-        loop {
-            if let Some(ks) = self.buckets.get(&(l.class_name.as_str(), key)) {
-                if let Some(&k) = ks.iter().find(|&&k| same_3d(self.labels[k], l)) {
-                    first = Some(first.map_or(k, |f| f.min(k)));
-                }
-            }
-            // The next key of the product of the ranges, odometer-wise.
-            let mut d = 0;
-            while d < 7 && key[d] >= ranges[d].1 {
-                key[d] = ranges[d].0;
-                d += 1;
-            }
-            if d == 7 {
-                return first;
-            }
-            key[d] += 1;
-        }
-    }
-}
-
-pub(super) fn plural(n: usize, one: &str, many: &str) -> String {
-    format!("{n} {}", if n == 1 { one } else { many })
-}
-
-pub(super) fn stroke(colour: Colour, width: f64, dashed: bool) -> Stroke {
-    Stroke::solid(colour, width).dashed_if(dashed, DASH)
-}
 
 pub(super) fn union(a: &Rect, b: &Rect) -> Rect {
     Rect::new(
@@ -275,22 +57,6 @@ pub(super) fn draw_wireframe(
     }
 }
 
-/// The centre marker: a white dot with a black outline for an object with
-/// a target, a ring for a skipped one.
-pub(super) fn draw_center(img: &mut RgbImage, c: (f64, f64), colour: Colour, hollow: bool) {
-    let (x, y) = c;
-    if !(x.is_finite() && y.is_finite()) {
-        return;
-    }
-    if hollow {
-        draw_ring(img, x, y, CENTER_RADIUS - 2.0, CENTER_RADIUS + 1.5, OUTLINE);
-        draw_ring(img, x, y, CENTER_RADIUS - 1.0, CENTER_RADIUS + 0.5, colour);
-    } else {
-        fill_disc(img, x, y, CENTER_RADIUS + 1.5, OUTLINE);
-        fill_disc(img, x, y, CENTER_RADIUS, colour);
-    }
-}
-
 /// The targets' heatmaps of a frame, max over the class channels, at output
 /// resolution.
 pub(super) fn max_heatmap(
@@ -308,17 +74,6 @@ pub(super) fn max_heatmap(
                 .fold(0.0, f32::max)
         })
         .collect()
-}
-
-/// The colour of a detection's verdict: true positives green, false
-/// positives red, the rest (ignored, below the lowest threshold, a class
-/// the devkit does not evaluate) grey.
-pub(super) fn verdict_colour(s: Option<Status>) -> Colour {
-    match s {
-        Some(Status::Tp) => TRUE_POSITIVE,
-        Some(Status::Fp) => FALSE_POSITIVE,
-        _ => NOT_COUNTED,
-    }
 }
 
 pub(super) fn depth_text(z: f64) -> String {
@@ -382,101 +137,55 @@ fn render_frame(
     let objects: Vec<(usize, &Label)> = input.labels.objects().collect();
     let targets =
         targets.unwrap_or_else(|| encode_frame(&objects, &cam, &input.calib, size, &opts.targets));
-    let mut gt = Vec::new();
-    let mut dontcare = Vec::new();
-    let mut summary = FrameSummary::default();
-    for ((line, label), target) in objects.iter().zip(&targets) {
-        if label.is_dontcare() {
-            dontcare.push(label.bbox);
-            continue;
-        }
-        summary.objects += 1;
-        match target.skip {
-            None => summary.kept += 1,
-            Some(r) => *summary.skipped.entry(r.as_str()).or_default() += 1,
-        }
-        if gt.len() == MAX_DRAWN_OBJECTS {
-            continue;
-        }
-        let projected = fix_box(label, &cam, size, ClipMode::Hull, DEFAULT_NEAR_PLANE).rect;
-        gt.push(GtObject {
-            line: *line,
-            label,
-            target,
-            projected,
-            missed: input
-                .verdict
-                .as_ref()
-                .is_some_and(|v| v.missed.contains(line)),
-        });
-    }
-    summary.dontcare = dontcare.len();
-    dontcare.truncate(MAX_DRAWN_OBJECTS);
-    let same = Same3dIndex::new(gt.iter().map(|o| o.label));
-    let second_total = input
-        .second
-        .as_ref()
-        .map_or(0, |f| f.objects().filter(|(_, l)| !l.is_dontcare()).count());
-    let second: Vec<SecondObject> = input
-        .second
-        .as_ref()
-        .map(|f| {
-            f.objects()
-                .filter(|(_, l)| !l.is_dontcare())
-                .take(MAX_DRAWN_OBJECTS)
-                .map(|(line, label)| {
-                    let status = input
-                        .verdict
-                        .as_ref()
-                        .and_then(|v| v.detections.get(&line).copied());
-                    SecondObject {
-                        label,
-                        colour: match (&input.verdict, status) {
-                            (None, _) => SECOND,
-                            (Some(_), s) => verdict_colour(s),
-                        },
-                        status,
-                        same_as: same.find(label),
-                    }
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    summary.second = input.second.as_ref().map(|_| second_total);
-    let cut = |drawn: usize, total: usize| drawn < total;
-    if cut(gt.len(), summary.objects)
-        || cut(second.len(), second_total)
-        || cut(dontcare.len(), summary.dontcare)
-    {
-        summary.drawn = Some((gt.len(), summary.second.map(|_| second.len())));
-    }
-    summary.verdict = input
-        .verdict
-        .as_ref()
-        .map(|v| (v.count(Status::Tp), v.count(Status::Fp), v.missed.len()));
-
+    let FrameObjects {
+        gt,
+        second,
+        dontcare,
+        summary,
+    } = frame_objects(input, &objects, &targets, &cam);
     let mut img = input.image.clone();
     if opts.has(Layer::Heatmap) {
-        let heat = max_heatmap(&targets, &objects, &opts.targets);
-        let (ow, oh) = opts.targets.output_size();
-        let affine = ImageTransform::resize(size, opts.targets.input);
-        let stride = opts.targets.stride as f64;
-        overlay_heat(&mut img, |x, y| {
-            // The cell a pixel falls in, as the encoder assigns centres.
-            let (u, v) = affine.apply(x as f64, y as f64);
-            let (c, r) = ((u / stride).floor(), (v / stride).floor());
-            if c >= 0.0 && r >= 0.0 && (c as usize) < ow && (r as usize) < oh {
-                heat[r as usize * ow + c as usize]
-            } else {
-                0.0
-            }
-        });
+        draw_heatmap(&mut img, &targets, &objects, &opts.targets);
     }
-    for b in &dontcare {
-        fill_rect(&mut img, b.x1, b.y1, b.x2, b.y2, OUTLINE, 0.35);
-        hatch_rect(&mut img, b.x1, b.y1, b.x2, b.y2, 7, DONTCARE_HATCH, 0.55);
+    draw_dontcare(&mut img, &dontcare);
+    draw_boxes(&mut img, opts, &gt, &second, &cam);
+    draw_labels(&mut img, &gt, &second);
+    let info = info_for(input, opts, &gt, &second, &summary);
+    (compose(img, opts, &info, &gt, &second, &cam), summary)
+}
+
+/// The targets' heatmap (max over the classes) over the image, each pixel
+/// coloured by the output cell it falls in.
+fn draw_heatmap(
+    img: &mut RgbImage,
+    targets: &[ObjectTarget],
+    objects: &[(usize, &Label)],
+    cfg: &TargetConfig,
+) {
+    let size = img.dimensions();
+    let heat = max_heatmap(targets, objects, cfg);
+    let (ow, oh) = cfg.output_size();
+    let affine = ImageTransform::resize(size, cfg.input);
+    let stride = cfg.stride as f64;
+    overlay_heat(img, |x, y| {
+        // The cell a pixel falls in, as the encoder assigns centres.
+        let (u, v) = affine.apply(x as f64, y as f64);
+        let (c, r) = ((u / stride).floor(), (v / stride).floor());
+        if c >= 0.0 && r >= 0.0 && (c as usize) < ow && (r as usize) < oh {
+            heat[r as usize * ow + c as usize]
+        } else {
+            0.0
+        }
+    });
+}
+
+/// DontCare regions: shaded and hatched.
+fn draw_dontcare(img: &mut RgbImage, dontcare: &[Rect]) {
+    for b in dontcare {
+        fill_rect(img, b.x1, b.y1, b.x2, b.y2, OUTLINE, 0.35);
+        hatch_rect(img, b.x1, b.y1, b.x2, b.y2, 7, DONTCARE_HATCH, 0.55);
         stroke_rect(
-            &mut img,
+            img,
             b.x1,
             b.y1,
             b.x2,
@@ -484,20 +193,32 @@ fn render_frame(
             &Stroke::solid(DONTCARE_HATCH, 1.0),
         );
     }
+}
+
+/// The boxes of the layers: wireframes (the second set's below the ground
+/// truth's), projected and annotated 2D boxes, the second set's 2D boxes,
+/// the missed objects' outlines and the centres.
+fn draw_boxes(
+    img: &mut RgbImage,
+    opts: &ShowOptions,
+    gt: &[GtObject],
+    second: &[SecondObject],
+    cam: &Camera,
+) {
     if opts.has(Layer::ThreeD) {
         // The second set's wireframes below the ground truth's: they mostly
         // overlap, and the ground truth is what the picture is about.
         for o in second.iter().filter(|o| o.same_as.is_none()) {
             let l = o.label;
             if l.box3d().has_volume() {
-                draw_wireframe(&mut img, l, &cam, o.colour, o.colour, SECOND_WIDTH, false);
+                draw_wireframe(img, l, cam, o.colour, o.colour, SECOND_WIDTH, false);
             }
         }
         for o in gt.iter().filter(|o| o.has_box()) {
             draw_wireframe(
-                &mut img,
+                img,
                 o.label,
-                &cam,
+                cam,
                 WIREFRAME,
                 FRONT,
                 WIREFRAME_WIDTH,
@@ -506,10 +227,10 @@ fn render_frame(
         }
     }
     if opts.has(Layer::Projected) {
-        for o in &gt {
+        for o in gt {
             if let Some(r) = o.projected {
                 stroke_rect(
-                    &mut img,
+                    img,
                     r.x1,
                     r.y1,
                     r.x2,
@@ -520,10 +241,10 @@ fn render_frame(
         }
     }
     if opts.has(Layer::Annotated) {
-        for o in &gt {
+        for o in gt {
             let b = o.label.bbox;
             stroke_rect(
-                &mut img,
+                img,
                 b.x1,
                 b.y1,
                 b.x2,
@@ -532,7 +253,7 @@ fn render_frame(
             );
         }
     }
-    for o in &second {
+    for o in second {
         let l = o.label;
         if opts.has(Layer::Annotated) || opts.has(Layer::Projected) {
             let b = l.bbox;
@@ -543,21 +264,14 @@ fn render_frame(
                     .and_then(|k| gt[k].projected)
                     .is_some_and(|p| p.max_edge_shift(&b) < 0.5);
             let width = if on_projected { 1.0 } else { SECOND_WIDTH };
-            stroke_rect(
-                &mut img,
-                b.x1,
-                b.y1,
-                b.x2,
-                b.y2,
-                &Stroke::solid(o.colour, width),
-            );
+            stroke_rect(img, b.x1, b.y1, b.x2, b.y2, &Stroke::solid(o.colour, width));
         }
     }
     // Missed objects: an outline just outside the annotated box.
     for o in gt.iter().filter(|o| o.missed) {
         let (b, g) = (o.label.bbox, MISSED_GAP);
         stroke_rect(
-            &mut img,
+            img,
             b.x1 - g,
             b.y1 - g,
             b.x2 + g,
@@ -566,21 +280,26 @@ fn render_frame(
         );
     }
     if opts.has(Layer::Center) {
-        for o in &gt {
-            draw_center(&mut img, o.target.center_3d, CENTER, o.skipped().is_some());
+        for o in gt {
+            draw_center(img, o.target.center_3d, CENTER, o.skipped().is_some());
         }
         for o in second.iter().filter(|o| o.same_as.is_none()) {
             let l = o.label;
             if l.z > DEFAULT_NEAR_PLANE {
                 let [u, v] = cam.project(&l.box3d().centre());
-                fill_disc(&mut img, u, v, CENTER_RADIUS, OUTLINE);
-                fill_disc(&mut img, u, v, CENTER_RADIUS - 1.5, o.colour);
+                fill_disc(img, u, v, CENTER_RADIUS, OUTLINE);
+                fill_disc(img, u, v, CENTER_RADIUS - 1.5, o.colour);
             }
         }
     }
+}
 
-    // Labels last, placed so they neither cover each other nor the boxes'
-    // corners.
+/// The labels, last, placed so they neither cover each other nor the
+/// boxes' corners: class, depth and skip reason of every ground-truth
+/// object, the score (or class and depth) of the second set's objects
+/// where it fits.
+fn draw_labels(img: &mut RgbImage, gt: &[GtObject], second: &[SecondObject]) {
+    let size = img.dimensions();
     let bounds = (size.0 as f64, size.1 as f64);
     let anchor = |o: &GtObject| union(&o.label.bbox, &o.projected.unwrap_or(o.label.bbox));
     // Every box is kept clear, then every label placed (the placer makes
@@ -597,7 +316,7 @@ fn render_frame(
         )
         .collect();
     let mut placer = LabelPlacer::new(bounds, boxes);
-    for o in &gt {
+    for o in gt {
         let head = format!(
             "#{} {} {}",
             o.line,
@@ -614,9 +333,7 @@ fn render_frame(
         }
         let wh = label_size(&spans, LABEL_FONT, LABEL_PAD);
         let r = placer.place(wh, &anchor(o), false, 3.0);
-        draw_label(
-            &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
-        );
+        draw_label(img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7);
         placer.add_label(r);
     }
     for o in second.iter().filter(|o| o.same_as.is_none()) {
@@ -633,37 +350,49 @@ fn render_frame(
         if placer.overlaps_label(&r) {
             continue;
         }
-        draw_label(
-            &mut img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7,
-        );
+        draw_label(img, r.x1, r.y1, &spans, LABEL_FONT, LABEL_PAD, OUTLINE, 0.7);
         placer.add_label(r);
     }
+}
 
-    let info = info_for(input, opts, &gt, &second, &summary);
-    let out = if opts.bev {
-        let bev = render_bev(&gt, &second, &cam, size.0);
+/// The picture: the drawn image with the legend panel below it, and with
+/// `--bev` the bird's-eye view beside the panel.
+fn compose(
+    img: RgbImage,
+    opts: &ShowOptions,
+    info: &Info,
+    gt: &[GtObject],
+    second: &[SecondObject],
+    cam: &Camera,
+) -> RgbImage {
+    let size = img.dimensions();
+    if opts.bev {
+        let bev = render_bev(gt, second, cam, size.0);
         let info_w = (size.0.max(BEV_SIZE + 420) - BEV_SIZE).max(420);
-        let panel = draw_info(info_w, Some(BEV_SIZE), &info);
+        let panel = draw_info(info_w, Some(BEV_SIZE), info);
         let mut out = RgbImage::from_pixel(BEV_SIZE + info_w, size.1 + BEV_SIZE, PANEL);
         image::imageops::replace(&mut out, &img, 0, 0);
         image::imageops::replace(&mut out, &bev, 0, size.1 as i64);
         image::imageops::replace(&mut out, &panel, BEV_SIZE as i64, size.1 as i64);
         out
     } else {
-        let panel = draw_info(size.0.max(420), None, &info);
+        let panel = draw_info(size.0.max(420), None, info);
         let mut out = RgbImage::from_pixel(panel.width(), size.1 + panel.height(), PANEL);
         image::imageops::replace(&mut out, &img, 0, 0);
         image::imageops::replace(&mut out, &panel, 0, size.1 as i64);
         out
-    };
-    (out, summary)
+    }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::objects::{same_3d, Same3dIndex};
+    use super::super::options::MAX_DRAWN_OBJECTS;
     use super::*;
     use crate::kitti::calib::parse_calib;
     use crate::kitti::label::{parse_labels, ScoreField};
+    use crate::kitti::ImageSizeSource;
+    use crate::targets::encode::SampleSpec;
 
     /// A car on a pure pinhole camera, drawn on a blank canvas: the
     /// annotated corners, the projected box's corners and the centre carry
