@@ -21,7 +21,7 @@ use crate::io::{refuse_overlap, remove_stale_temp_files, write_atomic, write_std
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
 use crate::kitti::repair::{fix_box, BoxFix, FixStatus};
-use crate::kitti::Dataset;
+use crate::kitti::{Dataset, ImageSizes};
 use crate::problem::{Problem, Severity};
 
 /// Replace misaligned 2D annotations by the 2D boxes of the projected 3D
@@ -107,6 +107,71 @@ impl From<&FixBoxesArgs> for FixConfig {
     }
 }
 
+/// One frame's fixes and the objects kept as annotated because their
+/// labels are invalid.
+type FrameFixes = (Vec<ObjectFix>, Vec<Problem>);
+
+/// Repairs the boxes of frame `id` and writes its label file into
+/// `out_dir`; `Err` holds why the frame could not be read or written.
+fn fix_frame(
+    ds: &Dataset,
+    id: &str,
+    sizes: &ImageSizes,
+    config: &FixConfig,
+    out_dir: &Path,
+) -> Result<FrameFixes, Vec<Problem>> {
+    let frame = load_frame(ds, id, sizes);
+    let parts = frame.parts()?;
+    let FrameParts {
+        labels,
+        calib,
+        size,
+        ..
+    } = parts;
+    let invalid = parts.invalid_objects(ds, id);
+    let cam = calib
+        .camera(config.divisor)
+        .expect("parse_calib returns calibs with P2");
+    let mut fixes = Vec::new();
+    let mut boxes = Vec::new();
+    for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
+        let fix = if !invalid.iter().any(|p| p.line == Some(line)) {
+            fix_box(label, &cam, size, config.clip, config.near)
+        } else {
+            BoxFix {
+                rect: None,
+                status: FixStatus::KeptInvalidLabel,
+                near_clipped: false,
+            }
+        };
+        if let Some(r) = fix.rect {
+            boxes.push((line, r));
+        }
+        fixes.push(ObjectFix {
+            frame: id.to_string(),
+            line,
+            class: label.class_name.clone(),
+            truncated: label.truncated,
+            occluded: label.occluded,
+            depth: label.z,
+            annotated: label.bbox,
+            new: fix.rect,
+            status: fix.status,
+            near_clipped: fix.near_clipped,
+        });
+    }
+    let out = out_dir.join(format!("{id}.txt"));
+    write_atomic(&out, &rewrite_boxes(labels, &boxes)).map_err(|e| {
+        vec![Problem::new(
+            Severity::Error,
+            "io",
+            Some(&out),
+            format!("cannot write: {e}"),
+        )]
+    })?;
+    Ok((fixes, invalid))
+}
+
 pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     let config = FixConfig::from(args);
     let ds = Dataset::open(&args.root)?;
@@ -123,62 +188,10 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     // Temporary files of a killed earlier run.
     remove_stale_temp_files(&args.out);
 
-    type FrameFixes = (Vec<ObjectFix>, Vec<Problem>);
     let results: Vec<Result<FrameFixes, Vec<Problem>>> = split
         .ids
         .par_iter()
-        .map(|id| {
-            let frame = load_frame(&ds, id, &sizes);
-            let parts = frame.parts()?;
-            let FrameParts {
-                labels,
-                calib,
-                size,
-                ..
-            } = parts;
-            let invalid = parts.invalid_objects(&ds, id);
-            let cam = calib
-                .camera(config.divisor)
-                .expect("parse_calib returns calibs with P2");
-            let mut fixes = Vec::new();
-            let mut boxes = Vec::new();
-            for (line, label) in labels.objects().filter(|(_, l)| !l.is_dontcare()) {
-                let fix = if !invalid.iter().any(|p| p.line == Some(line)) {
-                    fix_box(label, &cam, size, config.clip, config.near)
-                } else {
-                    BoxFix {
-                        rect: None,
-                        status: FixStatus::KeptInvalidLabel,
-                        near_clipped: false,
-                    }
-                };
-                if let Some(r) = fix.rect {
-                    boxes.push((line, r));
-                }
-                fixes.push(ObjectFix {
-                    frame: id.clone(),
-                    line,
-                    class: label.class_name.clone(),
-                    truncated: label.truncated,
-                    occluded: label.occluded,
-                    depth: label.z,
-                    annotated: label.bbox,
-                    new: fix.rect,
-                    status: fix.status,
-                    near_clipped: fix.near_clipped,
-                });
-            }
-            let out = args.out.join(format!("{id}.txt"));
-            write_atomic(&out, &rewrite_boxes(labels, &boxes)).map_err(|e| {
-                vec![Problem::new(
-                    Severity::Error,
-                    "io",
-                    Some(&out),
-                    format!("cannot write: {e}"),
-                )]
-            })?;
-            Ok((fixes, invalid))
-        })
+        .map(|id| fix_frame(&ds, id, &sizes, &config, &args.out))
         .collect();
 
     let mut fixes = Vec::new();
