@@ -8,6 +8,7 @@
 //! - [`loss`], [`optim`]: the training objective and Adam.
 //! - [`decode`]: heatmap peaks to KITTI detections.
 //! - [`val`]: validation while training (predict and `eval` in process).
+//! - [`device`]: the CPU or the CUDA GPU a command runs on.
 //! - [`fit`], [`predict`]: the two subcommands; [`Cli`] parses them (and
 //!   documents the exit codes), [`run`] runs one, [`exit_code`] maps its
 //!   result onto the exit status, and [`markdown_reference`] renders their
@@ -16,6 +17,7 @@
 pub mod ckpt;
 pub mod data;
 pub mod decode;
+pub mod device;
 pub mod fit;
 pub mod geometry;
 pub mod image;

@@ -317,7 +317,7 @@ pub fn load_network(ckpt: &Path, device: &Device) -> anyhow::Result<Network> {
 }
 
 pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
-    let device = crate::fit::device(args.cuda)?;
+    let device = crate::device::device(args.cuda)?;
     let net = load_network(&args.ckpt, &device)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
