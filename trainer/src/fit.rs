@@ -8,6 +8,7 @@ use candle_core::{DType, Device};
 use clap::Args;
 
 use crate::data::{Augmenter, ImageCache, TargetSet};
+use crate::device::device;
 use crate::loss::{losses, DepthLoss, LossTerms};
 use crate::model::{GeoMode, ModelConfig, Network};
 use crate::nn::Builder;
@@ -169,16 +170,6 @@ impl FitArgs {
     }
 }
 
-/// Picks the device.
-pub fn device(cuda: bool) -> anyhow::Result<Device> {
-    if cuda {
-        Device::new_cuda(0)
-            .context("--cuda: cannot use CUDA device 0 (build kitti-train with --features cuda)")
-    } else {
-        Ok(Device::Cpu)
-    }
-}
-
 const LOG_COLUMNS: [&str; 16] = [
     "step",
     "epoch",
@@ -255,7 +246,8 @@ fn write_outputs(args: &FitArgs, rows: &[Row], validating: bool) -> anyhow::Resu
     crate::plot::loss_plot(&args.out.join("loss.png"), &series)
 }
 
-pub fn run(args: &FitArgs) -> anyhow::Result<()> {
+/// Checks the flags that clap cannot.
+fn check_args(args: &FitArgs) -> anyhow::Result<()> {
     if args.batch == 0 || args.epochs == 0 {
         bail!("--batch and --epochs must be at least 1");
     }
@@ -267,68 +259,30 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     {
         bail!("--out must not be an input folder");
     }
-    let set = TargetSet::open(&args.targets, &args.images)?;
-    if set.is_empty() {
-        bail!("{}: the split has no frames", set.dir.display());
-    }
-    let validator = match &args.val_split {
-        Some(split) => {
-            if !set.manifest.classes.iter().any(|c| c == "Car") {
-                bail!(
-                    "--val-split: the targets have no Car channel (classes {:?}); validation scores Car",
-                    set.manifest.classes
-                );
-            }
-            let root = args.val_root.clone().unwrap_or(set.manifest.root.clone());
-            Some(Validator::open(
-                &root,
-                split,
-                args.val_gt.as_deref(),
-                args.val_recall_points,
-            )?)
-        }
-        None => None,
-    };
-    let eval_every = args.eval_every.unwrap_or(args.save_every).max(1);
-    let best_path = args.out.join("best.safetensors");
-    if best_path.exists() {
-        // A best checkpoint left by an earlier run in RUN is not this run's.
-        std::fs::remove_file(&best_path)
-            .with_context(|| format!("{}: cannot remove", best_path.display()))?;
-    }
-    let device = device(args.cuda)?;
-    let config = ModelConfig {
-        width: args.width,
-        geo: args.geo,
-        classes: set.manifest.classes.clone(),
-        mean_sizes: set.mean_sizes.clone(),
-        input: set.input,
-        stride: set.stride,
-    };
-    let builder = Builder::new(args.seed, &device, DType::F32);
-    let net = Network::new(&builder, config.clone())?;
-    let store = builder.store.clone();
-    let vars = store.borrow().params.values().cloned().collect();
-    let mut opt = Adam::new(vars, args.lr, args.weight_decay)?;
-    let ckpt_dir = args.out.join("checkpoints");
-    std::fs::create_dir_all(&ckpt_dir)
-        .with_context(|| format!("{}: cannot create", ckpt_dir.display()))?;
+    Ok(())
+}
 
-    let n = set.len();
-    let per_epoch = n.div_ceil(args.batch);
-    let total_steps = (per_epoch * args.epochs).min(args.max_steps.unwrap_or(usize::MAX));
-    let augmenter = if args.augments(&set.manifest.split, set.manifest.augment.is_some()) {
-        let root = args.labels.clone().unwrap_or(set.manifest.root.clone());
-        Some(Augmenter::open(&set, &root, args.seed)?)
-    } else {
-        None
+/// The validation of --val-split, which scores Car.
+fn open_validator(args: &FitArgs, set: &TargetSet) -> anyhow::Result<Option<Validator>> {
+    let Some(split) = &args.val_split else {
+        return Ok(None);
     };
-    let frame_bytes = match &augmenter {
-        // Decoded RGB, warped anew every epoch.
-        Some(_) => 3 * set.largest_image_pixels(),
-        None => 4 * 3 * set.input.0 as usize * set.input.1 as usize,
-    };
-    let cache = ImageCache::new(n, frame_bytes, args.cache_mib << 20);
+    if !set.manifest.classes.iter().any(|c| c == "Car") {
+        bail!(
+            "--val-split: the targets have no Car channel (classes {:?}); validation scores Car",
+            set.manifest.classes
+        );
+    }
+    let root = args.val_root.clone().unwrap_or(set.manifest.root.clone());
+    Ok(Some(Validator::open(
+        &root,
+        split,
+        args.val_gt.as_deref(),
+        args.val_recall_points,
+    )?))
+}
+
+fn progress_bar(total_steps: usize) -> indicatif::ProgressBar {
     let progress = indicatif::ProgressBar::new(total_steps as u64);
     progress.set_style(
         indicatif::ProgressStyle::with_template(
@@ -338,128 +292,269 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
         .progress_chars("=> "),
     );
     progress.set_prefix("fit");
-    let mut rng = Rng::new(args.seed.wrapping_add(1));
-    let mut rows: Vec<Row> = Vec::new();
-    let mut step = 0;
-    // Best Car 3D AP|R40 moderate so far and its epoch.
-    let mut best: Option<(f64, usize)> = None;
-    'epochs: for epoch in 0..args.epochs {
-        opt.lr = step_lr(args.lr, &args.lr_steps, epoch);
-        let mut order: Vec<usize> = (0..n).collect();
-        rng.shuffle(&mut order);
+    progress
+}
+
+/// One training run: the data, the network and its optimiser, and what
+/// has been logged so far.
+struct Training<'a> {
+    args: &'a FitArgs,
+    set: TargetSet,
+    validator: Option<Validator>,
+    device: Device,
+    config: ModelConfig,
+    net: Network,
+    store: std::rc::Rc<std::cell::RefCell<crate::nn::Store>>,
+    opt: Adam,
+    augmenter: Option<Augmenter>,
+    cache: ImageCache,
+    progress: indicatif::ProgressBar,
+    rng: Rng,
+    per_epoch: usize,
+    total_steps: usize,
+    rows: Vec<Row>,
+    step: usize,
+    /// Best Car 3D AP|R40 moderate so far and its epoch.
+    best: Option<(f64, usize)>,
+    best_path: PathBuf,
+    ckpt_dir: PathBuf,
+}
+
+impl<'a> Training<'a> {
+    fn open(args: &'a FitArgs) -> anyhow::Result<Self> {
+        check_args(args)?;
+        let set = TargetSet::open(&args.targets, &args.images)?;
+        if set.is_empty() {
+            bail!("{}: the split has no frames", set.dir.display());
+        }
+        let validator = open_validator(args, &set)?;
+        let best_path = args.out.join("best.safetensors");
+        if best_path.exists() {
+            // A best checkpoint left by an earlier run in RUN is not this run's.
+            std::fs::remove_file(&best_path)
+                .with_context(|| format!("{}: cannot remove", best_path.display()))?;
+        }
+        let device = device(args.cuda)?;
+        let config = ModelConfig {
+            width: args.width,
+            geo: args.geo,
+            classes: set.manifest.classes.clone(),
+            mean_sizes: set.mean_sizes.clone(),
+            input: set.input,
+            stride: set.stride,
+        };
+        let builder = Builder::new(args.seed, &device, DType::F32);
+        let net = Network::new(&builder, config.clone())?;
+        let store = builder.store.clone();
+        let vars = store.borrow().params.values().cloned().collect();
+        let opt = Adam::new(vars, args.lr, args.weight_decay)?;
+        let ckpt_dir = args.out.join("checkpoints");
+        std::fs::create_dir_all(&ckpt_dir)
+            .with_context(|| format!("{}: cannot create", ckpt_dir.display()))?;
+
+        let n = set.len();
+        let per_epoch = n.div_ceil(args.batch);
+        let total_steps = (per_epoch * args.epochs).min(args.max_steps.unwrap_or(usize::MAX));
+        let augmenter = if args.augments(&set.manifest.split, set.manifest.augment.is_some()) {
+            let root = args.labels.clone().unwrap_or(set.manifest.root.clone());
+            Some(Augmenter::open(&set, &root, args.seed)?)
+        } else {
+            None
+        };
+        let frame_bytes = match &augmenter {
+            // Decoded RGB, warped anew every epoch.
+            Some(_) => 3 * set.largest_image_pixels(),
+            None => 4 * 3 * set.input.0 as usize * set.input.1 as usize,
+        };
+        let cache = ImageCache::new(n, frame_bytes, args.cache_mib << 20);
+        Ok(Training {
+            args,
+            set,
+            validator,
+            device,
+            config,
+            net,
+            store,
+            opt,
+            augmenter,
+            cache,
+            progress: progress_bar(total_steps),
+            rng: Rng::new(args.seed.wrapping_add(1)),
+            per_epoch,
+            total_steps,
+            rows: Vec::new(),
+            step: 0,
+            best: None,
+            best_path,
+            ckpt_dir,
+        })
+    }
+
+    /// The steps of one epoch; `false` when the step budget ran out in it
+    /// (the run stops there, without this epoch's validation and
+    /// checkpoint).
+    fn train_epoch(&mut self, epoch: usize) -> anyhow::Result<bool> {
+        let args = self.args;
+        self.opt.lr = step_lr(args.lr, &args.lr_steps, epoch);
+        let mut order: Vec<usize> = (0..self.set.len()).collect();
+        self.rng.shuffle(&mut order);
         for (k, ids) in order.chunks(args.batch).enumerate() {
-            if step >= total_steps {
-                break 'epochs;
+            if self.step >= self.total_steps {
+                return Ok(false);
             }
             let t0 = Instant::now();
-            let gw = geo_warmup(epoch as f64 + k as f64 / per_epoch as f64, args.geo_warmup);
-            let augment = augmenter.as_ref().map(|a| (a, epoch as u64));
-            let (images, cams, targets) = set.batch(ids, &cache, augment, &device, DType::F32)?;
-            let out = net.forward(&images, &cams, gw, true)?;
+            let gw = geo_warmup(
+                epoch as f64 + k as f64 / self.per_epoch as f64,
+                args.geo_warmup,
+            );
+            let augment = self.augmenter.as_ref().map(|a| (a, epoch as u64));
+            let (images, cams, targets) =
+                self.set
+                    .batch(ids, &self.cache, augment, &self.device, DType::F32)?;
+            let out = self.net.forward(&images, &cams, gw, true)?;
             let (loss, terms) = losses(&out, &targets, args.depth_loss)?;
             if !terms.total().is_finite() {
-                bail!("step {step}: the loss is not finite ({terms:?})");
+                bail!("step {}: the loss is not finite ({terms:?})", self.step);
             }
             let grads = loss.backward()?;
-            opt.step(&grads)?;
+            self.opt.step(&grads)?;
             let ms = t0.elapsed().as_secs_f64() * 1e3;
-            progress.set_message(format!("loss {:.3}", terms.total()));
-            progress.inc(1);
-            rows.push(Row {
-                step,
+            self.progress
+                .set_message(format!("loss {:.3}", terms.total()));
+            self.progress.inc(1);
+            self.rows.push(Row {
+                step: self.step,
                 epoch,
-                lr: opt.lr,
+                lr: self.opt.lr,
                 geo_weight: gw,
                 terms,
                 ms,
                 val: None,
             });
-            step += 1;
+            self.step += 1;
         }
-        let last = epoch + 1 == args.epochs || step >= total_steps;
-        if let Some(v) = &validator {
-            if (epoch + 1) % eval_every == 0 || last {
-                let scores = v.evaluate(&net, &device)?;
-                progress.suspend(|| {
-                    kitti_prep::errln!(
-                        "fit: epoch {} validation on {} frames: Car AP|R40 moderate 2D {:.2}, BEV {:.2}, 3D {:.2}",
-                        epoch + 1,
-                        v.len(),
-                        scores.car_2d,
-                        scores.car_bev,
-                        scores.car_3d
-                    )
-                });
-                if let Some(row) = rows.last_mut() {
-                    row.val = Some(scores);
-                }
-                // The first evaluation, then each strictly better one (a
-                // number beats NaN, NaN beats nothing).
-                let better = match best {
-                    None => true,
-                    Some((b, _)) => scores.car_3d > b || (b.is_nan() && !scores.car_3d.is_nan()),
-                };
-                if better {
-                    best = Some((scores.car_3d, epoch + 1));
-                    let meta = [
-                        ("epoch", (epoch + 1).to_string()),
-                        ("step", step.to_string()),
-                        ("val_split", v.split_name().to_string()),
-                        ("val_car_2d_r40_mod", scores.car_2d.to_string()),
-                        ("val_car_bev_r40_mod", scores.car_bev.to_string()),
-                        ("val_car_3d_r40_mod", scores.car_3d.to_string()),
-                    ];
-                    crate::ckpt::save(&best_path, &store.borrow(), &config, &meta)?;
-                }
-                write_outputs(args, &rows, true)?;
-            }
+        Ok(true)
+    }
+
+    /// The validation after an epoch (every --eval-every epochs and after
+    /// the last): its scores on the epoch's last row, best.safetensors when
+    /// they are the best so far, and the log and plot.
+    fn validate(&mut self, epoch: usize, last: bool) -> anyhow::Result<()> {
+        let args = self.args;
+        let Some(v) = &self.validator else {
+            return Ok(());
+        };
+        let eval_every = args.eval_every.unwrap_or(args.save_every).max(1);
+        if !((epoch + 1) % eval_every == 0 || last) {
+            return Ok(());
         }
-        if (epoch + 1) % args.save_every.max(1) == 0 || last {
-            let path = ckpt_dir.join(format!("epoch_{:04}.safetensors", epoch + 1));
+        let scores = v.evaluate(&self.net, &self.device)?;
+        self.progress.suspend(|| {
+            kitti_prep::errln!(
+                "fit: epoch {} validation on {} frames: Car AP|R40 moderate 2D {:.2}, BEV {:.2}, 3D {:.2}",
+                epoch + 1,
+                v.len(),
+                scores.car_2d,
+                scores.car_bev,
+                scores.car_3d
+            )
+        });
+        if let Some(row) = self.rows.last_mut() {
+            row.val = Some(scores);
+        }
+        // The first evaluation, then each strictly better one (a number
+        // beats NaN, NaN beats nothing).
+        let better = match self.best {
+            None => true,
+            Some((b, _)) => scores.car_3d > b || (b.is_nan() && !scores.car_3d.is_nan()),
+        };
+        if better {
+            self.best = Some((scores.car_3d, epoch + 1));
             let meta = [
                 ("epoch", (epoch + 1).to_string()),
-                ("step", step.to_string()),
-                ("split", set.manifest.split.clone()),
+                ("step", self.step.to_string()),
+                ("val_split", v.split_name().to_string()),
+                ("val_car_2d_r40_mod", scores.car_2d.to_string()),
+                ("val_car_bev_r40_mod", scores.car_bev.to_string()),
+                ("val_car_3d_r40_mod", scores.car_3d.to_string()),
             ];
-            crate::ckpt::save(&path, &store.borrow(), &config, &meta)?;
-            write_outputs(args, &rows, validator.is_some())?;
+            crate::ckpt::save(&self.best_path, &self.store.borrow(), &self.config, &meta)?;
         }
+        write_outputs(args, &self.rows, true)
     }
-    progress.finish_and_clear();
-    // `split` lets `kitti-prep submit --trained-on` tell a train-only model.
-    let meta = [
-        ("step", step.to_string()),
-        ("split", set.manifest.split.clone()),
-    ];
-    crate::ckpt::save(
-        &args.out.join("model.safetensors"),
-        &store.borrow(),
-        &config,
-        &meta,
-    )?;
-    write_outputs(args, &rows, validator.is_some())?;
-    if let Some((ap, epoch)) = best {
+
+    /// The checkpoint after an epoch (every --save-every epochs and after
+    /// the last), with the log and plot.
+    fn save_epoch(&self, epoch: usize, last: bool) -> anyhow::Result<()> {
+        let args = self.args;
+        if !((epoch + 1) % args.save_every.max(1) == 0 || last) {
+            return Ok(());
+        }
+        let path = self
+            .ckpt_dir
+            .join(format!("epoch_{:04}.safetensors", epoch + 1));
+        let meta = [
+            ("epoch", (epoch + 1).to_string()),
+            ("step", self.step.to_string()),
+            ("split", self.set.manifest.split.clone()),
+        ];
+        crate::ckpt::save(&path, &self.store.borrow(), &self.config, &meta)?;
+        write_outputs(args, &self.rows, self.validator.is_some())
+    }
+
+    /// model.safetensors, the last log and plot, and the summary lines.
+    fn finish(self) -> anyhow::Result<()> {
+        let args = self.args;
+        let (rows, step) = (&self.rows, self.step);
+        self.progress.finish_and_clear();
+        // `split` lets `kitti-prep submit --trained-on` tell a train-only model.
+        let meta = [
+            ("step", step.to_string()),
+            ("split", self.set.manifest.split.clone()),
+        ];
+        crate::ckpt::save(
+            &args.out.join("model.safetensors"),
+            &self.store.borrow(),
+            &self.config,
+            &meta,
+        )?;
+        write_outputs(args, rows, self.validator.is_some())?;
+        if let Some((ap, epoch)) = self.best {
+            kitti_prep::errln!(
+                "fit: best Car 3D AP|R40 moderate {ap:.2} at epoch {epoch}, weights in {}",
+                self.best_path.display()
+            );
+        }
+        let timed: Vec<f64> = rows.iter().skip(1).map(|r| r.ms).collect();
+        let mean_ms = if timed.is_empty() {
+            rows.first().map(|r| r.ms).unwrap_or(0.0)
+        } else {
+            timed.iter().sum::<f64>() / timed.len() as f64
+        };
         kitti_prep::errln!(
-            "fit: best Car 3D AP|R40 moderate {ap:.2} at epoch {epoch}, weights in {}",
-            best_path.display()
+            "fit: {step} steps of {} {} images at {}x{}, total loss {:.4} -> {:.4}, {:.1} ms a step (after the first), weights in {}",
+            args.batch.min(self.set.len()),
+            if self.augmenter.is_some() { "augmented" } else { "plain" },
+            self.set.input.0,
+            self.set.input.1,
+            rows.first().map(|r| r.terms.total()).unwrap_or(f64::NAN),
+            rows.last().map(|r| r.terms.total()).unwrap_or(f64::NAN),
+            mean_ms,
+            args.out.join("model.safetensors").display()
         );
+        Ok(())
     }
-    let timed: Vec<f64> = rows.iter().skip(1).map(|r| r.ms).collect();
-    let mean_ms = if timed.is_empty() {
-        rows.first().map(|r| r.ms).unwrap_or(0.0)
-    } else {
-        timed.iter().sum::<f64>() / timed.len() as f64
-    };
-    kitti_prep::errln!(
-        "fit: {step} steps of {} {} images at {}x{}, total loss {:.4} -> {:.4}, {:.1} ms a step (after the first), weights in {}",
-        args.batch.min(n),
-        if augmenter.is_some() { "augmented" } else { "plain" },
-        set.input.0,
-        set.input.1,
-        rows.first().map(|r| r.terms.total()).unwrap_or(f64::NAN),
-        rows.last().map(|r| r.terms.total()).unwrap_or(f64::NAN),
-        mean_ms,
-        args.out.join("model.safetensors").display()
-    );
-    Ok(())
+}
+
+pub fn run(args: &FitArgs) -> anyhow::Result<()> {
+    let mut t = Training::open(args)?;
+    for epoch in 0..args.epochs {
+        if !t.train_epoch(epoch)? {
+            break;
+        }
+        let last = epoch + 1 == args.epochs || t.step >= t.total_steps;
+        t.validate(epoch, last)?;
+        t.save_epoch(epoch, last)?;
+    }
+    t.finish()
 }
