@@ -613,3 +613,137 @@ fn depth_ranges_overlap_and_follow_the_bins_rule() {
     bad.expect_code(2);
     assert!(bad.stderr.contains("given twice"), "{}", bad.stderr);
 }
+
+/// The library's depth evaluation, called without clap on frames read here
+/// (labels, results, calibrations), gives the JSON of `kitti-prep
+/// depth-eval` on the shared val split and the real detector's results,
+/// for the default configuration and for centre matching over the devkit's
+/// objects in other ranges; and its text report is the command's.
+#[test]
+fn the_library_depth_evaluation_is_the_commands() {
+    use kitti_prep::eval::depth_eval::{
+        evaluate_depths, pair_frames, CountedObjects, DepthEvalConfig, DepthFrame, DepthMatching,
+    };
+    use kitti_prep::eval::depth_metrics::ZRange;
+    use kitti_prep::eval::depth_report::{to_json, to_text, DepthSource};
+    use kitti_prep::eval::{detections_of, GroundTruth};
+    use kitti_prep::geometry::projection::Divisor;
+    use kitti_prep::kitti::calib::parse_calib;
+    use kitti_prep::kitti::label::{parse_labels, ScoreField};
+    use kitti_prep::kitti::ObjectClass;
+
+    let Some(root) = shared_kitti("the library's depth-eval on the shared val split") else {
+        return;
+    };
+    let labels = root.join("training/label_2");
+    let pred = root.join("predictions/pointgnn_car_val");
+    let ids = val_ids(&root);
+    struct Read {
+        gt: Vec<GroundTruth>,
+        lines: Vec<usize>,
+        dets: Vec<kitti_prep::eval::Detection>,
+        det_lines: Vec<usize>,
+        cam: kitti_prep::geometry::Camera,
+    }
+    let read: Vec<Read> = ids
+        .iter()
+        .map(|id| {
+            let f = parse_labels(
+                std::fs::read(labels.join(format!("{id}.txt"))).unwrap(),
+                ScoreField::Optional,
+            );
+            let (mut gt, mut lines) = (Vec::new(), Vec::new());
+            for (n, l) in f.objects() {
+                if let Some(g) = GroundTruth::from_label(l) {
+                    gt.push(g);
+                    lines.push(n);
+                }
+            }
+            let r = match std::fs::read(pred.join(format!("{id}.txt"))) {
+                Ok(bytes) => parse_labels(bytes, ScoreField::Required),
+                Err(_) => parse_labels(Vec::new(), ScoreField::Required),
+            };
+            let (dets, det_lines, problems) = detections_of(&r);
+            assert!(problems.is_empty(), "{id}: {problems:?}");
+            let calib = std::fs::read(root.join(format!("training/calib/{id}.txt"))).unwrap();
+            let cam = parse_calib(&calib)
+                .0
+                .unwrap()
+                .camera(Divisor::Homogeneous)
+                .unwrap();
+            Read {
+                gt,
+                lines,
+                dets,
+                det_lines,
+                cam,
+            }
+        })
+        .collect();
+    let frames: Vec<DepthFrame> = read
+        .iter()
+        .map(|r| DepthFrame {
+            ground_truth: &r.gt,
+            lines: &r.lines,
+            detections: &r.dets,
+            detection_lines: &r.det_lines,
+            camera: Some(&r.cam),
+        })
+        .collect();
+    let cli = |extra: &[&str]| {
+        let mut args = vec![
+            "depth-eval",
+            "--gt",
+            labels.to_str().unwrap(),
+            "--pred",
+            pred.to_str().unwrap(),
+            "--split",
+            "val",
+        ];
+        args.extend_from_slice(extra);
+        let r = run(args);
+        r.expect_code(0);
+        r
+    };
+
+    let default = DepthEvalConfig::default();
+    let e = evaluate_depths(&default, pair_frames(&default, &frames));
+    assert!(e.classes[0].paired > 1000, "{:?}", e.classes[0]);
+    // Compared as printed: serde_json parses floats to within an ulp, not
+    // exactly, so parsed documents could differ where the bytes do not.
+    let printed = |v: &Value| serde_json::to_string_pretty(v).unwrap() + "\n";
+    assert_eq!(printed(&to_json(&e)), cli(&["--format", "json"]).stdout);
+    let text = to_text(
+        &e,
+        ids.len(),
+        "val",
+        DepthSource::Results(&pred, default.matching),
+        default.objects,
+    );
+    assert_eq!(text, cli(&[]).stdout);
+
+    let centre = DepthEvalConfig::new(
+        &[ObjectClass::Car, ObjectClass::Pedestrian],
+        &[ZRange { lo: 0.0, hi: 15.0 }, ZRange { lo: 5.5, hi: 70.0 }],
+        DepthMatching::Centre,
+        CountedObjects::Devkit,
+    )
+    .unwrap();
+    let e = evaluate_depths(&centre, pair_frames(&centre, &frames));
+    let want = cli(&[
+        "--match",
+        "centre",
+        "--objects",
+        "devkit",
+        "--classes",
+        "Car,Pedestrian",
+        "--ranges",
+        "0-15,5.5-70",
+        "--format",
+        "json",
+    ])
+    .stdout;
+    assert_eq!(printed(&to_json(&e)), want);
+    let want: Value = serde_json::from_str(&want).unwrap();
+    assert!(want["Car"]["5.5-70"]["matched"].as_u64().unwrap() > 1000);
+}
