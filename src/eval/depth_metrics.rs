@@ -75,6 +75,12 @@ impl ZRange {
     pub fn contains(&self, z: f64) -> bool {
         z >= self.lo && z < self.hi
     }
+
+    /// The range's key in JSON and text: `lo-hi`, integers written without
+    /// a fraction (`0-15`, `2.5-40`).
+    pub fn key(&self) -> String {
+        crate::geometry::binning::range_key(self.lo, self.hi)
+    }
 }
 
 #[cfg(test)]
