@@ -475,7 +475,7 @@ class Dataset:
             sampler (flip with probability 0.5; crop with probability 0.5,
             ``scale = clip(N(0,1) * 0.4 + 1, 0.6, 1.4)``, centre shifted by
             ``size * clip(N(0,1) * 0.1, -0.2, 0.2)``), from the library's
-            transform (issue 12); or a dict ``{"flip": bool, "scale": float,
+            transform (the one ``targets --augment`` uses); or a dict ``{"flip": bool, "scale": float,
             "shift": (dx, dy)}`` applied to every item (``scale`` the crop
             size over the image size, ``shift`` the crop centre minus the
             image centre in pixels of the original image).

@@ -300,7 +300,7 @@ mod tests {
                 .map(|p| p.field.unwrap_or_default())
                 .collect::<Vec<_>>()
         };
-        // The range errors: occluded -1, truncated -0.5, alpha 7,
+        // One range error per checked field: occluded -1, truncated -0.5, alpha 7,
         // rotation_y -9.
         assert_eq!(
             errors("Car -0.5 -1 7 600 150 700 250 1.5 1.6 4 0 1.6 20 -9"),

@@ -809,7 +809,7 @@ fn extreme_values_and_invalid_objects_keep_the_other_frames() {
     let mut text = std::fs::read_to_string(label("000001")).unwrap();
     text += "Car 0.00 0 0.00 100.00 100.00 150.00 140.00 1.50 1.60 3.90 1.00 1.70 100000000000000000000 0.00 100000000000000000000\n";
     std::fs::write(label("000001"), &text).unwrap();
-    // 000002: the range errors on one more car.
+    // 000002: the range errors of kitti::checks's unit test on one more car.
     let mut text = std::fs::read_to_string(label("000002")).unwrap();
     text += "Car -0.50 -1 7.00 600.00 150.00 700.00 250.00 1.50 1.60 4.00 0.00 1.60 20.00 -9.00\n";
     std::fs::write(label("000002"), &text).unwrap();

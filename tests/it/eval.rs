@@ -968,7 +968,7 @@ fn matches_refuses_other_names_and_input_folders() {
     assert!(!inside.exists());
 }
 
-/// The bad result folders of the issue: a 15-field line, a score that is
+/// Bad result folders: a 15-field line, a score that is
 /// not a number, an unknown class (errors), and files for frames outside
 /// the split (warnings); each named with its file (and line), the rest
 /// evaluated, exit 1; with
