@@ -12,6 +12,8 @@ mod depth_eval;
 mod docs;
 mod eval;
 mod fix_boxes;
+mod format_doc;
+mod formats;
 mod fuzz;
 mod shared_data;
 mod show;

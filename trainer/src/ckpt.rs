@@ -1,6 +1,7 @@
 //! Checkpoints: one safetensors file with every parameter and running
 //! statistic, and the model configuration as JSON in the file's metadata
-//! (key `kitti-train/config`), so `predict` needs nothing else.
+//! (key `kitti-train/config`), so `predict` needs nothing else, and the
+//! format's version (key `kitti-train/format`, docs/formats.md).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -12,6 +13,11 @@ use crate::model::ModelConfig;
 use crate::nn::Store;
 
 pub const CONFIG_KEY: &str = "kitti-train/config";
+/// The metadata key of the checkpoint format's version; files written
+/// before it existed have none and still load.
+pub const FORMAT_KEY: &str = "kitti-train/format";
+/// The checkpoint format's version (docs/formats.md, "Format versions").
+pub const FORMAT: &str = "kitti-train/checkpoint/1";
 
 /// Writes the checkpoint atomically.
 pub fn save(
@@ -26,6 +32,7 @@ pub fn save(
         CONFIG_KEY.to_string(),
         serde_json::to_string(config).context("cannot serialise the model configuration")?,
     );
+    meta.insert(FORMAT_KEY.to_string(), FORMAT.to_string());
     for (k, v) in extra {
         meta.insert(format!("kitti-train/{k}"), v.clone());
     }

@@ -4,4 +4,5 @@
 
 mod docs;
 mod errors;
+mod formats;
 mod overfit;

@@ -1,0 +1,169 @@
+//! kitti-train's output formats against docs/formats.md, "Format
+//! versions" (its `kitti-train:` sections): one short `fit` on the fixture
+//! frames, plainly and with `--val-split`, and the metadata keys of each
+//! checkpoint it writes, the keys of the model configuration and the
+//! columns of `log.csv` must be the documented ones, pinned for their
+//! version and named in CHANGELOG.md (the checks of the root package's
+//! `tests/it/formats.rs`, from the same file).
+
+use std::collections::BTreeMap;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use clap::Parser;
+use kitti_prep::commands::Outcome;
+
+#[path = "../../../tests/it/format_doc.rs"]
+mod format_doc;
+
+use format_doc::{disagreements, json_keys, observe, read_sections};
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The metadata of a safetensors file, by key.
+fn metadata(path: &Path) -> BTreeMap<String, String> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    meta.metadata()
+        .clone()
+        .unwrap_or_default()
+        .into_iter()
+        .collect()
+}
+
+fn csv_header(path: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn checkpoints_and_the_log_have_their_documented_version_and_keys() {
+    let root = repo_root();
+    let fixtures = root.join("fixtures/kitti");
+    let tmp = tempfile::tempdir().unwrap();
+    let targets = tmp.path().join("targets");
+    let argv: Vec<OsString> = [
+        "kitti-prep".as_ref(),
+        "targets".as_ref(),
+        fixtures.as_os_str(),
+        "--split".as_ref(),
+        "trainval".as_ref(),
+        "--resolution".as_ref(),
+        "320x96".as_ref(),
+        "--out".as_ref(),
+        targets.as_os_str(),
+    ]
+    .iter()
+    .map(|a: &&std::ffi::OsStr| a.to_os_string())
+    .collect();
+    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(kitti_prep::cli::run(cli.command).unwrap(), Outcome::Success);
+
+    // Two epochs of one step each, a checkpoint after each; the second
+    // run validates after each epoch.
+    let fit = |out: &Path, extra: &[&str]| {
+        let status = Command::new(env!("CARGO_BIN_EXE_kitti-train"))
+            .arg("fit")
+            .arg("--targets")
+            .arg(targets.join("trainval"))
+            .arg("--images")
+            .arg(&fixtures)
+            .arg("--out")
+            .arg(out)
+            .args(["--epochs", "2", "--batch", "6", "--width", "2"])
+            .args(["--no-augment", "--save-every", "1"])
+            .args(extra)
+            .output()
+            .expect("kitti-train starts");
+        assert!(
+            status.status.success(),
+            "kitti-train fit {extra:?}: {}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+    };
+    let plain = tmp.path().join("plain");
+    let validated = tmp.path().join("validated");
+    fit(&plain, &[]);
+    fit(
+        &validated,
+        &["--val-split", "trainval", "--eval-every", "1"],
+    );
+
+    let keys = |path: &Path| -> Option<Vec<String>> {
+        path.is_file()
+            .then(|| metadata(path).into_keys().collect::<Vec<_>>())
+    };
+    let model = metadata(&plain.join("model.safetensors"));
+    let version = model.get("kitti-train/format").cloned();
+    let v = version.as_deref();
+    let mut obs = BTreeMap::new();
+    for (title, file) in [
+        (
+            "kitti-train: `model.safetensors` metadata",
+            "model.safetensors",
+        ),
+        (
+            "kitti-train: `checkpoints/epoch_NNNN.safetensors` metadata",
+            "checkpoints/epoch_0002.safetensors",
+        ),
+        (
+            "kitti-train: `best.safetensors` metadata",
+            "best.safetensors",
+        ),
+    ] {
+        obs.insert(
+            title.to_string(),
+            observe(
+                v,
+                &[
+                    ("", keys(&plain.join(file))),
+                    ("--val-split", keys(&validated.join(file))),
+                ],
+            ),
+        );
+        if let Some(meta) = keys(&validated.join(file)) {
+            let m = metadata(&validated.join(file));
+            assert!(meta.contains(&"kitti-train/format".to_string()), "{file}");
+            assert_eq!(m.get("kitti-train/format"), version.as_ref(), "{file}");
+        }
+    }
+    let config: serde_json::Value =
+        serde_json::from_str(&model["kitti-train/config"]).expect("the config is JSON");
+    obs.insert(
+        "kitti-train: `kitti-train/config` metadata".to_string(),
+        observe(v, &[("", json_keys(&config))]),
+    );
+    obs.insert(
+        "kitti-train: `log.csv`".to_string(),
+        observe(
+            None,
+            &[
+                ("", Some(csv_header(&plain.join("log.csv")))),
+                ("--val-split", Some(csv_header(&validated.join("log.csv")))),
+            ],
+        ),
+    );
+
+    let sections: Vec<_> = read_sections(&root.join("docs/formats.md"))
+        .into_iter()
+        .filter(|s| s.title.starts_with("kitti-train:"))
+        .collect();
+    let changelog = std::fs::read_to_string(root.join("CHANGELOG.md")).unwrap();
+    let problems = disagreements(&sections, &obs, &changelog);
+    assert!(
+        problems.is_empty(),
+        "kitti-train's output formats disagree with docs/formats.md, \"Format versions\":\n{}",
+        problems.join("\n")
+    );
+}
