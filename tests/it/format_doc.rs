@@ -162,6 +162,16 @@ pub const PINNED: &[(&str, &str, u64)] = &[
         0xed4a75ea525a0364,
     ),
     (
+        "stats: `--format json`",
+        "kitti-prep/stats-json/1",
+        0x140aa892a34567f1,
+    ),
+    (
+        "stats: `--format json` `tables`",
+        "kitti-prep/stats-json/1",
+        0xcd00e5a478697ade,
+    ),
+    (
         "kitti-train: `model.safetensors` metadata",
         "kitti-train/checkpoint/1",
         0x8daf65bf9fca9a47,
@@ -185,6 +195,11 @@ pub const PINNED: &[(&str, &str, u64)] = &[
         "kitti-train: `log.csv`",
         "kitti-train/log/1",
         0x50569fe3d25a21d1,
+    ),
+    (
+        "kitti-train: `predict --depth-at-gt`",
+        "kitti-train/depth-at-gt/1",
+        0xe03be8d938b35465,
     ),
 ];
 

@@ -336,7 +336,7 @@ fn observe_depth_eval(tmp: &Path, obs: &mut BTreeMap<String, Observed>) {
 /// Every CSV table `stats` writes, by file name.
 fn observe_stats(tmp: &Path, obs: &mut BTreeMap<String, Observed>) {
     let out = tmp.join("stats");
-    run(&[
+    let doc = json(&run(&[
         "stats",
         repo().join("fixtures/stats").to_str().unwrap(),
         "--out",
@@ -344,7 +344,17 @@ fn observe_stats(tmp: &Path, obs: &mut BTreeMap<String, Observed>) {
         "--image-size",
         "1242x375",
         "--no-plots",
-    ]);
+        "--format",
+        "json",
+    ]));
+    obs.insert(
+        s("stats: `--format json`"),
+        observe(None, &[("", json_keys(&doc))]),
+    );
+    obs.insert(
+        s("stats: `--format json` `tables`"),
+        observe(None, &[("", json_keys(&doc["tables"]))]),
+    );
     let mut n = 0;
     for entry in std::fs::read_dir(&out).unwrap() {
         let path = entry.unwrap().path();

@@ -1,8 +1,9 @@
 //! kitti-train's output formats against docs/formats.md, "Format
 //! versions" (its `kitti-train:` sections): one short `fit` on the fixture
-//! frames, plainly and with `--val-split`, and the metadata keys of each
-//! checkpoint it writes, the keys of the model configuration and the
-//! columns of `log.csv` must be the documented ones, pinned for their
+//! frames, plainly and with `--val-split`, then `predict --depth-at-gt`; the
+//! metadata keys of each checkpoint, the keys of the model configuration
+//! and the columns of `log.csv` and of the depth table must be the
+//! documented ones, pinned for their
 //! version and named in CHANGELOG.md (the checks of the root package's
 //! `tests/it/formats.rs`, from the same file).
 
@@ -99,6 +100,24 @@ fn checkpoints_and_the_log_have_their_documented_version_and_keys() {
         &validated,
         &["--val-split", "trainval", "--eval-every", "1"],
     );
+    let depths = tmp.path().join("depths.csv");
+    let predict = Command::new(env!("CARGO_BIN_EXE_kitti-train"))
+        .arg("predict")
+        .arg("--ckpt")
+        .arg(plain.join("model.safetensors"))
+        .arg("--root")
+        .arg(&fixtures)
+        .args(["--split", "trainval", "--out"])
+        .arg(tmp.path().join("pred"))
+        .arg("--depth-at-gt")
+        .arg(&depths)
+        .output()
+        .expect("kitti-train starts");
+    assert!(
+        predict.status.success(),
+        "kitti-train predict: {}",
+        String::from_utf8_lossy(&predict.stderr)
+    );
 
     let keys = |path: &Path| -> Option<Vec<String>> {
         path.is_file()
@@ -153,6 +172,11 @@ fn checkpoints_and_the_log_have_their_documented_version_and_keys() {
                 ("--val-split", Some(csv_header(&validated.join("log.csv")))),
             ],
         ),
+    );
+
+    obs.insert(
+        "kitti-train: `predict --depth-at-gt`".to_string(),
+        observe(None, &[("", Some(csv_header(&depths)))]),
     );
 
     let sections: Vec<_> = read_sections(&root.join("docs/formats.md"))
