@@ -19,16 +19,16 @@ use pyo3::types::PyDict;
 
 use kitti_prep::commands::args::{ClipArg, DivisorArg};
 use kitti_prep::commands::eval::EvalArgs;
+use kitti_prep::commands::targets::TargetsArgs;
 use kitti_prep::eval::report::write_curves;
 use kitti_prep::eval::run::{evaluate_split, Predictions};
-use kitti_prep::kitti::frame::load_frame;
-use kitti_prep::commands::targets::TargetsArgs;
 use kitti_prep::eval::Detection;
 use kitti_prep::geometry::augment::{AugmentSampler, DepthConvention};
 use kitti_prep::geometry::projection::Camera;
 use kitti_prep::geometry::Rect;
 use kitti_prep::kitti::calib::parse_calib;
 use kitti_prep::kitti::checks::object_errors;
+use kitti_prep::kitti::frame::load_frame;
 use kitti_prep::kitti::label::{parse_labels, ScoreField};
 use kitti_prep::kitti::repair::{fix_box, BoxFix, FixStatus};
 use kitti_prep::kitti::{Dataset, ImageSizes, Label, ObjectClass};
