@@ -102,6 +102,9 @@ def _flag_value(flag: str, value: Any) -> str:
     if flag in _SIZE_FLAGS and not isinstance(value, str):
         w, h = value
         return f"{int(w)}x{int(h)}"
+    if flag == "depth-range" and not isinstance(value, str):
+        lo, hi = value
+        return f"{lo}-{hi}"
     if isinstance(value, (list, tuple, np.ndarray)):
         return ",".join(str(v) for v in value)
     if isinstance(value, os.PathLike):
