@@ -452,7 +452,7 @@ mod tests {
             .unwrap_err()
             .to_string()
         };
-        assert!(err(&[CAR, DONT_CARE], &[]).contains("DONT_CARE marks regions"));
+        assert!(err(&[CAR, DONT_CARE], &[]).contains("DontCare marks regions"));
         assert_eq!(
             err(&[CAR], &[r(0.0, 10.0), r(0.0, 10.0)]),
             "--ranges: 0-10 given twice"
