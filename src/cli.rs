@@ -52,6 +52,12 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
 /// outcome's code, 0 for a closed pipe, 2 with one line naming the error
 /// (and its causes) for anything else.
 pub fn run_to_exit_code(command: Command) -> ExitCode {
+    // Rust's standard output swallows writes to a closed descriptor
+    // (`kitti-prep validate R >&-`): the report would be lost in silence.
+    if crate::io::stdout_closed() {
+        crate::errln!("kitti-prep: error: standard output is closed: the report would be lost");
+        return ExitCode::from(EXIT_ERROR);
+    }
     match run(command) {
         Ok(outcome) => outcome.into(),
         Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,

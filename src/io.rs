@@ -21,6 +21,32 @@ pub fn write_stdout(text: &str) -> anyhow::Result<()> {
         .context("cannot write to standard output")
 }
 
+/// Whether standard output was closed when the process started
+/// (`kitti-prep validate R >&-`). Rust's runtime reopens a closed standard
+/// descriptor on `/dev/null`, read-write, so every write would vanish: a
+/// standard output that is `/dev/null` opened read-write (never what a
+/// shell's `> /dev/null` gives, which is write-only) is taken as closed, as
+/// is a descriptor that is not open at all.
+pub fn stdout_closed() -> bool {
+    // SAFETY: F_GETFL and fstat only read the descriptor's state into a
+    // zeroed struct.
+    unsafe {
+        let flags = libc::fcntl(libc::STDOUT_FILENO, libc::F_GETFL);
+        if flags == -1 {
+            return std::io::Error::last_os_error().raw_os_error() == Some(libc::EBADF);
+        }
+        if flags & libc::O_ACCMODE != libc::O_RDWR {
+            return false;
+        }
+        let mut out: libc::stat = std::mem::zeroed();
+        let mut null: libc::stat = std::mem::zeroed();
+        libc::fstat(libc::STDOUT_FILENO, &mut out) == 0
+            && libc::stat(c"/dev/null".as_ptr(), &mut null) == 0
+            && (out.st_mode & libc::S_IFMT) == libc::S_IFCHR
+            && out.st_rdev == null.st_rdev
+    }
+}
+
 /// `eprintln!` that never panics: a message that cannot be written to a
 /// closed or full standard error is dropped, and the run goes on.
 #[macro_export]
@@ -42,10 +68,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if write_new_unnamed(path, bytes)? {
         return Ok(());
     }
-    if std::fs::metadata(path).is_ok_and(|m| m.len() == bytes.len() as u64)
-        && read_small(path).is_ok_and(|old| old == bytes)
-    {
-        return Ok(());
+    match std::fs::metadata(path) {
+        // Only a regular file is replaced: a rename over a FIFO or a
+        // device node (`/dev/full`) would put a file in its place.
+        Ok(m) if !m.is_file() && !m.is_dir() => {
+            return Err(std::io::Error::other(
+                "not a regular file: kitti-prep replaces only regular files",
+            ))
+        }
+        Ok(m) if m.len() == bytes.len() as u64 && read_small(path).is_ok_and(|old| old == bytes) => {
+            return Ok(());
+        }
+        _ => {}
     }
     let tmp = temp_path(path);
     let result = (|| {
@@ -178,7 +212,19 @@ pub fn resolve(path: &Path) -> PathBuf {
 /// when it is an input, lies inside an input folder, or contains an input
 /// (folders and files alike, compared after [`resolve`]), so no flag can
 /// make a command write over or into what it reads.
+///
+/// It also refuses an existing output that is neither a regular file nor
+/// a folder (a FIFO, a device node such as `/dev/full`, a socket), followed
+/// through symlinks: kitti-prep replaces only regular files, `--force`
+/// included. [`check_output`] adds the check that an existing output is
+/// of the kind written (a file or a folder).
 pub fn refuse_overlap(flag: &str, output: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
+    if let Some(what) = special_file(output) {
+        anyhow::bail!(
+            "{flag} {} is {what}: kitti-prep replaces only regular files and writes only into folders",
+            output.display()
+        );
+    }
     let out = resolve(output);
     for input in inputs {
         let inp = resolve(input);
@@ -198,6 +244,66 @@ pub fn refuse_overlap(flag: &str, output: &Path, inputs: &[&Path]) -> anyhow::Re
         );
     }
     Ok(())
+}
+
+/// What an output flag names: a file written whole (a zip, a CSV) or a
+/// folder written into (a run, a result folder).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputKind {
+    File,
+    Dir,
+}
+
+/// The guard of every output flag of every command of the workspace
+/// (kitti-prep, kitti-train, the Python package): [`refuse_overlap`] with
+/// the inputs the command reads, and, when `output` exists, that it is of
+/// the `kind` written (a folder where files are written into, a regular
+/// file where a file replaces it). Called before any work, so a wrong
+/// `--out` fails in a second, not after the tables are printed.
+pub fn check_output(
+    flag: &str,
+    output: &Path,
+    kind: OutputKind,
+    inputs: &[&Path],
+) -> anyhow::Result<()> {
+    refuse_overlap(flag, output, inputs)?;
+    if let Ok(meta) = std::fs::metadata(output) {
+        match kind {
+            OutputKind::Dir if !meta.is_dir() => anyhow::bail!(
+                "{flag} {} is a file, not a folder: give a folder (it is created if missing)",
+                output.display()
+            ),
+            OutputKind::File if meta.is_dir() => anyhow::bail!(
+                "{flag} {} is a folder, not a file: give the path of the file to write",
+                output.display()
+            ),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Whether a folder holds anything (a run folder kept unless `--force`).
+pub fn non_empty_dir(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|mut entries| entries.next().is_some())
+}
+
+/// What an existing path is when it is neither a regular file nor a
+/// folder (through symlinks), `None` otherwise or when it does not exist.
+fn special_file(path: &Path) -> Option<&'static str> {
+    use std::os::unix::fs::FileTypeExt;
+    let t = std::fs::metadata(path).ok()?.file_type();
+    if t.is_file() || t.is_dir() {
+        None
+    } else if t.is_fifo() {
+        Some("a FIFO (named pipe)")
+    } else if t.is_char_device() || t.is_block_device() {
+        Some("a device node")
+    } else if t.is_socket() {
+        Some("a socket")
+    } else {
+        Some("not a regular file")
+    }
 }
 
 /// A folder built beside its final place and published whole: `targets`

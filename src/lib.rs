@@ -17,6 +17,7 @@ pub mod eval;
 pub mod geometry;
 pub mod io;
 pub mod kitti;
+pub mod limits;
 pub mod plot;
 pub mod problem;
 pub mod rng;

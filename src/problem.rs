@@ -111,10 +111,28 @@ impl Problem {
 
 /// `file:line: severity[check]: field: message`, the layout compilers use,
 /// so editors can jump to the spot.
+/// `text` with its control characters escaped (`\n`, `\t`, `\u{1b}`),
+/// so that a problem stays on one line whatever a file is named.
+pub fn one_line(text: &str) -> std::borrow::Cow<'_, str> {
+    if !text.chars().any(char::is_control) {
+        return text.into();
+    }
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect::<String>()
+        .into()
+}
+
 impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if let Some(file) = &self.file {
-            write!(f, "{}", file.display())?;
+            write!(f, "{}", one_line(&file.display().to_string()))?;
             if let Some(line) = self.line {
                 write!(f, ":{line}")?;
             }
@@ -124,6 +142,6 @@ impl fmt::Display for Problem {
         if let Some(field) = &self.field {
             write!(f, "field {field}: ")?;
         }
-        write!(f, "{}", self.message)
+        write!(f, "{}", one_line(&self.message))
     }
 }

@@ -54,7 +54,7 @@ pub struct ProjectionArgs {
 
     /// Near plane in metres: box edges crossing it are cut there before
     /// projecting.
-    #[arg(long, value_name = "METRES", default_value_t = DEFAULT_NEAR_PLANE)]
+    #[arg(long, allow_negative_numbers = true, value_name = "METRES", default_value_t = DEFAULT_NEAR_PLANE)]
     pub near: f64,
 }
 
@@ -143,6 +143,11 @@ impl AugmentSpec {
 }
 
 /// Parses [`AugmentSpec`] (`flip,scale=1.2,shift=40,-10`).
+/// The largest scale of an `--augment` spec.
+pub const MAX_SCALE: f64 = 100.0;
+/// The largest shift of an `--augment` spec, in pixels either way.
+pub const MAX_SHIFT_PX: f64 = 10_000.0;
+
 pub fn parse_augment_spec(s: &str) -> Result<AugmentSpec, String> {
     let number = |t: &str, what: &str| -> Result<f64, String> {
         t.trim()
@@ -153,20 +158,43 @@ pub fn parse_augment_spec(s: &str) -> Result<AugmentSpec, String> {
     };
     let mut spec = AugmentSpec::default();
     let mut tokens = s.split(',').map(str::trim);
+    let twice = |what: &str| format!("'{s}': {what} given twice");
+    let shift = |t: &str, what: &str| -> Result<f64, String> {
+        let v = number(t, what)?;
+        if v.abs() > MAX_SHIFT_PX {
+            return Err(format!(
+                "'{s}': {what} {} is beyond {MAX_SHIFT_PX} pixels",
+                crate::limits::num(v)
+            ));
+        }
+        Ok(v)
+    };
     while let Some(t) = tokens.next() {
         if t == "flip" {
+            if spec.flip {
+                return Err(twice("flip"));
+            }
             spec.flip = true;
         } else if let Some(v) = t.strip_prefix("scale=") {
             let v = number(v, "scale")?;
-            if v <= 0.0 {
-                return Err(format!("'{s}': scale must be above 0"));
+            if !(v > 0.0 && v <= MAX_SCALE) {
+                return Err(format!(
+                    "'{s}': scale {} is not in (0, {MAX_SCALE}]",
+                    crate::limits::num(v)
+                ));
+            }
+            if spec.scale.is_some() {
+                return Err(twice("scale"));
             }
             spec.scale = Some(v);
         } else if let Some(x) = t.strip_prefix("shift=") {
             let y = tokens
                 .next()
                 .ok_or_else(|| format!("'{s}': shift needs X,Y (pixels)"))?;
-            spec.shift = Some((number(x, "shift x")?, number(y, "shift y")?));
+            if spec.shift.is_some() {
+                return Err(twice("shift"));
+            }
+            spec.shift = Some((shift(x, "shift x")?, shift(y, "shift y")?));
         } else {
             return Err(format!("'{s}': '{t}' is none of flip, scale=S, shift=X,Y"));
         }

@@ -48,7 +48,7 @@ pub struct CheckAugArgs {
     pub copies: u64,
 
     /// Seed of the transforms.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0)]
     pub seed: u64,
 
     /// Check this one transform instead of seeded ones:
@@ -61,7 +61,7 @@ pub struct CheckAugArgs {
     pub depth_convention: DepthConventionArg,
 
     /// Largest accepted distance, in network-input pixels.
-    #[arg(long, value_name = "PX", default_value_t = 1e-3)]
+    #[arg(long, allow_negative_numbers = true, value_name = "PX", default_value_t = 1e-3)]
     pub tolerance: f64,
 
     #[command(flatten)]
@@ -69,9 +69,22 @@ pub struct CheckAugArgs {
 }
 
 pub fn run(args: &CheckAugArgs) -> anyhow::Result<Outcome> {
+    crate::limits::at_most("--copies", args.copies, crate::limits::MAX_CHECK_COPIES)?;
+    if !(args.tolerance.is_finite() && args.tolerance >= 0.0) {
+        anyhow::bail!(
+            "--tolerance {}: not a distance in pixels (a finite number >= 0)",
+            args.tolerance
+        );
+    }
     let cfg = TargetConfig::default();
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(args.split.as_deref())?;
+    if split.ids.is_empty() {
+        anyhow::bail!(
+            "{}: no frames to check (label_2/ holds no label file)",
+            args.root.display()
+        );
+    }
     let sizes = args.sizes.load()?;
     let sampler = AugmentSampler::default();
     let convention = args.depth_convention.into();

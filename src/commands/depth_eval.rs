@@ -24,7 +24,7 @@ use crate::eval::pairing::{centre_pairs, iou_pairs, MIN_PAIR_IOU};
 use crate::eval::GroundTruth;
 use crate::geometry::projection::Divisor;
 use crate::geometry::Camera;
-use crate::io::{refuse_overlap, write_stdout};
+use crate::io::{check_output, write_stdout, OutputKind};
 use crate::kitti::difficulty::{difficulty_of, monodle_keeps_values, HeightRule};
 use crate::kitti::ObjectClass;
 use crate::problem::{Problem, Severity};
@@ -243,12 +243,19 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
         );
     }
     let split = ds.split(args.split.as_deref())?;
+    if split.ids.is_empty() {
+        anyhow::bail!(
+            "--gt {}: no frames to evaluate (no label file in the folder)",
+            args.gt.display()
+        );
+    }
     let mut inputs: Vec<&Path> = vec![args.gt.as_path()];
     inputs.extend(args.pred.as_deref());
     inputs.extend(args.pred_depths.as_deref());
     inputs.extend(split.file.as_deref());
+    inputs.push(ds.calib_dir.as_path());
     if let Some(out) = &args.out {
-        refuse_overlap("--out", out, &inputs)?;
+        check_output("--out", out, OutputKind::Dir, &inputs)?;
     }
 
     let truth: Vec<LoadedTruth> = split
@@ -269,7 +276,7 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
             .zip(&truth)
             .enumerate()
             .map(|(f, (id, t))| {
-                let loaded = load_results(dir, id);
+                let loaded = load_results(dir, id, &classes);
                 let mut problems = loaded.problems;
                 let cam = if centre {
                     match load_p2(&ds, id) {
@@ -400,8 +407,11 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
                         Some(e) => {
                             let _ = writeln!(
                                 s,
-                                "{:>9.2}{:>9.2}{:>9.2}{:>9.2}",
-                                e.silog, e.abs_rel, e.sq_rel, e.irmse
+                                "{:>9}{:>9}{:>9}{:>9}",
+                                cell(e.silog),
+                                cell(e.abs_rel),
+                                cell(e.sq_rel),
+                                cell(e.irmse)
                             );
                         }
                         None => {
@@ -434,6 +444,29 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
 /// read for a smaller one); one naming a line that is no object of its
 /// class, or whose z_gt is not the label's z, is an error (the table was
 /// written from other labels).
+/// A metric in the text table: two decimals, the exponent form where that
+/// would not fit the column (depths of 1e300 give an absRel of 1e301), and
+/// `inf` where the sums overflow.
+fn cell(v: f64) -> String {
+    if v.is_finite() && v.abs() < 1e6 {
+        format!("{v:.2}")
+    } else if v.is_finite() {
+        format!("{v:.2e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// A metric in the JSON: a number, or the string `"inf"` (`"NaN"`) where
+/// it overflowed, since JSON has no infinity and `null` means "no pairs".
+fn metric_json(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        json!(format!("{v}"))
+    }
+}
+
 fn rows_from_depths(
     file: &Path,
     ids: &[String],
@@ -453,8 +486,13 @@ fn rows_from_depths(
         .map(|(f, id)| (id.as_str(), f))
         .collect();
     let mut given: HashMap<(usize, usize), f64> = HashMap::new();
+    // Rows of frames outside the split: not evaluated, counted in one
+    // warning (a table of another split must not pass unnoticed).
+    let mut outside: Option<(usize, usize, String)> = None;
     for (row_line, r) in &table {
         let Some(&f) = frame_of.get(r.frame.as_str()) else {
+            let o = outside.get_or_insert((0, *row_line, r.frame.clone()));
+            o.0 += 1;
             continue;
         };
         let t = &truth[f];
@@ -488,6 +526,18 @@ fn rows_from_depths(
                 given.insert((f, r.line), r.z_pred);
             }
         }
+    }
+    if let Some((n, line, frame)) = outside {
+        let mut p = Problem::new(
+            Severity::Warning,
+            "frame",
+            Some(file),
+            format!(
+                "{n} rows are of frames not in the split (the first, line {line}, of frame '{frame}'): not evaluated"
+            ),
+        );
+        p.line = Some(line);
+        problems.push(p);
     }
     let mut rows = Vec::new();
     for (f, t) in truth.iter().enumerate() {
@@ -526,10 +576,10 @@ fn to_json(
                 json!({
                     "count": f.count,
                     "matched": f.matched,
-                    "silog": e.map(|e| e.silog),
-                    "abs_rel": e.map(|e| e.abs_rel),
-                    "sq_rel": e.map(|e| e.sq_rel),
-                    "irmse": e.map(|e| e.irmse),
+                    "silog": e.map(|e| metric_json(e.silog)),
+                    "abs_rel": e.map(|e| metric_json(e.abs_rel)),
+                    "sq_rel": e.map(|e| metric_json(e.sq_rel)),
+                    "irmse": e.map(|e| metric_json(e.irmse)),
                 }),
             );
         }

@@ -27,7 +27,7 @@ use crate::eval::{
     evaluate_each, evaluate_each_3d_changed, ClassResult, ClassSpec, DepthRange, Detection,
     Difficulty, DifficultyRules, Evaluation, Frame, Metric, Options, OverlapKind,
 };
-use crate::io::{refuse_overlap, write_stdout};
+use crate::io::{check_output, write_stdout, OutputKind};
 use crate::kitti::dataset::Split;
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::{Problem, Severity};
@@ -150,7 +150,7 @@ pub struct EvalArgs {
     /// comma-separated (e.g. `0.1,0.3,0.5,0.7`), in place of the two
     /// default ones (official and loose). JSON keys are the thresholds as
     /// written (`"0.7"`).
-    #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1..)]
+    #[arg(long, allow_negative_numbers = true, value_name = "LIST", value_delimiter = ',', num_args = 1..)]
     pub iou: Vec<f64>,
 
     /// Which rules make the difficulty levels: `kitti` (height, occlusion
@@ -176,7 +176,7 @@ pub struct EvalArgs {
 
     /// Seed of the bootstrap's resamples: the same seed gives the same
     /// figures, to the byte, whatever the number of threads.
-    #[arg(long, value_name = "S", default_value_t = 0, requires = "bootstrap")]
+    #[arg(long, allow_negative_numbers = true, value_name = "S", default_value_t = 0, requires = "bootstrap")]
     pub seed: u64,
 
     /// Also write one row per ground-truth object and per detection of the
@@ -433,6 +433,26 @@ struct Run {
     oracles: Vec<OracleRun>,
     /// Frames without a result file (counted as without detections).
     missing: usize,
+    /// Lines of classes not evaluated, by class, over the split's files.
+    not_evaluated: Vec<(ObjectClass, usize)>,
+}
+
+/// The note on the lines of classes not evaluated (read and ignored, as
+/// the devkit ignores them), one per result folder.
+fn not_evaluated_note(dir: &Path, counts: &[(ObjectClass, usize)]) -> Option<String> {
+    if counts.is_empty() {
+        return None;
+    }
+    let total: usize = counts.iter().map(|(_, n)| n).sum();
+    let by_class: Vec<String> = counts
+        .iter()
+        .map(|(c, n)| format!("{} {n}", c.name()))
+        .collect();
+    Some(format!(
+        "note: {}: {total} lines of classes not evaluated ({}): read and ignored, as the devkit ignores them",
+        dir.display(),
+        by_class.join(", ")
+    ))
 }
 
 /// Where `--matches` writes, by the file's extension.
@@ -454,6 +474,9 @@ fn matches_format(path: &Path) -> anyhow::Result<MatchesFormat> {
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
+    if let Some(n) = args.bootstrap {
+        crate::limits::at_most("--bootstrap", n.into(), crate::limits::MAX_BOOTSTRAP)?;
+    }
     let matches_format = args.matches.as_deref().map(matches_format).transpose()?;
     let several = args.pred.len() > 1;
     if several {
@@ -476,21 +499,15 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     }
     let pred_dirs: Vec<&Path> = args.pred.iter().map(PathBuf::as_path).collect();
     let setup = setup(args, &pred_dirs)?;
+    if let Some(w) = duplicate_frames_warning(&setup.split) {
+        errln!("{w}");
+    }
     let (specs, options, option_sets, split) = (
         &setup.specs,
         setup.options,
         &setup.option_sets,
         &setup.split,
     );
-    let mut inputs = vec![args.gt.as_path()];
-    inputs.extend(args.pred.iter().map(PathBuf::as_path));
-    inputs.extend(split.file.as_deref());
-    if let Some(out) = &args.out {
-        refuse_overlap("--out", out, &inputs)?;
-    }
-    if let Some(m) = &args.matches {
-        refuse_overlap("--matches", m, &inputs)?;
-    }
 
     let truth: Vec<LoadedTruth> = split
         .ids
@@ -517,6 +534,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
                 run.frames.len(),
                 dir.display()
             );
+        }
+        if let Some(note) = not_evaluated_note(dir, &run.not_evaluated) {
+            errln!("{note}");
         }
         if !run.evaluations[0].orientation_valid {
             let which = if several {
@@ -589,12 +609,18 @@ fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
     if !args.iou.is_empty() {
         let mut ious: Vec<f64> = Vec::new();
         for &iou in &args.iou {
-            if !(iou > 0.0 && iou <= 1.0) {
-                anyhow::bail!("--iou: {iou} is not an overlap in (0, 1]");
+            // The devkit counts a match when the overlap is strictly above
+            // the threshold, so at 1 nothing can match.
+            if !(iou > 0.0 && iou < 1.0) {
+                anyhow::bail!(
+                    "--iou: {} is not an overlap in (0, 1) (a match needs an overlap above it)",
+                    crate::limits::num(iou)
+                );
             }
-            if !ious.contains(&iou) {
-                ious.push(iou);
+            if ious.contains(&iou) {
+                anyhow::bail!("--iou: {} given twice", crate::limits::num(iou));
             }
+            ious.push(iou);
         }
         specs = specs.into_iter().map(|s| s.with_ious(&ious)).collect();
     }
@@ -643,6 +669,18 @@ fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
     if split.ids.is_empty() {
         anyhow::bail!("split '{}' has no frames", split.name);
     }
+    // The outputs, checked before any file is read (`evaluate_split`, the
+    // Python package's `evaluate`, comes through here too).
+    let mut inputs = vec![args.gt.as_path(), dataset.calib_dir.as_path()];
+    inputs.extend(args.pred.iter().map(PathBuf::as_path));
+    inputs.extend(pred_dirs.iter().copied());
+    inputs.extend(split.file.as_deref());
+    if let Some(out) = &args.out {
+        check_output("--out", out, OutputKind::Dir, &inputs)?;
+    }
+    if let Some(m) = &args.matches {
+        check_output("--matches", m, OutputKind::File, &inputs)?;
+    }
     let option_sets: Vec<Options> = std::iter::once(options)
         .chain(sections.iter().map(|s| Options {
             depth: Some(s.range),
@@ -659,6 +697,19 @@ fn setup(args: &EvalArgs, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
         oracles,
         dataset,
     })
+}
+
+/// The warning on a split that lists a frame more than once (each copy is
+/// evaluated, so the frame weighs twice), as `validate` gives it.
+fn duplicate_frames_warning(split: &Split) -> Option<String> {
+    let mut seen = std::collections::HashSet::new();
+    let dups: Vec<&String> = split.ids.iter().filter(|id| !seen.insert(*id)).collect();
+    let first = dups.first()?;
+    Some(format!(
+        "warning: split {}: {} frames listed more than once (the first '{first}'): each copy is evaluated",
+        split.name,
+        dups.len()
+    ))
 }
 
 /// Where the detections of an evaluation come from.
@@ -863,18 +914,26 @@ fn load_run(
     truth: &[LoadedTruth],
 ) -> anyhow::Result<(Run, Vec<Problem>)> {
     let split = &setup.split;
+    let evaluated: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
     let loaded: Vec<LoadedResults> = split
         .ids
         .par_iter()
-        .map(|id| load_results(dir, id))
+        .map(|id| load_results(dir, id, &evaluated))
         .collect();
     let mut problems = Vec::new();
     let mut missing = 0;
+    let mut not_evaluated: Vec<(ObjectClass, usize)> = Vec::new();
     let mut frames = Vec::with_capacity(loaded.len());
     let mut det_lines = Vec::with_capacity(loaded.len());
     for (l, t) in loaded.into_iter().zip(truth) {
         problems.extend(l.problems);
         missing += usize::from(l.missing);
+        for (c, n) in l.not_evaluated {
+            match not_evaluated.iter_mut().find(|(k, _)| *k == c) {
+                Some((_, m)) => *m += n,
+                None => not_evaluated.push((c, n)),
+            }
+        }
         frames.push(Frame {
             ground_truth: t.ground_truth.clone(),
             detections: l.detections,
@@ -892,6 +951,7 @@ fn load_run(
         evaluations,
         oracles,
         missing,
+        not_evaluated,
     };
     Ok((run, problems))
 }
@@ -1273,6 +1333,14 @@ fn error_analysis(plain: &Evaluation, oracles: &[OracleRun]) -> String {
     s
 }
 
+/// Whether a class has anything to evaluate: objects that count towards
+/// recall or detections. One with neither has no AP (the devkit evaluates
+/// a class only when it has detections), so it is left out of the tables
+/// and the JSON instead of printed as AP 0.
+fn is_evaluated(c: &ClassResult) -> bool {
+    c.n_detections > 0 || c.n_objects.iter().any(|&n| n > 0)
+}
+
 /// The IoU threshold as written in the JSON keys and the text ("0.7").
 fn iou_key(iou: f64) -> String {
     format!("{iou}")
@@ -1289,6 +1357,9 @@ pub fn to_json(e: &Evaluation) -> Value {
 fn figures_json(e: &Evaluation, value: impl Fn(&FigureKey) -> Option<f64>) -> Value {
     let mut root = Map::new();
     for (class, c) in e.classes.iter().enumerate() {
+        if !is_evaluated(c) {
+            continue;
+        }
         let mut metrics = Map::new();
         for metric in Metric::ALL {
             let mut by_iou = Map::new();
@@ -1364,6 +1435,13 @@ fn class_tables(
     use std::fmt::Write;
     for (class, c) in e.classes.iter().enumerate() {
         let name = c.spec.class.name();
+        if !is_evaluated(c) {
+            let _ = writeln!(
+                s,
+                "\n{name}: no objects and no detections in the split: not evaluated"
+            );
+            continue;
+        }
         if counts {
             let _ = writeln!(
                 s,

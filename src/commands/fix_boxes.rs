@@ -17,7 +17,9 @@ use crate::errln;
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{ClipMode, Divisor};
 use crate::geometry::Rect;
-use crate::io::{refuse_overlap, remove_stale_temp_files, write_atomic, write_stdout};
+use crate::io::{
+    check_output, remove_stale_temp_files, write_atomic, write_stdout, OutputKind,
+};
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
 use crate::kitti::repair::{fix_box, BoxFix, FixStatus};
@@ -113,9 +115,9 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     let split = ds.split(args.split.as_deref())?;
     let inputs = dataset_inputs(&ds, &split, &args.sizes);
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-    refuse_overlap("--out", &args.out, &inputs)?;
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
     if let Some(report) = &args.report {
-        refuse_overlap("--report", report, &inputs)?;
+        check_output("--report", report, OutputKind::File, &inputs)?;
     }
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
@@ -124,12 +126,41 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     remove_stale_temp_files(&args.out);
 
     type FrameFixes = (Vec<ObjectFix>, Vec<Problem>);
+    let copied = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<Result<FrameFixes, Vec<Problem>>> = split
         .ids
         .par_iter()
         .map(|id| {
             let frame = load_frame(&ds, id, &sizes);
-            let parts = frame.parts()?;
+            let parts = match frame.parts() {
+                Ok(parts) => parts,
+                Err(mut problems) => {
+                    // A frame that cannot be fixed (a line of an unknown
+                    // class, a missing calib) still belongs in the drop-in
+                    // folder: its label file is copied unchanged.
+                    if let Some(labels) = &frame.labels {
+                        let out = args.out.join(format!("{id}.txt"));
+                        match write_atomic(&out, &labels.bytes) {
+                            Ok(()) => {
+                                copied.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                problems.push(Problem::new(
+                                    Severity::Warning,
+                                    "copied_unchanged",
+                                    Some(&out),
+                                    "the frame could not be fixed (the errors above): its label file is copied unchanged",
+                                ));
+                            }
+                            Err(e) => problems.push(Problem::new(
+                                Severity::Error,
+                                "io",
+                                Some(&out),
+                                format!("cannot write: {e}"),
+                            )),
+                        }
+                    }
+                    return Err(problems);
+                }
+            };
             let FrameParts {
                 labels,
                 calib,
@@ -213,7 +244,11 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
             split.ids.len(),
             args.out.display(),
             if failed > 0 {
-                format!("; {failed} frames failed (see above) and were not written")
+                let copied = copied.load(std::sync::atomic::Ordering::Relaxed);
+                format!(
+                    "; {failed} frames failed (see above): {copied} of them copied unchanged, {} not written",
+                    failed - copied
+                )
             } else {
                 String::new()
             }

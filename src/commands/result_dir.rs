@@ -77,6 +77,10 @@ pub struct ResultFolder {
     /// Every problem: the file set's, each file's, then the folder's.
     pub problems: Vec<Problem>,
     pub detections: usize,
+    /// What was read and ignored as the devkit ignores it (lines of
+    /// classes the benchmark does not evaluate): neither an error nor a
+    /// warning, printed as `note:` lines.
+    pub notes: Vec<String>,
 }
 
 impl ResultFolder {
@@ -251,6 +255,7 @@ pub fn check_result_dir(
     let mut alpha_off_files = Vec::new();
     let mut small = FolderCount::default();
     let mut outside = FolderCount::default();
+    let mut ignored = FolderCount::default();
     for (file, size_problem) in checked {
         let check = &file.check;
         detections += check.detections;
@@ -268,6 +273,7 @@ pub fn check_result_dir(
         }
         small.add(&file.id, check.small_boxes);
         outside.add(&file.id, check.outside_image);
+        ignored.add(&file.id, check.not_evaluated);
         problems.extend(size_problem);
         problems.extend(
             check
@@ -322,10 +328,19 @@ pub fn check_result_dir(
             ));
         }
     }
+    let notes = ignored
+        .message(
+            "classes the benchmark does not evaluate (DontCare, Van, ...)",
+            "read and ignored, as the devkit ignores them",
+        )
+        .map(|m| format!("{}: {m}", dir.display()))
+        .into_iter()
+        .collect();
     Ok(ResultFolder {
         files,
         problems,
         detections,
+        notes,
     })
 }
 

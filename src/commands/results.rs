@@ -12,7 +12,7 @@ use crate::kitti::calib::parse_calib;
 use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::results::result_line_errors;
-use crate::kitti::{Dataset, LabelFile};
+use crate::kitti::{Dataset, Label, LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
 
 /// Where named splits are looked up for a label folder: an `ImageSets`
@@ -40,6 +40,11 @@ pub struct LoadedResults {
     pub lines: Vec<usize>,
     pub problems: Vec<Problem>,
     pub missing: bool,
+    /// Lines of a KITTI class not evaluated (DontCare, or a class not
+    /// among the evaluated ones), by class name: kept among the detections
+    /// (no class evaluates them; their alpha of -10 still switches AOS off,
+    /// as in the devkit) but not checked by the line rules.
+    pub not_evaluated: Vec<(ObjectClass, usize)>,
 }
 
 fn read_labels(path: &Path, score: ScoreField) -> Result<Option<LabelFile>, String> {
@@ -65,17 +70,24 @@ pub fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
     let gt_path = gt_dir.join(format!("{id}.txt"));
     match read_labels(&gt_path, ScoreField::Optional) {
         Ok(Some(f)) => {
-            out.problems.extend(
-                f.problems
-                    .iter()
-                    .cloned()
-                    .map(|p| p.in_file(&gt_path, Some(id))),
-            );
+            // Class names compared ignoring case, as the devkit compares
+            // ground truth (strcasecmp) and as result files are read.
+            let (folded, problems) = crate::kitti::results::fold_class_case(&f);
+            out.problems = problems
+                .into_iter()
+                .map(|p| p.in_file(&gt_path, Some(id)))
+                .collect();
             for (n, l) in f.objects() {
-                if let Some(g) = GroundTruth::from_label(l) {
-                    out.ground_truth.push(g);
-                    out.lines.push(n);
-                }
+                let class = l
+                    .class
+                    .or_else(|| folded.iter().find(|(m, _)| *m == n).map(|&(_, c)| c));
+                let Some(class) = class else { continue };
+                let g = GroundTruth::from_label(&Label {
+                    class: Some(class),
+                    ..l.clone()
+                });
+                out.ground_truth.extend(g);
+                out.lines.push(n);
             }
         }
         Ok(None) => out.problems.push(error(
@@ -89,12 +101,16 @@ pub fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
     out
 }
 
-pub fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
+/// One frame's result file; `evaluated`: the classes evaluated, whose
+/// lines the line rules check (other classes' lines are read and ignored,
+/// as the devkit ignores them).
+pub fn load_results(pred_dir: &Path, id: &str, evaluated: &[ObjectClass]) -> LoadedResults {
     let mut out = LoadedResults {
         detections: Vec::new(),
         lines: Vec::new(),
         problems: Vec::new(),
         missing: false,
+        not_evaluated: Vec::new(),
     };
     let pred_path = pred_dir.join(format!("{id}.txt"));
     match read_labels(&pred_path, ScoreField::Required) {
@@ -103,13 +119,24 @@ pub fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
             // The line rules `submit` applies (kitti::results): a line with
             // an empty 2D box or a non-positive size is an error and is
             // left out, as the parser's bad lines are.
-            let line_errors = result_line_errors(&f);
+            let mut line_errors = result_line_errors(&f);
+            let mut ignored_lines = Vec::new();
             for (d, n) in detections.into_iter().zip(lines) {
-                if !line_errors.iter().any(|p| p.line == Some(n)) {
-                    out.detections.push(d);
-                    out.lines.push(n);
+                match d.class {
+                    Some(c) if !evaluated.contains(&c) => {
+                        ignored_lines.push(n);
+                        match out.not_evaluated.iter_mut().find(|(k, _)| *k == c) {
+                            Some((_, count)) => *count += 1,
+                            None => out.not_evaluated.push((c, 1)),
+                        }
+                    }
+                    _ if line_errors.iter().any(|p| p.line == Some(n)) => continue,
+                    _ => {}
                 }
+                out.detections.push(d);
+                out.lines.push(n);
             }
+            line_errors.retain(|p| !p.line.is_some_and(|n| ignored_lines.contains(&n)));
             problems.extend(line_errors);
             out.problems = problems
                 .into_iter()

@@ -17,7 +17,7 @@ use super::frame::{dataset_inputs, load_frame, FrameParts};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::binning::{centimetres, Rounding};
-use crate::io::{refuse_overlap, write_stdout};
+use crate::io::{check_output, write_stdout, OutputKind};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::Problem;
 use crate::stats::objects::{frame_records, frame_table, object_table, FrameRecord};
@@ -203,7 +203,7 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let split = ds.split(args.split.as_deref())?;
     let inputs = dataset_inputs(&ds, &split, &args.sizes);
     let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
-    refuse_overlap("--out", &args.out, &inputs)?;
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;

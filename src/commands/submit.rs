@@ -14,7 +14,7 @@ use super::args::{ImageSizeArgs, ReportFormat};
 use super::result_dir::{check_result_dir, expected_ids, Expected, KnownSizes};
 use super::Outcome;
 use crate::errln;
-use crate::io::{read_small, refuse_overlap, write_atomic, write_stdout};
+use crate::io::{check_output, read_small, write_atomic, write_stdout, OutputKind};
 use crate::problem::{Problem, Severity};
 
 /// The frames of the KITTI object test set, 000000 to 007517.
@@ -179,7 +179,12 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
     if !dir.is_dir() {
         anyhow::bail!("{} is not a folder", dir.display());
     }
-    refuse_overlap("--out", &args.out, &[dir])?;
+    let mut inputs: Vec<&Path> = vec![dir.as_path()];
+    inputs.extend(args.split.as_deref());
+    inputs.extend(args.trained_on.as_deref());
+    inputs.extend(args.images.as_deref());
+    inputs.extend(args.sizes.image_sizes.as_deref());
+    check_output("--out", &args.out, OutputKind::File, &inputs)?;
     if args.out.exists() && !args.force {
         anyhow::bail!(
             "--out {} exists; it is kept (pass --force to replace it)",
@@ -239,6 +244,9 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
             for p in &folder.problems {
                 errln!("{p}");
             }
+            for n in &folder.notes {
+                errln!("note: {n}");
+            }
             let summary = match zip_bytes {
                 Some(n) => format!(
                     "wrote {}: {files} files, {detections} detections, {n} bytes \
@@ -262,6 +270,7 @@ pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
                 "errors": errors,
                 "warnings": warnings,
                 "problems": folder.problems,
+                "notes": folder.notes,
             });
             write_stdout(&format!("{report}\n"))?;
         }

@@ -13,7 +13,7 @@ use super::Outcome;
 use crate::errln;
 use crate::geometry::augment::{AugmentSampler, MIRROR_CONVENTION};
 use crate::geometry::projection::Divisor;
-use crate::io::{refuse_overlap, write_atomic, StagingDir};
+use crate::io::{check_output, write_atomic, OutputKind, StagingDir};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
 use crate::targets::augment::seeded_samples;
@@ -111,7 +111,7 @@ pub struct TargetsArgs {
     pub clip: ClipArg,
 
     /// Near plane in metres for boxes crossing the camera plane.
-    #[arg(long, value_name = "METRES", default_value_t = crate::geometry::projection::DEFAULT_NEAR_PLANE)]
+    #[arg(long, allow_negative_numbers = true, value_name = "METRES", default_value_t = crate::geometry::projection::DEFAULT_NEAR_PLANE)]
     pub near: f64,
 
     /// Write N augmented samples of every frame instead of the frame as it
@@ -122,7 +122,7 @@ pub struct TargetsArgs {
     pub augment: u64,
 
     /// Seed of --augment.
-    #[arg(long, default_value_t = 0, requires = "augment")]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0, requires = "augment")]
     pub seed: u64,
 
     /// Depth target and calibration of augmented samples.
@@ -229,6 +229,15 @@ impl TryFrom<&TargetsArgs> for TargetConfig {
     type Error = anyhow::Error;
 
     fn try_from(args: &TargetsArgs) -> anyhow::Result<TargetConfig> {
+        crate::limits::at_most("--augment", args.augment, crate::limits::MAX_AUGMENT_COPIES)?;
+        crate::limits::at_most(
+            "--max-objects",
+            args.max_objects as u64,
+            crate::limits::MAX_OBJECT_SLOTS,
+        )?;
+        let (w, h) = args.resolution;
+        crate::limits::at_most("--resolution width", w.into(), crate::limits::MAX_RESOLUTION)?;
+        crate::limits::at_most("--resolution height", h.into(), crate::limits::MAX_RESOLUTION)?;
         if args.stride == 0
             || args.resolution.0 % args.stride != 0
             || args.resolution.1 % args.stride != 0
@@ -273,7 +282,7 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     let split = ds.split(Some(&args.split))?;
     let inputs = dataset_inputs(&ds, &split, &args.sizes);
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-    refuse_overlap("--out", &args.out, &inputs)?;
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
@@ -313,8 +322,27 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
         }
     }
 
+    if frames.is_empty() {
+        // Nothing to publish: the previous run in DIR/SPLIT, if any, stays.
+        anyhow::bail!(
+            "every frame of split {} failed ({} frames, the errors above): nothing written",
+            split.name,
+            failed.len()
+        );
+    }
     let augmenting = args.augment > 0;
     let specs: Vec<&ArraySpec> = array_specs(args.maps, augmenting).collect();
+    // The arrays' size, checked against the free space before a sample is
+    // drawn (a typo in --augment must not fill the disk).
+    let copies = if augmenting { args.augment } else { 1 };
+    let per_sample: u64 = specs
+        .iter()
+        .map(|s| (s.frame_shape(&cfg).iter().product::<usize>() * s.dtype.size()) as u64)
+        .sum();
+    let bytes = (frames.len() as u64)
+        .saturating_mul(copies)
+        .saturating_mul(per_sample);
+    crate::limits::fits_on_disk(&args.out, bytes, "the targets' arrays")?;
     // Every sample as (its frame, how it is taken): the frames themselves,
     // or --augment seeded copies of each.
     let samples: Vec<(usize, u64, SampleSpec)> = if augmenting {

@@ -58,12 +58,12 @@ pub struct ValidateArgs {
 
     /// Largest accepted difference, in radians, between alpha and
     /// rotation_y - atan2(x, z).
-    #[arg(long, value_name = "RAD", default_value_t = 0.2)]
+    #[arg(long, allow_negative_numbers = true, value_name = "RAD", default_value_t = 0.2)]
     pub alpha_tolerance: f64,
 
     /// Warn when the IoU of an untruncated, unoccluded object's annotated
     /// box and its projected 3D box is below this.
-    #[arg(long, value_name = "IOU", default_value_t = 0.5)]
+    #[arg(long, allow_negative_numbers = true, value_name = "IOU", default_value_t = 0.5)]
     pub min_iou: f64,
 
     /// Treat frames without an image_2 PNG as errors.
@@ -107,6 +107,10 @@ pub struct Report {
     pub totals: Counts,
     pub by_check: BTreeMap<&'static str, Counts>,
     pub problems: Vec<Problem>,
+    /// What was read and ignored (`--results`: lines of classes the
+    /// benchmark does not evaluate).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 impl From<&ValidateArgs> for ObjectChecks {
@@ -185,7 +189,8 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
             None,
             format!(
                 "{defaulted} frames have no PNG and no size from --image-size/--image-sizes: assumed {w}x{h}; \
-                 box bounds and projected boxes of other recording days may be off"
+                 box bounds and projected boxes of other recording days may be off{}",
+                jpg_note(&ds.image_dir)
             ),
         ));
     }
@@ -206,6 +211,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
         totals,
         by_check,
         problems,
+        notes: Vec::new(),
     };
     write_report(&report, args)
 }
@@ -237,6 +243,12 @@ fn run_results(args: &ValidateArgs, dir: &Path) -> anyhow::Result<Outcome> {
         (None, None) => (Expected::Present, "the files present".to_string()),
     };
     let folder = check_result_dir(dir, &expected, &sizes)?;
+    if folder.files.is_empty() && matches!(expected, Expected::Present) {
+        anyhow::bail!(
+            "--results {}: no result file (NNNNNN.txt) in the folder",
+            dir.display()
+        );
+    }
     let (by_check, totals) = count_by_check(&folder.problems);
     let passed = totals.errors == 0 && !(args.strict && totals.warnings > 0);
     let report = Report {
@@ -253,6 +265,7 @@ fn run_results(args: &ValidateArgs, dir: &Path) -> anyhow::Result<Outcome> {
         totals,
         by_check,
         problems: folder.problems,
+        notes: folder.notes,
     };
     write_report(&report, args)
 }
@@ -268,6 +281,23 @@ fn write_report(report: &Report, args: &ValidateArgs) -> anyhow::Result<Outcome>
     } else {
         Outcome::DataErrors
     })
+}
+
+/// What to add to the "no PNG" warning when the image folder holds JPEG
+/// images: sizes are read from PNG headers only.
+fn jpg_note(image_dir: &std::path::Path) -> String {
+    let jpgs = ["jpg", "jpeg", "JPG", "JPEG"]
+        .iter()
+        .map(|e| crate::kitti::dataset::list_stems(image_dir, e).len())
+        .sum::<usize>();
+    if jpgs == 0 {
+        return String::new();
+    }
+    format!(
+        " ({} holds {jpgs} .jpg images: kitti-prep reads image sizes from PNG headers only; \
+         give --image-sizes or convert the images to PNG)",
+        image_dir.display()
+    )
 }
 
 /// Errors and warnings by check, and in total.
@@ -387,6 +417,9 @@ fn text_report(report: &Report, max_warnings: usize) -> String {
             }
         }
         let _ = writeln!(out, "{p}");
+    }
+    for n in &report.notes {
+        let _ = writeln!(out, "note: {n}");
     }
     let sizes: Vec<String> = report
         .image_sizes

@@ -30,16 +30,21 @@ use crate::rng::Rng;
 /// replacement) took frame `f`. All drawn in order from one generator.
 pub fn resample_weights(frames: usize, n: usize, seed: u64) -> Vec<Vec<u32>> {
     let mut rng = Rng::from_state(seed);
-    (0..n)
-        .map(|_| {
-            let mut w = vec![0u32; frames];
-            for _ in 0..frames {
-                w[rng.below(frames as u64) as usize] += 1;
-            }
-            w
-        })
-        .collect()
+    (0..n).map(|_| draw_weights(&mut rng, frames)).collect()
 }
+
+/// The next resample's multiplicities from `rng`.
+fn draw_weights(rng: &mut Rng, frames: usize) -> Vec<u32> {
+    let mut w = vec![0u32; frames];
+    for _ in 0..frames {
+        w[rng.below(frames as u64) as usize] += 1;
+    }
+    w
+}
+
+/// Resamples drawn and evaluated together: the multiplicities of at most
+/// this many are held at once, whatever `n` is.
+const RESAMPLES_PER_CHUNK: usize = 256;
 
 /// The `p`-th quantile (`0 <= p <= 1`) of `sorted` (ascending, not empty)
 /// by linear interpolation between order statistics: at position
@@ -446,34 +451,63 @@ pub fn bootstrap(sets: &[Resampler], n: usize, seed: u64) -> Bootstrap {
     assert!(n > 0, "at least one resample");
     let frames = sets.first().map_or(0, Resampler::n_frames);
     assert!(sets.iter().all(|s| s.n_frames() == frames), "same frames");
-    let weights = resample_weights(frames, n, seed);
-    // values[r][s]: resample r's figures of set s.
-    let values: Vec<Vec<Vec<Option<f64>>>> = weights
-        .par_iter()
-        .map(|w| sets.iter().map(|s| s.figures(w)).collect())
-        .collect();
-    let of_set =
-        |s: usize| -> Vec<Vec<Option<f64>>> { values.iter().map(|r| r[s].clone()).collect() };
-    let ci95 = (0..sets.len())
-        .map(|s| per_figure(&of_set(s), percentile_interval))
+    // The resamples are drawn in order from one generator, a chunk at a
+    // time, and each chunk is evaluated before the next is drawn: memory
+    // holds the multiplicities of one chunk (not n x frames) and, per set
+    // and figure, the n values the percentiles need (NaN: no value).
+    let mut rng = Rng::from_state(seed);
+    let mut columns: Vec<Vec<Vec<f64>>> = vec![Vec::new(); sets.len()];
+    let mut done = 0;
+    while done < n {
+        let m = (n - done).min(RESAMPLES_PER_CHUNK);
+        let weights: Vec<Vec<u32>> = (0..m).map(|_| draw_weights(&mut rng, frames)).collect();
+        let chunk: Vec<Vec<Vec<Option<f64>>>> = weights
+            .par_iter()
+            .map(|w| sets.iter().map(|s| s.figures(w)).collect())
+            .collect();
+        for resample in chunk {
+            for (set, figures) in columns.iter_mut().zip(resample) {
+                if set.is_empty() {
+                    *set = vec![Vec::with_capacity(n); figures.len()];
+                }
+                for (column, v) in set.iter_mut().zip(figures) {
+                    column.push(v.unwrap_or(f64::NAN));
+                }
+            }
+        }
+        done += m;
+    }
+    // A figure some resample has no value of has no interval.
+    let interval = |column: &[f64]| {
+        (!column.iter().any(|v| v.is_nan())).then(|| percentile_interval(column))
+    };
+    let ci95 = columns
+        .iter()
+        .map(|set| set.iter().map(|c| interval(c)).collect())
         .collect();
     let paired = (sets.len() == 2).then(|| {
         let ones = vec![1u32; frames];
         let observed: Vec<Vec<Option<f64>>> = sets.iter().map(|s| s.figures(&ones)).collect();
-        let difference = |a: &[Option<f64>], b: &[Option<f64>]| -> Vec<Option<f64>> {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| Some(y.as_ref()? - x.as_ref()?))
-                .collect()
-        };
-        let diffs: Vec<Vec<Option<f64>>> =
-            values.iter().map(|r| difference(&r[0], &r[1])).collect();
+        let diff = observed[0]
+            .iter()
+            .zip(&observed[1])
+            .map(|(x, y)| Some(y.as_ref()? - x.as_ref()?))
+            .collect();
+        let diffs: Vec<Vec<f64>> = columns[0]
+            .iter()
+            .zip(&columns[1])
+            .map(|(a, b)| a.iter().zip(b).map(|(x, y)| y - x).collect())
+            .collect();
         Paired {
-            diff: difference(&observed[0], &observed[1]),
-            ci95: per_figure(&diffs, percentile_interval),
-            p_second_better: per_figure(&diffs, |d| {
-                d.iter().filter(|&&x| x > 0.0).count() as f64 / d.len() as f64
-            }),
+            diff,
+            ci95: diffs.iter().map(|d| interval(d)).collect(),
+            p_second_better: diffs
+                .iter()
+                .map(|d| {
+                    (!d.iter().any(|v| v.is_nan()))
+                        .then(|| d.iter().filter(|&&x| x > 0.0).count() as f64 / d.len() as f64)
+                })
+                .collect(),
         }
     });
     Bootstrap {

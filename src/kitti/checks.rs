@@ -7,6 +7,7 @@
 //! use ([`object_errors`]): `targets`, `fix-boxes`, `stats` and `show` skip
 //! an object `validate` calls an error, with its reason.
 
+use crate::limits::num;
 use crate::geometry::angles::{alpha_from_ry, angle_diff};
 use crate::geometry::box_corners;
 use crate::geometry::iou::iou_2d;
@@ -91,7 +92,7 @@ pub fn check_object(
             "box_order",
             l,
             Some("x1"),
-            format!("x1 = {} is right of x2 = {}", b.x1, b.x2),
+            format!("x1 = {} is right of x2 = {}", num(b.x1), num(b.x2)),
         ));
     }
     if b.y1 > b.y2 {
@@ -99,12 +100,13 @@ pub fn check_object(
             "box_order",
             l,
             Some("y1"),
-            format!("y1 = {} is below y2 = {}", b.y1, b.y2),
+            format!("y1 = {} is below y2 = {}", num(b.y1), num(b.y2)),
         ));
     }
     for (name, v, max, over) in outside_image(b, image) {
         let msg = format!(
-            "{v} is outside the image [0, {max}] ({}x{})",
+            "{} is outside the image [0, {max}] ({}x{})",
+                num(v),
             image.0, image.1
         );
         out.push(if over <= BOUND_SLACK {
@@ -123,7 +125,7 @@ pub fn check_object(
             Some("truncated"),
             format!(
                 "{} is outside [0, 1] (-1 is only for DontCare)",
-                label.truncated
+                num(label.truncated)
             ),
         ));
     }
@@ -144,7 +146,7 @@ pub fn check_object(
                 "range",
                 l,
                 Some(name),
-                format!("{v} is outside [-pi, pi] (-10 is only for DontCare)"),
+                format!("{} is outside [-pi, pi] (-10 is only for DontCare)", num(v)),
             ));
         }
     }
@@ -155,7 +157,7 @@ pub fn check_object(
                 "range",
                 l,
                 Some(name),
-                format!("dimension {v} is not positive (-1 is only for DontCare)"),
+                format!("dimension {} is not positive (-1 is only for DontCare)", num(v)),
             ));
         }
     }
@@ -170,7 +172,7 @@ pub fn check_object(
                 Some("z"),
                 format!(
                     "z = {} is behind the camera plane; the box still reaches in front of it",
-                    label.z
+                    num(label.z)
                 ),
             ));
         } else {
@@ -178,7 +180,7 @@ pub fn check_object(
                 "depth",
                 l,
                 Some("z"),
-                format!("z = {} puts the whole object behind the camera", label.z),
+                format!("z = {} puts the whole object behind the camera", num(label.z)),
             ));
         }
     } else if label.alpha.abs() <= pi {

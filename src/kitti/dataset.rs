@@ -168,6 +168,14 @@ pub fn check_frame_id(id: &str) -> Result<(), String> {
 /// each checked by [`check_frame_id`]; `Err` names the file and line. An
 /// empty split is an error: a run over no frames has nothing to say.
 pub fn split_ids(text: &str, file: &Path) -> anyhow::Result<Vec<String>> {
+    if text.starts_with('\u{feff}') {
+        // As for label and calib files: an editor's byte-order mark would
+        // otherwise become part of the first id.
+        anyhow::bail!(
+            "{}:1: the file starts with a UTF-8 byte-order mark (BOM); save it without one",
+            file.display()
+        );
+    }
     let mut ids = Vec::new();
     for (i, line) in text.lines().enumerate() {
         for id in line.split_whitespace() {

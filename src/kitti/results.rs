@@ -18,6 +18,7 @@
 
 use super::checks::{outside_image, BOUND_SLACK};
 use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
+use crate::limits::num;
 use crate::problem::LineProblem;
 
 /// The class the devkit reads a type name as: a KITTI class name in any
@@ -92,8 +93,14 @@ pub struct ResultCheck {
     pub detected: [bool; 3],
     /// The smallest and largest score, `None` without detections.
     pub score_range: Option<(f64, f64)>,
-    /// Lines with alpha = -10.
+    /// Lines with alpha = -10 (of any class: the devkit switches AOS off
+    /// for any such line, DontCare included).
     pub alpha_off: usize,
+    /// Lines of a class the benchmark does not evaluate (DontCare, Van,
+    /// ...): read and ignored, as the devkit ignores them, so none of this
+    /// module's line rules applies to them (a DontCare line's sizes of -1
+    /// are no error); callers note them once per folder.
+    pub not_evaluated: LineCount,
     /// Lines whose 2D box is under [`MIN_HEIGHT_PX`] high. Not in
     /// `problems`: small boxes are common (half the files of a real
     /// detector have one), so callers report them once per folder.
@@ -163,7 +170,7 @@ pub fn line_errors(line: usize, label: &Label, out: &mut Vec<LineProblem>) {
             "box_order",
             Some(line),
             Some("x2"),
-            format!("x1 {} >= x2 {}: an empty 2D box", b.x1, b.x2),
+            format!("x1 {} >= x2 {}: an empty 2D box", num(b.x1), num(b.x2)),
         ));
     }
     if b.y1 >= b.y2 {
@@ -171,7 +178,7 @@ pub fn line_errors(line: usize, label: &Label, out: &mut Vec<LineProblem>) {
             "box_order",
             Some(line),
             Some("y2"),
-            format!("y1 {} >= y2 {}: an empty 2D box", b.y1, b.y2),
+            format!("y1 {} >= y2 {}: an empty 2D box", num(b.y1), num(b.y2)),
         ));
     }
     for (name, v) in [("h", label.h), ("w", label.w), ("l", label.l)] {
@@ -180,7 +187,7 @@ pub fn line_errors(line: usize, label: &Label, out: &mut Vec<LineProblem>) {
                 "size",
                 Some(line),
                 Some(name),
-                format!("3D size {name} = {v} is not positive"),
+                format!("3D size {name} = {} is not positive", num(v)),
             ));
         }
     }
@@ -228,17 +235,39 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
     );
     let mut alpha_range = Tally::new("angle_range", "alpha", "alpha outside [-pi, pi]");
     let mut ry_range = Tally::new("angle_range", "rotation_y", "rotation_y outside [-pi, pi]");
-    let mut not_evaluated = Tally::new(
-        "class_not_evaluated",
-        "type",
-        "class not evaluated by the benchmark (only Car, Pedestrian, Cyclist are)",
-    );
+    let mut not_evaluated = LineCount::default();
     let mut detections = 0;
     let mut detected = [false; 3];
     let mut score_range: Option<(f64, f64)> = None;
     let pi = std::f64::consts::PI;
     for (line, label) in file.objects() {
         detections += 1;
+        if label.alpha == ALPHA_OFF {
+            alpha_off.add(line);
+        }
+        let class = label.class.or_else(|| {
+            let folded = case_folded.iter().find(|(n, _)| *n == line);
+            folded.map(|&(_, c)| {
+                class_case.add(line);
+                c
+            })
+        });
+        if let Some(s) = label.score {
+            score_range = Some(match score_range {
+                None => (s, s),
+                Some((lo, hi)) => (lo.min(s), hi.max(s)),
+            });
+        }
+        match class.and_then(|c| BENCHMARK_CLASSES.iter().position(|&k| k == c)) {
+            Some(i) => detected[i] = true,
+            // A KITTI class the benchmark does not evaluate: read and
+            // ignored. (A name that is no class is the parser's error.)
+            None if class.is_some() => {
+                not_evaluated.add(line);
+                continue;
+            }
+            None => {}
+        }
         line_errors(line, label, &mut extra);
         let b = &label.bbox;
         if b.y1 < b.y2 && b.y2 - b.y1 < MIN_HEIGHT_PX {
@@ -250,36 +279,15 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
         if image.is_some_and(beyond) {
             outside.add(line);
         }
-        if label.alpha == ALPHA_OFF {
-            alpha_off.add(line);
-        } else if !(-pi..=pi).contains(&label.alpha) {
+        if label.alpha != ALPHA_OFF && !(-pi..=pi).contains(&label.alpha) {
             alpha_range.add(line);
         }
         if !(-pi..=pi).contains(&label.ry) {
             ry_range.add(line);
         }
-        let class = label.class.or_else(|| {
-            let folded = case_folded.iter().find(|(n, _)| *n == line);
-            folded.map(|&(_, c)| {
-                class_case.add(line);
-                c
-            })
-        });
-        if let Some(c) = class {
-            match BENCHMARK_CLASSES.iter().position(|&k| k == c) {
-                Some(i) => detected[i] = true,
-                None => not_evaluated.add(line),
-            }
-        }
-        if let Some(s) = label.score {
-            score_range = Some(match score_range {
-                None => (s, s),
-                Some((lo, hi)) => (lo.min(s), hi.max(s)),
-            });
-        }
     }
     let alpha_off_count = alpha_off.lines.lines;
-    for t in [alpha_off, alpha_range, ry_range, not_evaluated, class_case] {
+    for t in [alpha_off, alpha_range, ry_range, class_case] {
         t.report(&mut extra);
     }
     if detections > MAX_DETECTIONS {
@@ -302,6 +310,7 @@ pub fn check_result_file(bytes: Vec<u8>, image: Option<(u32, u32)>) -> ResultChe
         detected,
         score_range,
         alpha_off: alpha_off_count,
+        not_evaluated,
         small_boxes,
         outside_image: outside,
     }

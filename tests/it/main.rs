@@ -18,4 +18,5 @@ mod show;
 mod stats_cli;
 mod stats_paper;
 mod submit;
+mod reliability;
 mod targets;

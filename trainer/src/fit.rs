@@ -14,6 +14,7 @@ use crate::nn::Builder;
 use crate::optim::{geo_warmup, step_lr, Adam};
 use crate::val::{ValScores, Validator};
 use kitti_prep::commands::eval::RecallPointsArg;
+use kitti_prep::io::{check_output, non_empty_dir, OutputKind};
 use kitti_prep::rng::Rng;
 
 /// Train the seed paper's geometry-guided network on the targets of one
@@ -36,9 +37,17 @@ pub struct FitArgs {
     #[arg(long, value_name = "DIR")]
     pub images: PathBuf,
 
-    /// Run folder (created): log, plot and checkpoints.
+    /// Run folder (created): log, plot and checkpoints. It may not be, lie
+    /// inside or contain an input (the targets, the images, the labels and
+    /// calibrations read); a folder that already holds files (an earlier
+    /// run) is kept unless --force is given.
     #[arg(long, value_name = "RUN")]
     pub out: PathBuf,
+
+    /// Train into an --out folder that already holds files (an earlier
+    /// run's files there are replaced or left beside the new ones).
+    #[arg(long)]
+    pub force: bool,
 
     /// Passes over the split.
     #[arg(long, default_value_t = 140)]
@@ -49,7 +58,7 @@ pub struct FitArgs {
     pub batch: usize,
 
     /// Initial learning rate of Adam.
-    #[arg(long, default_value_t = 1.25e-4)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.25e-4)]
     pub lr: f64,
 
     /// Epochs at which the learning rate is multiplied by 0.1.
@@ -88,7 +97,7 @@ pub struct FitArgs {
     pub width: usize,
 
     /// Seed of the weight initialisation and of the frame order.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0)]
     pub seed: u64,
 
     /// Write a checkpoint every N epochs (and after the last).
@@ -255,6 +264,36 @@ fn write_outputs(args: &FitArgs, rows: &[Row], validating: bool) -> anyhow::Resu
     crate::plot::loss_plot(&args.out.join("loss.png"), &series)
 }
 
+/// Every path `fit` reads: the targets (as given and the split folder),
+/// the images (the dataset's label, calib and image folders when --images
+/// is a dataset root), the dataset the augmentation reads, and the
+/// validation's root, labels and split file.
+fn fit_inputs(args: &FitArgs, set: &TargetSet) -> Vec<PathBuf> {
+    let mut inputs = vec![args.targets.clone(), set.dir.clone()];
+    let dataset = |root: &std::path::Path, inputs: &mut Vec<PathBuf>| {
+        match kitti_prep::kitti::Dataset::open(root) {
+            Ok(ds) => inputs.extend([ds.label_dir, ds.calib_dir, ds.image_dir]),
+            Err(_) => inputs.push(root.to_path_buf()),
+        }
+    };
+    dataset(&args.images, &mut inputs);
+    dataset(
+        args.labels.as_deref().unwrap_or(&set.manifest.root),
+        &mut inputs,
+    );
+    if let Some(split) = &args.val_split {
+        let root = args.val_root.clone().unwrap_or(set.manifest.root.clone());
+        if let Ok(ds) = kitti_prep::kitti::Dataset::open(&root) {
+            if let Ok(s) = ds.split(Some(split)) {
+                inputs.extend(s.file);
+            }
+        }
+        dataset(&root, &mut inputs);
+        inputs.extend(args.val_gt.clone());
+    }
+    inputs
+}
+
 pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     if args.batch == 0 || args.epochs == 0 {
         bail!("--batch and --epochs must be at least 1");
@@ -262,12 +301,19 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     if args.width == 0 {
         bail!("--width must be at least 1");
     }
-    if kitti_prep::io::same_dir(&args.out, &args.targets)
-        || kitti_prep::io::same_dir(&args.out, &args.images)
-    {
-        bail!("--out must not be an input folder");
+    if args.save_every == 0 || args.eval_every == Some(0) {
+        bail!("--save-every and --eval-every must be at least 1 (every N epochs)");
     }
     let set = TargetSet::open(&args.targets, &args.images)?;
+    let inputs = fit_inputs(args, &set);
+    let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
+    if non_empty_dir(&args.out) && !args.force {
+        bail!(
+            "--out {} already holds files (an earlier run?); it is kept (pass --force to train into it)",
+            args.out.display()
+        );
+    }
     if set.is_empty() {
         bail!("{}: the split has no frames", set.dir.display());
     }

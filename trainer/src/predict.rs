@@ -10,6 +10,7 @@ use clap::Args;
 use kitti_prep::eval::object_depths::{to_csv, ObjectDepth};
 use kitti_prep::geometry::projection::Divisor;
 use kitti_prep::geometry::Camera;
+use kitti_prep::io::{check_output, non_empty_dir, OutputKind};
 use kitti_prep::kitti::calib::parse_calib;
 use kitti_prep::kitti::label::{parse_labels, ScoreField};
 use kitti_prep::kitti::{Calib, Dataset, Label, ObjectClass};
@@ -53,8 +54,13 @@ pub struct PredictArgs {
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
 
+    /// Write into an --out folder that already holds files (result files
+    /// of the split's frames are replaced, others left as they are).
+    #[arg(long)]
+    pub force: bool,
+
     /// Lowest heatmap score kept.
-    #[arg(long, default_value_t = DEFAULT_THRESHOLD)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = DEFAULT_THRESHOLD)]
     pub threshold: f64,
 
     /// Most detections per frame.
@@ -317,19 +323,38 @@ pub fn load_network(ckpt: &Path, device: &Device) -> anyhow::Result<Network> {
 }
 
 pub fn run(args: &PredictArgs) -> anyhow::Result<PredictSummary> {
-    let device = crate::fit::device(args.cuda)?;
-    let net = load_network(&args.ckpt, &device)?;
+    kitti_prep::limits::at_most("--top-k", args.top_k as u64, kitti_prep::limits::MAX_TOP_K)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
-    if kitti_prep::io::same_dir(&args.out, &args.root) {
-        bail!("--out must not be the dataset root");
+    // Every output checked against every input (and against each other)
+    // before anything is written.
+    let mut inputs: Vec<&Path> = vec![
+        args.ckpt.as_path(),
+        ds.label_dir.as_path(),
+        ds.calib_dir.as_path(),
+        ds.image_dir.as_path(),
+    ];
+    inputs.extend(split.file.as_deref());
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
+    if non_empty_dir(&args.out) && !args.force {
+        bail!(
+            "--out {} already holds files (an earlier run?); it is kept (pass --force to write into it)",
+            args.out.display()
+        );
     }
+    inputs.push(args.out.as_path());
+    if let Some(dir) = &args.save_maps {
+        check_output("--save-maps", dir, OutputKind::Dir, &inputs)?;
+    }
+    inputs.extend(args.save_maps.as_deref());
+    if let Some(file) = &args.depth_at_gt {
+        check_output("--depth-at-gt", file, OutputKind::File, &inputs)?;
+    }
+    let device = crate::fit::device(args.cuda)?;
+    let net = load_network(&args.ckpt, &device)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     if let Some(dir) = &args.save_maps {
-        if kitti_prep::io::same_dir(dir, &args.root) || kitti_prep::io::same_dir(dir, &args.out) {
-            bail!("--save-maps must be a folder of its own");
-        }
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create", dir.display()))?;
     }

@@ -32,7 +32,7 @@ use super::args::{parse_augment_spec, AugmentSpec, DepthConventionArg, ImageSize
 use super::frame::load_frame;
 use super::Outcome;
 use crate::errln;
-use crate::io::{refuse_overlap, write_atomic, write_stdout};
+use crate::io::{check_output, write_atomic, write_stdout, OutputKind};
 use crate::kitti::dataset::check_frame_id;
 use crate::kitti::label::{parse_labels, ScoreField};
 use crate::kitti::{Dataset, ImageSizeSource};
@@ -171,7 +171,9 @@ fn read_frame(
     sizes: &crate::kitti::ImageSizes,
     second_dir: Option<&Path>,
     pred_dir: Option<&Path>,
+    data_errors: &std::sync::atomic::AtomicUsize,
 ) -> Result<FrameInput, Vec<String>> {
+    use std::sync::atomic::Ordering;
     check_id(id).map_err(|e| vec![e])?;
     let (label_path, calib_path) = (ds.label_path(id), ds.calib_path(id));
     if !label_path.exists() && !calib_path.exists() {
@@ -183,6 +185,14 @@ fn read_frame(
         )]);
     }
     let frame = load_frame(ds, id, sizes);
+    // Objects no command may use (validate's errors): drawn dashed, each
+    // error printed, and the run exits 1, as targets and stats do.
+    if let Ok(parts) = frame.parts() {
+        for p in parts.invalid_objects(ds, id) {
+            errln!("{p} (drawn as skip: invalid_label)");
+            data_errors.fetch_add(1, Ordering::Relaxed);
+        }
+    }
     let mut errors = Vec::new();
     for p in &frame.problems {
         if p.severity == Severity::Error {
@@ -231,12 +241,31 @@ fn read_frame(
                 Vec::new()
             }
         };
-        let f = parse_labels(bytes, ScoreField::Required);
-        let (_, _, problems) = crate::eval::detections_of(&f);
+        // eval's line rules: a line eval rejects (a bad field count, an
+        // empty 2D box, a non-positive size) is reported and not drawn;
+        // the rest of the file is. DontCare lines are not checked.
+        let mut f = parse_labels(bytes, ScoreField::Required);
+        let (_, _, mut problems) = crate::eval::detections_of(&f);
+        let dontcare: Vec<usize> = f
+            .objects()
+            .filter(|(_, l)| l.is_dontcare())
+            .map(|(n, _)| n)
+            .collect();
+        let line_errors: Vec<_> = crate::kitti::results::result_line_errors(&f)
+            .into_iter()
+            .filter(|p| !p.line.is_some_and(|n| dontcare.contains(&n)))
+            .collect();
+        for line in &mut f.lines {
+            if line_errors.iter().any(|p| p.line == Some(line.number)) {
+                line.content = crate::kitti::label::LineContent::Invalid;
+            }
+        }
+        problems.extend(line_errors);
         for p in problems {
             let p = p.in_file(&path, Some(id));
             if p.severity == Severity::Error {
-                errors.push(p.to_string());
+                errln!("{p} (line not drawn)");
+                data_errors.fetch_add(1, Ordering::Relaxed);
             } else {
                 errln!("{p}");
             }
@@ -352,7 +381,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     inputs.extend(args.pred.clone());
     inputs.extend(args.sizes.image_sizes.clone());
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-    refuse_overlap("--out", &args.out, &inputs)?;
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
     if args.boxes.is_empty() {
         anyhow::bail!("--boxes is empty");
     }
@@ -374,6 +403,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
         }),
     };
     type Drawn = (String, Option<((u32, u32), ImageSizeSource)>);
+    let data_errors = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<Result<Drawn, Vec<String>>> = ids
         .par_iter()
         .map(|id| {
@@ -383,6 +413,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
                 &sizes,
                 args.labels.as_deref(),
                 args.pred.as_deref(),
+                &data_errors,
             )?;
             let canvas = input.canvas.map(|src| (input.image.dimensions(), src));
             let (img, summary) = render(&input, &opts);
@@ -431,6 +462,8 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
             "kitti-prep: {failed} of {} frames could not be drawn (see above); {rest}",
             ids.len()
         );
+        Ok(Outcome::DataErrors)
+    } else if data_errors.into_inner() > 0 {
         Ok(Outcome::DataErrors)
     } else {
         Ok(Outcome::Success)

@@ -4,4 +4,6 @@
 
 mod docs;
 mod errors;
+mod outputs;
 mod overfit;
+mod readme;
