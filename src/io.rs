@@ -76,7 +76,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
                 "not a regular file: kitti-prep replaces only regular files",
             ))
         }
-        Ok(m) if m.len() == bytes.len() as u64 && read_small(path).is_ok_and(|old| old == bytes) => {
+        Ok(m)
+            if m.len() == bytes.len() as u64 && read_small(path).is_ok_and(|old| old == bytes) =>
+        {
             return Ok(());
         }
         _ => {}

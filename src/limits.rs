@@ -111,7 +111,10 @@ mod tests {
 
     #[test]
     fn counts_above_their_limit_and_outputs_beyond_the_disk_are_refused() {
-        assert_eq!(at_most("--augment", 1000, MAX_AUGMENT_COPIES).unwrap(), 1000);
+        assert_eq!(
+            at_most("--augment", 1000, MAX_AUGMENT_COPIES).unwrap(),
+            1000
+        );
         let e = at_most("--augment", 4294967296, MAX_AUGMENT_COPIES).unwrap_err();
         assert_eq!(
             e.to_string(),

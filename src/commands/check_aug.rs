@@ -61,7 +61,12 @@ pub struct CheckAugArgs {
     pub depth_convention: DepthConventionArg,
 
     /// Largest accepted distance, in network-input pixels.
-    #[arg(long, allow_negative_numbers = true, value_name = "PX", default_value_t = 1e-3)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "PX",
+        default_value_t = 1e-3
+    )]
     pub tolerance: f64,
 
     #[command(flatten)]

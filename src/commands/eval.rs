@@ -176,7 +176,13 @@ pub struct EvalArgs {
 
     /// Seed of the bootstrap's resamples: the same seed gives the same
     /// figures, to the byte, whatever the number of threads.
-    #[arg(long, allow_negative_numbers = true, value_name = "S", default_value_t = 0, requires = "bootstrap")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "S",
+        default_value_t = 0,
+        requires = "bootstrap"
+    )]
     pub seed: u64,
 
     /// Also write one row per ground-truth object and per detection of the

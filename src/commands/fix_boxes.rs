@@ -17,9 +17,7 @@ use crate::errln;
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{ClipMode, Divisor};
 use crate::geometry::Rect;
-use crate::io::{
-    check_output, remove_stale_temp_files, write_atomic, write_stdout, OutputKind,
-};
+use crate::io::{check_output, remove_stale_temp_files, write_atomic, write_stdout, OutputKind};
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::label::{format_coord, rewrite_boxes};
 use crate::kitti::repair::{fix_box, BoxFix, FixStatus};

@@ -122,7 +122,12 @@ pub struct TargetsArgs {
     pub augment: u64,
 
     /// Seed of --augment.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0, requires = "augment")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        default_value_t = 0,
+        requires = "augment"
+    )]
     pub seed: u64,
 
     /// Depth target and calibration of augmented samples.
@@ -236,8 +241,16 @@ impl TryFrom<&TargetsArgs> for TargetConfig {
             crate::limits::MAX_OBJECT_SLOTS,
         )?;
         let (w, h) = args.resolution;
-        crate::limits::at_most("--resolution width", w.into(), crate::limits::MAX_RESOLUTION)?;
-        crate::limits::at_most("--resolution height", h.into(), crate::limits::MAX_RESOLUTION)?;
+        crate::limits::at_most(
+            "--resolution width",
+            w.into(),
+            crate::limits::MAX_RESOLUTION,
+        )?;
+        crate::limits::at_most(
+            "--resolution height",
+            h.into(),
+            crate::limits::MAX_RESOLUTION,
+        )?;
         if args.stride == 0
             || args.resolution.0 % args.stride != 0
             || args.resolution.1 % args.stride != 0
@@ -325,9 +338,10 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
     if frames.is_empty() {
         // Nothing to publish: the previous run in DIR/SPLIT, if any, stays.
         anyhow::bail!(
-            "every frame of split {} failed ({} frames, the errors above): nothing written",
+            "every frame of split {} failed ({} frames, the errors above): nothing written to {}",
             split.name,
-            failed.len()
+            failed.len(),
+            args.out.display()
         );
     }
     let augmenting = args.augment > 0;

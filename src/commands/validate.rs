@@ -58,12 +58,22 @@ pub struct ValidateArgs {
 
     /// Largest accepted difference, in radians, between alpha and
     /// rotation_y - atan2(x, z).
-    #[arg(long, allow_negative_numbers = true, value_name = "RAD", default_value_t = 0.2)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "RAD",
+        default_value_t = 0.2
+    )]
     pub alpha_tolerance: f64,
 
     /// Warn when the IoU of an untruncated, unoccluded object's annotated
     /// box and its projected 3D box is below this.
-    #[arg(long, allow_negative_numbers = true, value_name = "IOU", default_value_t = 0.5)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "IOU",
+        default_value_t = 0.5
+    )]
     pub min_iou: f64,
 
     /// Treat frames without an image_2 PNG as errors.

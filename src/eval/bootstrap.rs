@@ -478,9 +478,8 @@ pub fn bootstrap(sets: &[Resampler], n: usize, seed: u64) -> Bootstrap {
         done += m;
     }
     // A figure some resample has no value of has no interval.
-    let interval = |column: &[f64]| {
-        (!column.iter().any(|v| v.is_nan())).then(|| percentile_interval(column))
-    };
+    let interval =
+        |column: &[f64]| (!column.iter().any(|v| v.is_nan())).then(|| percentile_interval(column));
     let ci95 = columns
         .iter()
         .map(|set| set.iter().map(|c| interval(c)).collect())

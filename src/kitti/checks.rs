@@ -7,13 +7,13 @@
 //! use ([`object_errors`]): `targets`, `fix-boxes`, `stats` and `show` skip
 //! an object `validate` calls an error, with its reason.
 
-use crate::limits::num;
 use crate::geometry::angles::{alpha_from_ry, angle_diff};
 use crate::geometry::box_corners;
 use crate::geometry::iou::iou_2d;
 use crate::geometry::projection::{project_box, Camera, ClipMode, ProjectionStatus};
 use crate::geometry::Rect;
 use crate::kitti::Label;
+use crate::limits::num;
 use crate::problem::LineProblem;
 
 /// Per-object thresholds.
@@ -106,8 +106,9 @@ pub fn check_object(
     for (name, v, max, over) in outside_image(b, image) {
         let msg = format!(
             "{} is outside the image [0, {max}] ({}x{})",
-                num(v),
-            image.0, image.1
+            num(v),
+            image.0,
+            image.1
         );
         out.push(if over <= BOUND_SLACK {
             LineProblem::warning("box_bounds", l, Some(name), msg)
@@ -157,7 +158,10 @@ pub fn check_object(
                 "range",
                 l,
                 Some(name),
-                format!("dimension {} is not positive (-1 is only for DontCare)", num(v)),
+                format!(
+                    "dimension {} is not positive (-1 is only for DontCare)",
+                    num(v)
+                ),
             ));
         }
     }
@@ -180,7 +184,10 @@ pub fn check_object(
                 "depth",
                 l,
                 Some("z"),
-                format!("z = {} puts the whole object behind the camera", num(label.z)),
+                format!(
+                    "z = {} puts the whole object behind the camera",
+                    num(label.z)
+                ),
             ));
         }
     } else if label.alpha.abs() <= pi {

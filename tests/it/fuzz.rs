@@ -2236,11 +2236,110 @@ fn run_command_case(
         } else {
             v.extend(os(&[&"000000", &CASE_FRAME]));
         }
-        if case.index % 4 == 3 {
-            v.extend(os(&[&"--bev", &"--labels", &f.pred]));
+        match case.index % 4 {
+            3 => v.extend(os(&[&"--bev", &"--labels", &f.pred])),
+            1 => v.extend(os(&[&"--pred", &f.pred, &"--augment", &"flip,scale=1.2"])),
+            _ => {}
         }
         v.extend(size_args.clone());
         commands.push(("show", v));
+    }
+    // The commands added since the first campaign, on the same mutated
+    // inputs: only the universal checks (no hang, crash or panic, exit 0-2,
+    // errors naming their file) and the inputs' checksums apply to them.
+    let split_file = f.ds.join(format!("ImageSets/{split_name}.txt"));
+    let mut v = os(&[
+        &"submit",
+        &f.pred,
+        &"--split",
+        &split_file,
+        &"--images",
+        &training.join("image_2"),
+        &"--force",
+        &"--out",
+        &f.out.join("submission.zip"),
+    ]);
+    v.extend(size_args.clone());
+    commands.push(("submit", v));
+    let mut v = os(&[
+        &"validate",
+        &f.ds,
+        &"--results",
+        &f.pred,
+        &"--format",
+        &"json",
+    ]);
+    v.extend(split_args.clone());
+    v.extend(size_args.clone());
+    commands.push(("validate --results", v));
+    let mut v = os(&[
+        &"depth-eval",
+        &"--gt",
+        &training.join("label_2"),
+        &"--pred",
+        &f.pred,
+        &"--out",
+        &f.out.join("depth-eval"),
+    ]);
+    if case.index % 2 == 0 {
+        v.extend(os(&[&"--match", &"centre"]));
+    }
+    v.extend(split_args.clone());
+    commands.push(("depth-eval", v));
+    if case.index % 3 == 0 {
+        let mut v = os(&[
+            &"eval",
+            &"--gt",
+            &training.join("label_2"),
+            &"--pred",
+            &f.pred,
+            &"--depth-ranges",
+            &"0-30,0-60",
+        ]);
+        // --oracle and --bootstrap exclude each other: alternate them.
+        if case.index % 2 == 0 {
+            v.extend(os(&[
+                &"--bootstrap",
+                &"20",
+                &"--seed",
+                &case.index.to_string(),
+                &"--matches",
+                &f.out.join("matches.csv"),
+            ]));
+        } else {
+            v.extend(os(&[
+                &"--oracle",
+                &"dims,depth",
+                &"--matches",
+                &f.out.join("matches.parquet"),
+                &"--out",
+                &f.out.join("eval-curves"),
+            ]));
+        }
+        v.extend(split_args.clone());
+        commands.push(("eval (options)", v));
+    }
+    if case.index % 2 == 1 {
+        let mut v = os(&[&"check-aug", &f.ds, &"--copies", &"2"]);
+        v.extend(split_args.clone());
+        v.extend(size_args.clone());
+        commands.push(("check-aug", v));
+    }
+    if case.index % 4 == 1 {
+        let mut v = os(&[
+            &"targets",
+            &f.ds,
+            &"--split",
+            &split_name,
+            &"--resolution",
+            &"160x48",
+            &"--augment",
+            &"2",
+            &"--out",
+            &f.out.join("targets-augment"),
+        ]);
+        v.extend(size_args.clone());
+        commands.push(("targets --augment", v));
     }
 
     let bin = Path::new(env!("CARGO_BIN_EXE_kitti-prep"));
@@ -2252,9 +2351,22 @@ fn run_command_case(
             codes.push((*name, Err(*bug)));
             continue;
         }
-        let o = run_bounded(bin, args, &f.logs, name, cfg.timeout);
+        let log_name = name.replace([' ', '(', ')'], "_");
+        let o = run_bounded(bin, args, &f.logs, &log_name, cfg.timeout);
         codes.push((*name, Ok(o.code)));
         let mut fail: Vec<String> = check_outcome(&o);
+        if NEWER_COMMANDS.contains(name) {
+            for e in fail {
+                failures.push(format!(
+                    "{name}: {e}\n    command: {}\n    exit {:?}, {:.2} s; stderr (first 800 bytes): {}",
+                    o.command,
+                    o.code,
+                    o.elapsed.as_secs_f64(),
+                    preview(&o.stderr.as_bytes()[..o.stderr.len().min(800)])
+                ));
+            }
+            continue;
+        }
         let ran = matches!(o.code, Some(0 | 1));
         // Eval reads the split and the labels, never the calibs, images or
         // size tables.
@@ -2342,6 +2454,17 @@ fn run_command_case(
     }
     (failures, codes)
 }
+
+/// The commands of the second campaign (see docs/fuzz.md), checked only
+/// for the universal properties and the inputs' checksums.
+const NEWER_COMMANDS: &[&str] = &[
+    "submit",
+    "validate --results",
+    "depth-eval",
+    "eval (options)",
+    "check-aug",
+    "targets --augment",
+];
 
 /// The exit code fix-boxes, targets and stats must give where validate's
 /// verdict applies to them (one frame mutated, no split, no usage error):

@@ -196,7 +196,10 @@ fn a_class_without_objects_or_detections_is_not_evaluated() {
     let r = run(args("json"));
     r.expect_code(0);
     let v = r.json();
-    assert!(v.get("Car").is_some() && v.get("Pedestrian").is_none(), "{v}");
+    assert!(
+        v.get("Car").is_some() && v.get("Pedestrian").is_none(),
+        "{v}"
+    );
     let r = run(args("text"));
     r.expect_code(0);
     assert!(
@@ -228,7 +231,11 @@ fn submit_never_replaces_an_input_a_fifo_or_a_device_node() {
     let device = tmp.path().join("null_link");
     std::os::unix::fs::symlink("/dev/null", &device).unwrap();
     let images = root.join("training/image_2");
-    let before = (snapshot(&root), snapshot(&pred), std::fs::read(&split).unwrap());
+    let before = (
+        snapshot(&root),
+        snapshot(&pred),
+        std::fs::read(&split).unwrap(),
+    );
     let submit = |out: &Path, extra: &[&std::ffi::OsStr]| {
         let mut args: Vec<&std::ffi::OsStr> = vec![
             "submit".as_ref(),
@@ -267,10 +274,17 @@ fn submit_never_replaces_an_input_a_fifo_or_a_device_node() {
     }
     use std::os::unix::fs::FileTypeExt;
     assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
-    assert!(std::fs::symlink_metadata(&device).unwrap().file_type().is_symlink());
+    assert!(std::fs::symlink_metadata(&device)
+        .unwrap()
+        .file_type()
+        .is_symlink());
     assert_eq!(
         before,
-        (snapshot(&root), snapshot(&pred), std::fs::read(&split).unwrap())
+        (
+            snapshot(&root),
+            snapshot(&pred),
+            std::fs::read(&split).unwrap()
+        )
     );
 }
 
@@ -354,11 +368,22 @@ fn counts_beyond_their_limits_stop_before_any_work() {
         "1000000000".as_ref(),
     ]);
     r.expect_code(2);
-    assert!(r.stderr.contains("above the limit of 100000"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("above the limit of 100000"),
+        "{}",
+        r.stderr
+    );
     assert!(r.stdout.is_empty());
-    let r = run(["check-aug".as_ref(), s(&f), "--copies".as_ref(), "4294967296".as_ref()]);
+    let r = run([
+        "check-aug".as_ref(),
+        s(&f),
+        "--copies".as_ref(),
+        "4294967296".as_ref(),
+    ]);
     r.expect_code(2);
-    assert!(r.stderr.contains("--copies 4294967296 is above the limit of 1000"));
+    assert!(r
+        .stderr
+        .contains("--copies 4294967296 is above the limit of 1000"));
     let r = run([
         "targets".as_ref(),
         s(&f),
@@ -385,9 +410,15 @@ fn checks_that_could_be_switched_off_or_lie_now_refuse_or_warn() {
         run(&args)
     };
     for (flags, needle) in [
-        (&["--tolerance", "nan"][..], "--tolerance NaN: not a distance"),
+        (
+            &["--tolerance", "nan"][..],
+            "--tolerance NaN: not a distance",
+        ),
         (&["--tolerance", "-1"][..], "not a distance"),
-        (&["--augment", "scale=1.2,scale=0.8"][..], "scale given twice"),
+        (
+            &["--augment", "scale=1.2,scale=0.8"][..],
+            "scale given twice",
+        ),
         (&["--augment", "flip,flip"][..], "flip given twice"),
         (
             &["--augment", "shift=1e300,1e300"][..],
@@ -444,7 +475,10 @@ fn checks_that_could_be_switched_off_or_lie_now_refuse_or_warn() {
         (&["--iou", "-0.5"][..], "--iou: -0.5 is not an overlap"),
         (&["--iou", "0.7,0.7"][..], "--iou: 0.7 given twice"),
         (&["--iou", "1e300"][..], "--iou: 1e300 is not"),
-        (&["--bootstrap", "10", "--seed", "-1"][..], "invalid value '-1' for '--seed"),
+        (
+            &["--bootstrap", "10", "--seed", "-1"][..],
+            "invalid value '-1' for '--seed",
+        ),
     ] {
         let r = eval(flags);
         r.expect_code(2);
@@ -457,7 +491,8 @@ fn checks_that_could_be_switched_off_or_lie_now_refuse_or_warn() {
     let r = eval(&["--split", split.to_str().unwrap()]);
     r.expect_code(0);
     assert!(
-        r.stderr.contains("1 frames listed more than once (the first '000000')"),
+        r.stderr
+            .contains("1 frames listed more than once (the first '000000')"),
         "{}",
         r.stderr
     );
@@ -483,7 +518,13 @@ fn show_reports_invalid_labels_and_draws_what_eval_reads_of_a_result_file() {
     tokens[2] = "-1";
     std::fs::write(&label, text.replacen(first, &tokens.join(" "), 1)).unwrap();
     let out = tmp.path().join("png");
-    let r = run(["show".as_ref(), s(&root), "000001".as_ref(), "--out".as_ref(), s(&out)]);
+    let r = run([
+        "show".as_ref(),
+        s(&root),
+        "000001".as_ref(),
+        "--out".as_ref(),
+        s(&out),
+    ]);
     r.expect_code(1);
     assert!(r.stderr.contains("000001.txt:1: error["), "{}", r.stderr);
     assert!(out.join("000001.png").is_file());
@@ -494,7 +535,11 @@ fn show_reports_invalid_labels_and_draws_what_eval_reads_of_a_result_file() {
     let good = "Car -1 -1 0.5 100.0 120.0 200.0 180.0 1.5 1.6 3.9 1.0 1.7 20.0 0.4 0.9";
     let fifteen = "Car -1 -1 0.5 100.0 120.0 200.0 180.0 1.5 1.6 3.9 1.0 1.7 20.0 0.4";
     let empty_box = "Car -1 -1 0.5 300.0 120.0 200.0 180.0 1.5 1.6 3.9 1.0 1.7 20.0 0.4 0.9";
-    std::fs::write(pred.join("000000.txt"), format!("{good}\n{fifteen}\n{empty_box}\n")).unwrap();
+    std::fs::write(
+        pred.join("000000.txt"),
+        format!("{good}\n{fifteen}\n{empty_box}\n"),
+    )
+    .unwrap();
     let out2 = tmp.path().join("png2");
     let r = run([
         "show".as_ref(),
@@ -506,8 +551,16 @@ fn show_reports_invalid_labels_and_draws_what_eval_reads_of_a_result_file() {
         s(&out2),
     ]);
     r.expect_code(1);
-    assert!(r.stderr.contains("000000.txt:2: error[field_count]"), "{}", r.stderr);
-    assert!(r.stderr.contains("000000.txt:3: error[box_order]"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("000000.txt:2: error[field_count]"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains("000000.txt:3: error[box_order]"),
+        "{}",
+        r.stderr
+    );
     assert!(out2.join("000000.png").is_file(), "{}", r.stderr);
 }
 
@@ -534,7 +587,11 @@ fn runs_that_would_publish_nothing_or_lose_frames_say_so() {
     ]);
     r.expect_code(2);
     assert!(r.stderr.contains("every frame of split"), "{}", r.stderr);
-    assert!(crate::common::dir_names(&out).is_empty(), "{:?}", crate::common::dir_names(&out));
+    assert!(
+        crate::common::dir_names(&out).is_empty(),
+        "{:?}",
+        crate::common::dir_names(&out)
+    );
 
     // fix-boxes: a frame with an unknown class is copied unchanged.
     let root2 = tmp.path().join("kitti2");
@@ -554,7 +611,10 @@ fn runs_that_would_publish_nothing_or_lose_frames_say_so() {
         s(&fixed),
     ]);
     r.expect_code(1);
-    assert_eq!(std::fs::read_to_string(fixed.join("000001.txt")).unwrap(), text);
+    assert_eq!(
+        std::fs::read_to_string(fixed.join("000001.txt")).unwrap(),
+        text
+    );
     assert!(fixed.join("000000.txt").is_file());
     assert!(r.stderr.contains("copied unchanged"), "{}", r.stderr);
 
@@ -618,11 +678,7 @@ fn depth_eval_prints_huge_errors_readably_and_reports_rows_outside_the_split() {
     };
     let r = depth_eval("text");
     r.expect_code(0);
-    assert!(
-        r.stdout.lines().all(|l| l.len() < 200),
-        "{}",
-        r.stdout
-    );
+    assert!(r.stdout.lines().all(|l| l.len() < 200), "{}", r.stdout);
     assert!(r.stdout.contains("inf"), "{}", r.stdout);
     let r = depth_eval("json");
     r.expect_code(0);
@@ -654,8 +710,9 @@ fn depth_eval_prints_huge_errors_readably_and_reports_rows_outside_the_split() {
         s(&split),
     ]);
     assert!(
-        r.stderr
-            .contains("1 rows are of frames not in the split (the first, line 3, of frame '000009')"),
+        r.stderr.contains(
+            "1 rows are of frames not in the split (the first, line 3, of frame '000009')"
+        ),
         "{}",
         r.stderr
     );

@@ -270,12 +270,13 @@ fn write_outputs(args: &FitArgs, rows: &[Row], validating: bool) -> anyhow::Resu
 /// validation's root, labels and split file.
 fn fit_inputs(args: &FitArgs, set: &TargetSet) -> Vec<PathBuf> {
     let mut inputs = vec![args.targets.clone(), set.dir.clone()];
-    let dataset = |root: &std::path::Path, inputs: &mut Vec<PathBuf>| {
-        match kitti_prep::kitti::Dataset::open(root) {
+    let dataset =
+        |root: &std::path::Path, inputs: &mut Vec<PathBuf>| match kitti_prep::kitti::Dataset::open(
+            root,
+        ) {
             Ok(ds) => inputs.extend([ds.label_dir, ds.calib_dir, ds.image_dir]),
             Err(_) => inputs.push(root.to_path_buf()),
-        }
-    };
+        };
     dataset(&args.images, &mut inputs);
     dataset(
         args.labels.as_deref().unwrap_or(&set.manifest.root),

@@ -52,7 +52,12 @@ fn assert_refused(out: &Output, needle: &str) {
 fn dataset_and_checkpoint(tmp: &Path) -> (PathBuf, PathBuf) {
     use kitti_train::model::{GeoMode, ModelConfig, Network};
     let root = tmp.join("kitti");
-    for dir in ["ImageSets", "training/calib", "training/image_2", "training/label_2"] {
+    for dir in [
+        "ImageSets",
+        "training/calib",
+        "training/image_2",
+        "training/label_2",
+    ] {
         std::fs::create_dir_all(root.join(dir)).unwrap();
         for entry in std::fs::read_dir(fixtures().join(dir)).unwrap() {
             let entry = entry.unwrap();
@@ -154,7 +159,12 @@ fn predict_never_writes_on_inside_or_around_an_input() {
     );
     assert_eq!(std::fs::read(pred.join("notes.txt")).unwrap(), b"mine");
     let out = predict(&["--out".as_ref(), pred.as_os_str(), "--force".as_ref()]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(pred.join("000000.txt").is_file());
     assert_eq!(before, (snapshot(&root), snapshot(ckpt.parent().unwrap())));
 }
@@ -223,13 +233,23 @@ fn fit_never_writes_into_its_inputs_and_keeps_an_earlier_run() {
     // A first run is written; a second into the same folder is refused
     // and leaves the first as it was; --force trains into it.
     let out = fit(&run, &[]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let first = snapshot(&run);
     assert!(first.iter().any(|(p, _)| p.ends_with("model.safetensors")));
     assert_refused(&fit(&run, &[]), "already holds files");
     assert_eq!(snapshot(&run), first);
     let out = fit(&run, &["--force", "--seed", "1"]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_ne!(snapshot(&run), first);
     assert_eq!(before, (snapshot(&root), snapshot(&targets)));
 }

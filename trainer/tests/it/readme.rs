@@ -69,7 +69,10 @@ fn the_readme_end_to_end_recipe_gives_car_2d_ap_100() {
         .expect("sh runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{script}\n--- stdout\n{stdout}\n--- stderr\n{stderr}");
+    assert!(
+        out.status.success(),
+        "{script}\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+    );
     let line = stdout
         .lines()
         .find(|l| l.starts_with("car_detection ") && l.contains("AP|R40:"))
