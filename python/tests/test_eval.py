@@ -104,3 +104,20 @@ def test_bad_input_raises_with_the_file_named(tmp_path):
         kitti_prep.evaluate(gt, pred, iou=[1.5])
     with pytest.raises(ValueError, match="Van"):
         kitti_prep.evaluate(gt, pred, classes=["Van"])
+
+
+def test_out_never_lands_on_an_input(tmp_path):
+    gt = FIXTURES / "training" / "label_2"
+    before = {p.name: p.read_bytes() for p in gt.iterdir()}
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    (pred / "000000.txt").write_text("Car 0 0 0 1 2 30 40 1.5 1.6 3.9 1 1.7 20 0 0.9\n")
+    for out in (gt, gt / "curves", pred, tmp_path):
+        with pytest.raises(ValueError, match="never writes into its inputs"):
+            kitti_prep.evaluate(gt, pred, out=out)
+    existing = tmp_path / "file.txt"
+    existing.write_text("keep")
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        kitti_prep.evaluate(gt, pred, out=existing)
+    assert existing.read_text() == "keep"
+    assert {p.name: p.read_bytes() for p in gt.iterdir()} == before

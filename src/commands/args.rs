@@ -270,7 +270,13 @@ mod tests {
         assert!(parse_augment_spec("shift=4").unwrap_err().contains("X,Y"));
         assert!(parse_augment_spec("scale=0")
             .unwrap_err()
-            .contains("above 0"));
+            .contains("scale 0 is not in (0, 100]"));
+        assert!(parse_augment_spec("scale=1.2,scale=0.8")
+            .unwrap_err()
+            .contains("scale given twice"));
+        assert!(parse_augment_spec("shift=1e300,1")
+            .unwrap_err()
+            .contains("shift x 1e300 is beyond 10000 pixels"));
         assert!(parse_augment_spec("scale=x").unwrap_err().contains("'x'"));
     }
 }

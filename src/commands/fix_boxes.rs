@@ -254,8 +254,9 @@ pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
         write_stdout(&out)?;
     } else if failed > 0 {
         errln!(
-            "kitti-prep: {failed} of {} frames failed and were not written",
-            split.ids.len()
+            "kitti-prep: {failed} of {} frames failed: {} copied unchanged, the others not written",
+            split.ids.len(),
+            copied.load(std::sync::atomic::Ordering::Relaxed)
         );
     }
     Ok(if failed == 0 && invalid == 0 {

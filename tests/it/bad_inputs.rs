@@ -336,10 +336,16 @@ fn check_case(case: &str, rows: &[Row]) -> Result<(), String> {
         if !written(CLEAN_FRAME) {
             return Err("fix-boxes lost the clean frame".into());
         }
-        // A frame whose files cannot be read is not written; one with
-        // invalid object lines is, those lines kept as they are.
+        // A frame with invalid object lines is written, those lines kept
+        // as they are; one that cannot be fixed (an unreadable calib or
+        // image, a bad label line) is copied unchanged, so the drop-in
+        // folder still holds it, and fix-boxes says so.
         let invalid_lines = f.stderr.contains("(kept as annotated: kept_invalid_label)");
-        if written(CASE_FRAME) != (f.code == 0 || invalid_lines) {
+        let copied = f.stderr.contains("its label file is copied unchanged");
+        if copied && f.code != 1 {
+            return Err(format!("a frame copied unchanged with exit {}", f.code));
+        }
+        if written(CASE_FRAME) != (f.code == 0 || invalid_lines || copied) {
             return Err(format!(
                 "frame {CASE_FRAME} written = {} with exit {}",
                 written(CASE_FRAME),
@@ -349,6 +355,9 @@ fn check_case(case: &str, rows: &[Row]) -> Result<(), String> {
         if written(CASE_FRAME) && case.starts_with("label_2/") {
             let input = std::fs::read(bad_dir().join(case)).unwrap();
             let output = std::fs::read(out.join(format!("{CASE_FRAME}.txt"))).unwrap();
+            if copied && input != output {
+                return Err("the frame copied unchanged changed".into());
+            }
             assert_only_boxes_changed(&input, &output, case);
         }
     }

@@ -338,11 +338,32 @@ fn a_broken_frame_is_reported_and_the_others_are_written() {
         r.stderr
     );
     assert!(r.stdout.contains("wrote 4 of 6 frames"), "{}", r.stdout);
-    assert!(r.stdout.contains("2 frames failed"), "{}", r.stdout);
+    assert!(
+        r.stdout
+            .contains("2 frames failed (see above): 2 of them copied unchanged, 0 not written"),
+        "{}",
+        r.stdout
+    );
+    // The drop-in folder holds every frame: the two that could not be
+    // fixed as they are.
     assert_eq!(
         dir_names(&out),
-        ["000000.txt", "000001.txt", "000002.txt", "000004.txt"]
+        [
+            "000000.txt",
+            "000001.txt",
+            "000002.txt",
+            "000003.txt",
+            "000004.txt",
+            "000005.txt"
+        ]
     );
+    for id in ["000003", "000005"] {
+        assert_eq!(
+            std::fs::read(out.join(format!("{id}.txt"))).unwrap(),
+            std::fs::read(label_path(&root, id)).unwrap(),
+            "{id}"
+        );
+    }
     let frames: Vec<String> = read_report(&report)
         .iter()
         .map(|row| col(row, "frame").to_owned())
