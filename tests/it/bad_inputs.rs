@@ -355,10 +355,13 @@ fn check_case(case: &str, rows: &[Row]) -> Result<(), String> {
         if written(CASE_FRAME) && case.starts_with("label_2/") {
             let input = std::fs::read(bad_dir().join(case)).unwrap();
             let output = std::fs::read(out.join(format!("{CASE_FRAME}.txt"))).unwrap();
-            if copied && input != output {
-                return Err("the frame copied unchanged changed".into());
+            if copied {
+                if input != output {
+                    return Err("the frame copied unchanged changed".into());
+                }
+            } else {
+                assert_only_boxes_changed(&input, &output, case);
             }
-            assert_only_boxes_changed(&input, &output, case);
         }
     }
     if out.is_dir() {
