@@ -337,12 +337,15 @@ pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
 
     if frames.is_empty() {
         // Nothing to publish: the previous run in DIR/SPLIT, if any, stays.
-        anyhow::bail!(
-            "every frame of split {} failed ({} frames, the errors above): nothing written to {}",
+        // A data error like any failed frame (exit 1), but there is no run
+        // to publish.
+        errln!(
+            "kitti-prep: every frame of split {} failed ({} frames, the errors above): nothing written to {}",
             split.name,
             failed.len(),
             args.out.display()
         );
+        return Ok(Outcome::DataErrors);
     }
     let augmenting = args.augment > 0;
     let specs: Vec<&ArraySpec> = array_specs(args.maps, augmenting).collect();

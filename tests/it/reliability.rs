@@ -585,7 +585,7 @@ fn runs_that_would_publish_nothing_or_lose_frames_say_so() {
         "--out".as_ref(),
         s(&out),
     ]);
-    r.expect_code(2);
+    r.expect_code(1);
     assert!(r.stderr.contains("every frame of split"), "{}", r.stderr);
     assert!(
         crate::common::dir_names(&out).is_empty(),
