@@ -2661,6 +2661,34 @@ fn check_targets(
     dir: &Path,
     clean: &Clean,
 ) -> Vec<String> {
+    // A split none of whose frames can be read publishes no run (exit 1),
+    // which is right only when the case has no good frame in the split.
+    if o.code == Some(1) && o.stderr.contains("every frame of split") {
+        let split_ids: Vec<String> = case
+            .split
+            .map(|_| {
+                String::from_utf8_lossy(&case.mutant.bytes)
+                    .split_whitespace()
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default();
+        let lost: Vec<&String> = expect
+            .good
+            .iter()
+            .filter(|g| case.split.is_none() || split_ids.contains(g))
+            .collect();
+        return if dir.exists() {
+            vec![format!(
+                "every frame failed, yet {} was published",
+                dir.display()
+            )]
+        } else if !lost.is_empty() {
+            vec![format!("every frame failed, though {lost:?} are good")]
+        } else {
+            Vec::new()
+        };
+    }
     let (manifest, slabs, bad) = match read_targets(dir) {
         Ok(t) => t,
         Err(e) => return vec![e],
