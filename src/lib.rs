@@ -20,6 +20,7 @@ pub mod eval;
 pub mod geometry;
 pub mod io;
 pub mod kitti;
+pub mod limits;
 pub mod outcome;
 pub mod plot;
 pub mod problem;

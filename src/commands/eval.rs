@@ -21,7 +21,8 @@ use crate::eval::oracle::OracleField;
 use crate::eval::report::{matches_format, write_curves, write_matches, Report};
 use crate::eval::run::{load_run, Run};
 use crate::eval::DifficultyRules;
-use crate::io::{refuse_overlap, write_stdout};
+use crate::io::write_stdout;
+use crate::kitti::dataset::Split;
 use crate::kitti::ObjectClass;
 use crate::problem::{Problem, Severity};
 
@@ -142,7 +143,7 @@ pub struct EvalArgs {
     /// comma-separated (e.g. `0.1,0.3,0.5,0.7`), in place of the two
     /// default ones (official and loose). JSON keys are the thresholds as
     /// written (`"0.7"`).
-    #[arg(long, value_name = "LIST", value_delimiter = ',', num_args = 1..)]
+    #[arg(long, allow_negative_numbers = true, value_name = "LIST", value_delimiter = ',', num_args = 1..)]
     pub iou: Vec<f64>,
 
     /// Which rules make the difficulty levels: `kitti` (height, occlusion
@@ -168,7 +169,13 @@ pub struct EvalArgs {
 
     /// Seed of the bootstrap's resamples: the same seed gives the same
     /// figures, to the byte, whatever the number of threads.
-    #[arg(long, value_name = "S", default_value_t = 0, requires = "bootstrap")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "S",
+        default_value_t = 0,
+        requires = "bootstrap"
+    )]
     pub seed: u64,
 
     /// Also write one row per ground-truth object and per detection of the
@@ -284,11 +291,16 @@ impl EvalArgs {
             difficulty: self.difficulty.into(),
             oracle: self.oracle.iter().map(|&o| o.into()).collect(),
             calib: self.calib.clone(),
+            out: self.out.clone(),
+            matches: self.matches.clone(),
         }
     }
 }
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
+    if let Some(n) = args.bootstrap {
+        crate::limits::at_most("--bootstrap", n.into(), crate::limits::MAX_BOOTSTRAP)?;
+    }
     let matches_format = args.matches.as_deref().map(matches_format).transpose()?;
     let several = args.pred.len() > 1;
     if several {
@@ -311,21 +323,15 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     }
     let pred_dirs: Vec<&Path> = args.pred.iter().map(PathBuf::as_path).collect();
     let setup = args.config().setup(&pred_dirs)?;
+    if let Some(w) = duplicate_frames_warning(&setup.split) {
+        errln!("{w}");
+    }
     let (specs, options, option_sets, split) = (
         &setup.specs,
         setup.options,
         &setup.option_sets,
         &setup.split,
     );
-    let mut inputs = vec![args.gt.as_path()];
-    inputs.extend(args.pred.iter().map(PathBuf::as_path));
-    inputs.extend(split.file.as_deref());
-    if let Some(out) = &args.out {
-        refuse_overlap("--out", out, &inputs)?;
-    }
-    if let Some(m) = &args.matches {
-        refuse_overlap("--matches", m, &inputs)?;
-    }
 
     let truth: Vec<LoadedTruth> = split
         .ids
@@ -352,6 +358,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
                 run.frames.len(),
                 dir.display()
             );
+        }
+        if let Some(note) = not_evaluated_note(dir, &run.not_evaluated) {
+            errln!("{note}");
         }
         if !run.evaluations[0].orientation_valid {
             let which = if several {
@@ -398,4 +407,35 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     } else {
         Ok(Outcome::Success)
     }
+}
+
+/// The note on the lines of classes not evaluated (read and ignored, as
+/// the devkit ignores them), one per result folder.
+fn not_evaluated_note(dir: &Path, counts: &[(ObjectClass, usize)]) -> Option<String> {
+    if counts.is_empty() {
+        return None;
+    }
+    let total: usize = counts.iter().map(|(_, n)| n).sum();
+    let by_class: Vec<String> = counts
+        .iter()
+        .map(|(c, n)| format!("{} {n}", c.name()))
+        .collect();
+    Some(format!(
+        "note: {}: {total} lines of classes not evaluated ({}): read and ignored, as the devkit ignores them",
+        dir.display(),
+        by_class.join(", ")
+    ))
+}
+
+/// The warning on a split that lists a frame more than once (each copy is
+/// evaluated, so the frame weighs twice), as `validate` gives it.
+fn duplicate_frames_warning(split: &Split) -> Option<String> {
+    let mut seen = std::collections::HashSet::new();
+    let dups: Vec<&String> = split.ids.iter().filter(|id| !seen.insert(*id)).collect();
+    let first = dups.first()?;
+    Some(format!(
+        "warning: split {}: {} frames listed more than once (the first '{first}'): each copy is evaluated",
+        split.name,
+        dups.len()
+    ))
 }

@@ -11,6 +11,7 @@ use crate::eval::files::label_dataset;
 use crate::eval::oracle::OracleField;
 use crate::eval::{ClassSpec, DepthRange, DifficultyRules, Options};
 use crate::geometry::binning::range_key;
+use crate::io::{check_output, OutputKind};
 use crate::kitti::dataset::Split;
 use crate::kitti::{Dataset, ObjectClass};
 use crate::profile::DatasetProfile;
@@ -52,6 +53,11 @@ pub struct EvalConfig {
     /// `--calib`: the calibrations for `--oracle depth` (default `calib/`
     /// beside `gt`).
     pub calib: Option<PathBuf>,
+    /// Where the run's curves go (`--out`), checked with the inputs before
+    /// any file is read; `None`: nowhere.
+    pub out: Option<PathBuf>,
+    /// Where the run's `--matches` table goes, checked likewise.
+    pub matches: Option<PathBuf>,
 }
 
 impl EvalConfig {
@@ -72,6 +78,8 @@ impl EvalConfig {
             difficulty: DifficultyRules::Kitti,
             oracle: Vec::new(),
             calib: None,
+            out: None,
+            matches: None,
         }
     }
 }
@@ -216,12 +224,18 @@ impl EvalConfig {
         if !self.iou.is_empty() {
             let mut ious: Vec<f64> = Vec::new();
             for &iou in &self.iou {
-                if !(iou > 0.0 && iou <= 1.0) {
-                    anyhow::bail!("--iou: {iou} is not an overlap in (0, 1]");
+                // The devkit counts a match when the overlap is strictly above
+                // the threshold, so at 1 nothing can match.
+                if !(iou > 0.0 && iou < 1.0) {
+                    anyhow::bail!(
+                        "--iou: {} is not an overlap in (0, 1) (a match needs an overlap above it)",
+                        crate::limits::num(iou)
+                    );
                 }
-                if !ious.contains(&iou) {
-                    ious.push(iou);
+                if ious.contains(&iou) {
+                    anyhow::bail!("--iou: {} given twice", crate::limits::num(iou));
                 }
+                ious.push(iou);
             }
             specs = specs.into_iter().map(|s| s.with_ious(&ious)).collect();
         }
@@ -269,6 +283,17 @@ impl EvalConfig {
         let split = dataset.split(self.split.as_deref())?;
         if split.ids.is_empty() {
             anyhow::bail!("split '{}' has no frames", split.name);
+        }
+        // The outputs, checked before any file is read (`evaluate_split`,
+        // the Python package's `evaluate`, comes through here too).
+        let mut inputs = vec![self.gt.as_path(), dataset.calib_dir.as_path()];
+        inputs.extend(pred_dirs.iter().copied());
+        inputs.extend(split.file.as_deref());
+        if let Some(out) = &self.out {
+            check_output("--out", out, OutputKind::Dir, &inputs)?;
+        }
+        if let Some(m) = &self.matches {
+            check_output("--matches", m, OutputKind::File, &inputs)?;
         }
         let option_sets: Vec<Options> = std::iter::once(options)
             .chain(sections.iter().map(|s| Options {

@@ -256,8 +256,13 @@ pub fn rows_from_depth_table(
         .map(|(f, id)| (id.as_str(), f))
         .collect();
     let mut given: HashMap<(usize, usize), f64> = HashMap::new();
+    // Rows of frames outside the split: not evaluated, counted in one
+    // warning (a table of another split must not pass unnoticed).
+    let mut outside: Option<(usize, usize, String)> = None;
     for (row_line, r) in &table {
         let Some(&f) = frame_of.get(r.frame.as_str()) else {
+            let o = outside.get_or_insert((0, *row_line, r.frame.clone()));
+            o.0 += 1;
             continue;
         };
         let t = &frames[f];
@@ -291,6 +296,18 @@ pub fn rows_from_depth_table(
                 given.insert((f, r.line), r.z_pred);
             }
         }
+    }
+    if let Some((n, line, frame)) = outside {
+        let mut p = Problem::new(
+            Severity::Warning,
+            "frame",
+            Some(file),
+            format!(
+                "{n} rows are of frames not in the split (the first, line {line}, of frame '{frame}'): not evaluated"
+            ),
+        );
+        p.line = Some(line);
+        problems.push(p);
     }
     let mut rows = Vec::new();
     for (f, t) in frames.iter().enumerate() {
@@ -452,7 +469,7 @@ mod tests {
             .unwrap_err()
             .to_string()
         };
-        assert!(err(&[CAR, DONT_CARE], &[]).contains("DONT_CARE marks regions"));
+        assert!(err(&[CAR, DONT_CARE], &[]).contains("DontCare marks regions"));
         assert_eq!(
             err(&[CAR], &[r(0.0, 10.0), r(0.0, 10.0)]),
             "--ranges: 0-10 given twice"

@@ -5,4 +5,6 @@
 mod docs;
 mod errors;
 mod formats;
+mod outputs;
 mod overfit;
+mod readme;
