@@ -10,7 +10,7 @@
 //! - [`rng`]: the one seeded generator (SplitMix64).
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
 //! - [`outcome`]: exit codes and the closed-pipe rule of both binaries;
-//!   [`reference`]: the Markdown CLI reference from clap definitions.
+//!   [`reference`](mod@reference): the Markdown CLI reference from clap definitions.
 //! - [`commands`]: one module per subcommand, each a thin layer over these.
 
 pub mod cli;
