@@ -27,13 +27,14 @@ pub enum Command {
     Show(crate::commands::show::ShowArgs),
     CheckAug(crate::commands::check_aug::CheckAugArgs),
     Submit(crate::commands::submit::SubmitArgs),
+    Serve(crate::commands::serve::ServeArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
     use crate::commands::{
-        check_aug, depth_eval, eval, fix_boxes, show, stats, submit, targets, validate,
+        check_aug, depth_eval, eval, fix_boxes, serve, show, stats, submit, targets, validate,
     };
     match command {
         Command::Validate(args) => validate::run(&args),
@@ -45,6 +46,7 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
         Command::Show(args) => show::run(&args),
         Command::CheckAug(args) => check_aug::run(&args),
         Command::Submit(args) => submit::run(&args),
+        Command::Serve(args) => serve::run(&args),
     }
 }
 

@@ -8,6 +8,7 @@
 //! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
 //! - [`rng`]: the one seeded generator (SplitMix64).
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
+//! - [`serve`]: the object table, filters and pages of `kitti-prep serve`.
 //! - [`commands`]: one module per subcommand, each a thin layer over these.
 
 pub mod cli;
@@ -20,5 +21,6 @@ pub mod kitti;
 pub mod plot;
 pub mod problem;
 pub mod rng;
+pub mod serve;
 pub mod stats;
 pub mod targets;

@@ -13,6 +13,7 @@ pub mod fix_boxes;
 pub mod frame;
 pub mod result_dir;
 pub mod results;
+pub mod serve;
 pub mod show;
 pub mod stats;
 pub mod submit;

@@ -13,6 +13,7 @@ mod docs;
 mod eval;
 mod fix_boxes;
 mod fuzz;
+mod serve;
 mod shared_data;
 mod show;
 mod stats_cli;

@@ -165,7 +165,8 @@ fn check_id(id: &str) -> Result<(), String> {
 pub const MAX_CANVAS_PIXELS: u64 = 100_000_000;
 
 /// Reads one frame; `Err` holds its located errors. Warnings go to stderr.
-fn read_frame(
+/// `serve` reads its frame pictures with it.
+pub fn read_frame(
     ds: &Dataset,
     id: &str,
     sizes: &crate::kitti::ImageSizes,
