@@ -285,7 +285,13 @@ def main():
         check(base64.b64decode(got_png) == want_png, "the frame view's picture is show --pred --bev's PNG, byte for byte")
         nat = browser.eval(f"[document.getElementById('img-{PRED}').naturalWidth, document.getElementById('img-gt').naturalWidth]")
         check(nat[0] == nat[1] and nat[0] > 1000, f"ground truth and detections drawn side by side: {nat}")
-        check(browser.eval("!!document.getElementById('highlight')"), "the selected object is highlighted")
+        # The first object of the filter, selected and outlined.
+        first = browser.eval(f"fetch('/api/nav?source={PRED}&class=Car&sort=-score&at=0').then(r => r.json())")
+        browser.goto(base + f"/frame/{first['row']['frame']}?source={PRED}&class=Car&sort=-score&at=0&bev=1", "frame")
+        browser.wait(f"document.getElementById('img-{PRED}').complete && document.getElementById('img-{PRED}').naturalWidth > 0")
+        browser.wait("!!document.getElementById('highlight')", 10)
+        sel = browser.eval("document.querySelector('#frame-objects tr.selected') !== null")
+        check(sel, f"the selected object ({first['row']['source']} line {first['row']['line']}) is highlighted and marked in the list")
         if args.screenshots:
             browser.screenshot(os.path.join(args.screenshots, "frame.png"), scale=0.5)
         nav = browser.eval(f"fetch('/api/nav?source={PRED}&class=Car&sort=-score&at=1').then(r => r.json())")

@@ -303,7 +303,7 @@ async function summaryView() {
     const curves = el('div', { class: 'curves' });
     for (const c of e.classes) for (const m of ['2d', 'bev', '3d']) {
       curves.append(el('a', { href: `/?source=${encodeURIComponent(e.source)}&class=${c.class}&metric=${m}&sort=-score`, 'data-link': true },
-        el('img', { loading: 'lazy', alt: `${c.class} ${m}`, src: `/img/pr/${e.index}/${c.class}/${m}.png` })));
+        el('img', { alt: `${c.class} ${m}`, src: `/img/pr/${e.index}/${c.class}/${m}.png` })));
     }
     sec.append(curves, el('pre', {}, e.text));
     out.push(sec);
