@@ -245,7 +245,7 @@ async function frameView(id) {
     el('tbody', {}, frame.rows.map((r) => el('tr', { class: sel && r.id === sel.id ? 'selected' : null, on: { click: () => setParam('obj', String(r.id)) } },
       META.columns.filter((c) => c.name !== 'frame').map((c) => el('td', { class: (c.kind === 'set' ? 'text ' : '') + (c.name === 'status' ? 'st-' + r.status : '') }, fmt(r[c.name])))))));
   const problems = frame.problems.length ? el('div', { class: 'error problem' }, frame.problems.map((p) => el('div', {}, p.text))) : null;
-  app.replaceChildren(bar, problems, panels, details, el('h3', {}, 'objects and detections of the frame'), list);
+  app.replaceChildren(...[bar, problems, panels, details, el('h3', {}, 'objects and detections of the frame'), list].filter((x) => x));
   document.onkeydown = (ev) => {
     if (ev.target.tagName === 'INPUT') return;
     if (ev.key === 'ArrowRight' || ev.key === 'j') moveTo(nav && nav.next);
