@@ -136,16 +136,24 @@ class Browser:
                 {"type": t, "key": key, "code": code, "windowsVirtualKeyCode": vk},
             )
 
-    def screenshot(self, path, scale=0.6):
-        size = self.eval(
-            "[document.documentElement.scrollWidth, Math.min(document.documentElement.scrollHeight, 1400)]"
-        )
+    def screenshot(self, path, scale=0.6, element=None):
+        """The page's top (at most 1400 px), or one element's box."""
+        if element:
+            x, y, w, h = self.eval(
+                f"(() => {{ const r = document.getElementById('{element}').getBoundingClientRect();"
+                " return [r.x, r.y + window.scrollY, r.width, Math.min(r.height, 1400)]; })()"
+            )
+        else:
+            x, y = 0, 0
+            w, h = self.eval(
+                "[document.documentElement.scrollWidth, Math.min(document.documentElement.scrollHeight, 1400)]"
+            )
         r = self.call(
             "Page.captureScreenshot",
             {
                 "format": "png",
                 "captureBeyondViewport": True,
-                "clip": {"x": 0, "y": 0, "width": size[0], "height": size[1], "scale": scale},
+                "clip": {"x": x, "y": y, "width": w, "height": h, "scale": scale},
             },
         )
         with open(path, "wb") as f:
@@ -229,7 +237,7 @@ def main():
         timings["first_paint_ms"] = browser.eval("Number(document.body.dataset.paintedAt)")
         if args.screenshots:
             os.makedirs(args.screenshots, exist_ok=True)
-            browser.screenshot(os.path.join(args.screenshots, "table.png"))
+            browser.screenshot(os.path.join(args.screenshots, "table.png"), scale=0.5)
 
         # 2. A filter typed into the page: the count of eval --matches.
         fill = """(async () => {
@@ -324,6 +332,8 @@ def main():
             browser.goto(base + "/summary", "summary")
             browser.wait("[...document.querySelectorAll('.curves img')].slice(0, 3).every(i => i.complete)")
             browser.screenshot(os.path.join(args.screenshots, "summary.png"), scale=0.5)
+            browser.wait("[...document.querySelectorAll('.curves img')].every(i => i.complete)", 60)
+            browser.screenshot(os.path.join(args.screenshots, "summary_eval.png"), scale=0.5, element=f"eval-{PRED}")
             browser.goto(base + "/problems", "problems")
             browser.screenshot(os.path.join(args.screenshots, "problems.png"))
     finally:
