@@ -195,10 +195,13 @@ pub fn select(table: &ObjectTable, q: &Query) -> Vec<usize> {
         })
         .collect();
     if let Some((c, desc)) = q.sort {
-        keep.par_sort_by(|&a, &b| {
-            let (ra, rb) = (&table.rows[a], &table.rows[b]);
-            compare(ra.value(c, table, q.view), rb.value(c, table, q.view), desc)
-        });
+        // Each row's key read once, then a stable sort of (key, row).
+        let mut keyed: Vec<(Value, usize)> = keep
+            .par_iter()
+            .map(|&i| (table.rows[i].value(c, table, q.view), i))
+            .collect();
+        keyed.par_sort_by(|a, b| compare(a.0, b.0, desc));
+        keep = keyed.into_iter().map(|(_, i)| i).collect();
     }
     keep
 }
