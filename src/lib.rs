@@ -11,6 +11,7 @@
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
 //! - [`outcome`]: exit codes and the closed-pipe rule of both binaries;
 //!   [`reference`](mod@reference): the Markdown CLI reference from clap definitions.
+//! - [`serve`]: the object table, filters and pages of `kitti-prep serve`.
 //! - [`commands`]: one module per subcommand, each a thin layer over these.
 
 pub mod cli;
@@ -27,5 +28,6 @@ pub mod problem;
 pub mod profile;
 pub mod reference;
 pub mod rng;
+pub mod serve;
 pub mod stats;
 pub mod targets;

@@ -16,6 +16,7 @@ mod format_doc;
 mod formats;
 mod fuzz;
 mod reliability;
+mod serve;
 mod shared_data;
 mod show;
 mod stats_cli;
