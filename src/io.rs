@@ -21,30 +21,30 @@ pub fn write_stdout(text: &str) -> anyhow::Result<()> {
         .context("cannot write to standard output")
 }
 
+/// Whether standard output was closed when the process started, as
+/// [`record_stdout_at_start`] saw it.
+static STDOUT_CLOSED_AT_START: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+/// Records whether standard output is open. It must run before Rust's
+/// runtime starts: that reopens a closed standard descriptor on
+/// `/dev/null`, read-write, which cannot be told apart from a `/dev/null`
+/// a caller gave on purpose (Python's `subprocess.DEVNULL` opens it
+/// read-write too). The binaries run it from a constructor in
+/// `.init_array` (`src/main.rs`), before `main`.
+pub extern "C" fn record_stdout_at_start() {
+    // SAFETY: F_GETFL only reads the descriptor's flags.
+    let flags = unsafe { libc::fcntl(libc::STDOUT_FILENO, libc::F_GETFL) };
+    let closed = flags == -1 && std::io::Error::last_os_error().raw_os_error() == Some(libc::EBADF);
+    STDOUT_CLOSED_AT_START.store(closed, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Whether standard output was closed when the process started
-/// (`kitti-prep validate R >&-`). Rust's runtime reopens a closed standard
-/// descriptor on `/dev/null`, read-write, so every write would vanish: a
-/// standard output that is `/dev/null` opened read-write (never what a
-/// shell's `> /dev/null` gives, which is write-only) is taken as closed, as
-/// is a descriptor that is not open at all.
+/// (`kitti-prep validate R >&-`): every write would vanish. Known only where
+/// the binary recorded it before `main` ([`record_stdout_at_start`]);
+/// otherwise `false`.
 pub fn stdout_closed() -> bool {
-    // SAFETY: F_GETFL and fstat only read the descriptor's state into a
-    // zeroed struct.
-    unsafe {
-        let flags = libc::fcntl(libc::STDOUT_FILENO, libc::F_GETFL);
-        if flags == -1 {
-            return std::io::Error::last_os_error().raw_os_error() == Some(libc::EBADF);
-        }
-        if flags & libc::O_ACCMODE != libc::O_RDWR {
-            return false;
-        }
-        let mut out: libc::stat = std::mem::zeroed();
-        let mut null: libc::stat = std::mem::zeroed();
-        libc::fstat(libc::STDOUT_FILENO, &mut out) == 0
-            && libc::stat(c"/dev/null".as_ptr(), &mut null) == 0
-            && (out.st_mode & libc::S_IFMT) == libc::S_IFCHR
-            && out.st_rdev == null.st_rdev
-    }
+    STDOUT_CLOSED_AT_START.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// `eprintln!` that never panics: a message that cannot be written to a
