@@ -28,13 +28,14 @@ pub enum Command {
     Show(crate::commands::show::ShowArgs),
     CheckAug(crate::commands::check_aug::CheckAugArgs),
     Submit(crate::commands::submit::SubmitArgs),
+    Serve(crate::commands::serve::ServeArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
     use crate::commands::{
-        check_aug, depth_eval, eval, fix_boxes, show, stats, submit, targets, validate,
+        check_aug, depth_eval, eval, fix_boxes, serve, show, stats, submit, targets, validate,
     };
     match command {
         Command::Validate(args) => validate::run(&args),
@@ -46,6 +47,7 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
         Command::Show(args) => show::run(&args),
         Command::CheckAug(args) => check_aug::run(&args),
         Command::Submit(args) => submit::run(&args),
+        Command::Serve(args) => serve::run(&args),
     }
 }
 
@@ -53,6 +55,12 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
 /// outcome's code, 0 for a closed pipe, 2 with one line naming the error
 /// (and its causes) for anything else.
 pub fn run_to_exit_code(command: Command) -> ExitCode {
+    // Rust's standard output swallows writes to a closed descriptor
+    // (`kitti-prep validate R >&-`): the report would be lost in silence.
+    if crate::io::stdout_closed() {
+        crate::errln!("kitti-prep: error: standard output is closed: the report would be lost");
+        return ExitCode::from(EXIT_ERROR);
+    }
     match run(command) {
         Ok(outcome) => outcome.into(),
         Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,

@@ -24,7 +24,7 @@ use crate::eval::files::{
 };
 use crate::geometry::projection::Divisor;
 use crate::geometry::Camera;
-use crate::io::{refuse_overlap, write_stdout};
+use crate::io::{check_output, write_stdout, OutputKind};
 use crate::kitti::{Dataset, ObjectClass};
 use crate::problem::{Problem, Severity};
 
@@ -206,13 +206,19 @@ impl ReadFrame {
 
 /// Reads the frames of `ids`: labels always, results and calibrations
 /// with --pred (calibrations for `--match centre` only).
-fn read_frames(args: &DepthEvalArgs, ds: &Dataset, ids: &[String], centre: bool) -> Vec<ReadFrame> {
+fn read_frames(
+    args: &DepthEvalArgs,
+    ds: &Dataset,
+    ids: &[String],
+    centre: bool,
+    classes: &[ObjectClass],
+) -> Vec<ReadFrame> {
     ids.par_iter()
         .map(|id| {
             let truth = load_truth(&args.gt, id);
             let mut problems = Vec::new();
             let results = args.pred.as_deref().map(|dir| {
-                let mut loaded = load_results(dir, id);
+                let mut loaded = load_results(dir, id, classes);
                 problems.append(&mut loaded.problems);
                 loaded
             });
@@ -256,15 +262,22 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
         );
     }
     let split = ds.split(args.split.as_deref())?;
+    if split.ids.is_empty() {
+        anyhow::bail!(
+            "--gt {}: no frames to evaluate (no label file in the folder)",
+            args.gt.display()
+        );
+    }
     let mut inputs: Vec<&Path> = vec![args.gt.as_path()];
     inputs.extend(args.pred.as_deref());
     inputs.extend(args.pred_depths.as_deref());
     inputs.extend(split.file.as_deref());
+    inputs.push(ds.calib_dir.as_path());
     if let Some(out) = &args.out {
-        refuse_overlap("--out", out, &inputs)?;
+        check_output("--out", out, OutputKind::Dir, &inputs)?;
     }
 
-    let read = read_frames(args, &ds, &split.ids, centre);
+    let read = read_frames(args, &ds, &split.ids, centre, &config.classes);
     let frames: Vec<DepthFrame> = read.iter().map(ReadFrame::view).collect();
     let mut problems: Vec<Problem> = read.iter().flat_map(|f| f.truth.problems.clone()).collect();
     let (rows, source) = match (&args.pred, &args.pred_depths) {

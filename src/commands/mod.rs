@@ -11,6 +11,7 @@ pub mod depth_eval;
 pub mod eval;
 pub mod fix_boxes;
 pub mod result_dir;
+pub mod serve;
 pub mod show;
 pub mod stats;
 pub mod submit;

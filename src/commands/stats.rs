@@ -14,7 +14,7 @@ use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::binning::Rounding;
-use crate::io::{refuse_overlap, write_stdout};
+use crate::io::{check_output, write_stdout, OutputKind};
 use crate::kitti::frame::{dataset_inputs, load_frame, FrameParts};
 use crate::kitti::{Dataset, ImageSizes, ObjectClass};
 use crate::problem::Problem;
@@ -282,7 +282,7 @@ pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let split = ds.split(args.split.as_deref())?;
     let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
-    refuse_overlap("--out", &args.out, &inputs)?;
+    check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
     let sizes = args.sizes.load()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;

@@ -44,10 +44,10 @@ pub fn to_json(e: &DepthEvaluation) -> Value {
                 json!({
                     "count": f.count,
                     "matched": f.matched,
-                    "silog": m.map(|m| m.silog),
-                    "abs_rel": m.map(|m| m.abs_rel),
-                    "sq_rel": m.map(|m| m.sq_rel),
-                    "irmse": m.map(|m| m.irmse),
+                    "silog": m.map(|m| metric_json(m.silog)),
+                    "abs_rel": m.map(|m| metric_json(m.abs_rel)),
+                    "sq_rel": m.map(|m| metric_json(m.sq_rel)),
+                    "irmse": m.map(|m| metric_json(m.irmse)),
                 }),
             );
         }
@@ -97,8 +97,11 @@ pub fn to_text(
                 Some(m) => {
                     let _ = writeln!(
                         s,
-                        "{:>9.2}{:>9.2}{:>9.2}{:>9.2}",
-                        m.silog, m.abs_rel, m.sq_rel, m.irmse
+                        "{:>9}{:>9}{:>9}{:>9}",
+                        cell(m.silog),
+                        cell(m.abs_rel),
+                        cell(m.sq_rel),
+                        cell(m.irmse)
                     );
                 }
                 None => {
@@ -157,4 +160,27 @@ pub fn write_rows(dir: &Path, ids: &[String], rows: &[ObjectRow]) -> anyhow::Res
         &OBJECT_COLUMNS,
         &dir.join("depth_objects.parquet"),
     )
+}
+
+/// A metric in the text table: two decimals, the exponent form where that
+/// would not fit the column (depths of 1e300 give an absRel of 1e301), and
+/// `inf` where the sums overflow.
+fn cell(v: f64) -> String {
+    if v.is_finite() && v.abs() < 1e6 {
+        format!("{v:.2}")
+    } else if v.is_finite() {
+        format!("{v:.2e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// A metric in the JSON: a number, or the string `"inf"` (`"NaN"`) where
+/// it overflowed, since JSON has no infinity and `null` means "no pairs".
+fn metric_json(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        json!(format!("{v}"))
+    }
 }

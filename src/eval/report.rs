@@ -470,6 +470,14 @@ fn error_analysis(plain: &Evaluation, oracles: &[OracleRun]) -> String {
     s
 }
 
+/// Whether a class has anything to evaluate: objects that count towards
+/// recall or detections. One with neither has no AP (the devkit evaluates
+/// a class only when it has detections), so it is left out of the tables
+/// and the JSON instead of printed as AP 0.
+fn is_evaluated(c: &ClassResult) -> bool {
+    c.n_detections > 0 || c.n_objects.iter().any(|&n| n > 0)
+}
+
 /// The IoU threshold as written in the JSON keys and the text ("0.7").
 fn iou_key(iou: f64) -> String {
     format!("{iou}")
@@ -486,6 +494,9 @@ pub fn to_json(e: &Evaluation) -> Value {
 fn figures_json(e: &Evaluation, value: impl Fn(&FigureKey) -> Option<f64>) -> Value {
     let mut root = Map::new();
     for (class, c) in e.classes.iter().enumerate() {
+        if !is_evaluated(c) {
+            continue;
+        }
         let mut metrics = Map::new();
         for metric in Metric::ALL {
             let mut by_iou = Map::new();
@@ -561,6 +572,13 @@ fn class_tables(
     use std::fmt::Write;
     for (class, c) in e.classes.iter().enumerate() {
         let name = c.spec.class.name();
+        if !is_evaluated(c) {
+            let _ = writeln!(
+                s,
+                "\n{name}: no objects and no detections in the split: not evaluated"
+            );
+            continue;
+        }
         if counts {
             let _ = writeln!(
                 s,

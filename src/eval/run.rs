@@ -30,6 +30,8 @@ pub struct Run {
     pub oracles: Vec<OracleRun>,
     /// Frames without a result file (counted as without detections).
     pub missing: usize,
+    /// Lines of classes not evaluated, by class, over the split's files.
+    pub not_evaluated: Vec<(ObjectClass, usize)>,
 }
 
 /// Where the detections of an evaluation come from.
@@ -215,18 +217,26 @@ pub fn load_run(
     truth: &[LoadedTruth],
 ) -> anyhow::Result<(Run, Vec<Problem>)> {
     let split = &setup.split;
+    let evaluated: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
     let loaded: Vec<LoadedResults> = split
         .ids
         .par_iter()
-        .map(|id| load_results(dir, id))
+        .map(|id| load_results(dir, id, &evaluated))
         .collect();
     let mut problems = Vec::new();
     let mut missing = 0;
+    let mut not_evaluated: Vec<(ObjectClass, usize)> = Vec::new();
     let mut frames = Vec::with_capacity(loaded.len());
     let mut det_lines = Vec::with_capacity(loaded.len());
     for (l, t) in loaded.into_iter().zip(truth) {
         problems.extend(l.problems);
         missing += usize::from(l.missing);
+        for (c, n) in l.not_evaluated {
+            match not_evaluated.iter_mut().find(|(k, _)| *k == c) {
+                Some((_, m)) => *m += n,
+                None => not_evaluated.push((c, n)),
+            }
+        }
         frames.push(Frame {
             ground_truth: t.ground_truth.clone(),
             detections: l.detections,
@@ -244,6 +254,7 @@ pub fn load_run(
         evaluations,
         oracles,
         missing,
+        not_evaluated,
     };
     Ok((run, problems))
 }

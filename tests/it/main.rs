@@ -15,6 +15,8 @@ mod fix_boxes;
 mod format_doc;
 mod formats;
 mod fuzz;
+mod reliability;
+mod serve;
 mod shared_data;
 mod show;
 mod stats_cli;
