@@ -68,14 +68,23 @@ impl ObjectClass {
     /// A KITTI class or one named before by [`ObjectClass::intern`], by its
     /// exact, case-sensitive spelling.
     pub fn from_name(name: &str) -> Option<ObjectClass> {
-        if let Some(c) = ObjectClass::KITTI.iter().find(|c| c.name == name) {
-            return Some(*c);
-        }
-        let extra = EXTRA_CLASSES.lock().unwrap_or_else(|e| e.into_inner());
-        extra
-            .iter()
-            .position(|&n| n == name)
-            .map(|i| ObjectClass::kitti(ObjectClass::KITTI.len() as u32 + i as u32, extra[i]))
+        ObjectClass::kitti_named(name).or_else(|| {
+            let extra = EXTRA_CLASSES.lock().unwrap_or_else(|e| e.into_inner());
+            ObjectClass::extra_named(&extra, name)
+        })
+    }
+
+    fn kitti_named(name: &str) -> Option<ObjectClass> {
+        ObjectClass::KITTI.iter().find(|c| c.name == name).copied()
+    }
+
+    /// The class of `name` among the names added beyond KITTI's.
+    fn extra_named(extra: &[&'static str], name: &str) -> Option<ObjectClass> {
+        let i = extra.iter().position(|&n| n == name)?;
+        Some(ObjectClass::kitti(
+            (ObjectClass::KITTI.len() + i) as u32,
+            extra[i],
+        ))
     }
 
     /// The class named `name`, added to the vocabulary if it is new (a
@@ -89,27 +98,22 @@ impl ObjectClass {
                 name.escape_debug()
             ));
         }
-        if let Some(c) = ObjectClass::from_name(name) {
+        if let Some(c) = ObjectClass::kitti_named(name) {
             return Ok(c);
         }
+        // One lock for the look-up and the insertion, so two threads
+        // naming the same new class get one rank.
         let mut extra = EXTRA_CLASSES.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(i) = extra.iter().position(|&n| n == name) {
-            return Ok(ObjectClass::kitti(
-                ObjectClass::KITTI.len() as u32 + i as u32,
-                extra[i],
-            ));
+        if let Some(c) = ObjectClass::extra_named(&extra, name) {
+            return Ok(c);
         }
         if extra.len() >= MAX_EXTRA_CLASSES {
             return Err(format!(
                 "more than {MAX_EXTRA_CLASSES} class names beyond KITTI's"
             ));
         }
-        let leaked: &'static str = Box::leak(name.to_string().into_boxed_str());
-        extra.push(leaked);
-        Ok(ObjectClass::kitti(
-            (ObjectClass::KITTI.len() + extra.len() - 1) as u32,
-            leaked,
-        ))
+        extra.push(Box::leak(name.to_string().into_boxed_str()));
+        Ok(ObjectClass::extra_named(&extra, name).expect("just added"))
     }
 
     /// The eight classes of objects (every class but DontCare, which marks

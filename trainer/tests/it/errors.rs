@@ -170,7 +170,7 @@ fn a_closed_stdout_pipe_exits_0_and_other_errors_2() {
     assert_eq!(epipe.kind(), std::io::ErrorKind::BrokenPipe);
 
     let closed: anyhow::Result<Outcome> = Err(epipe).context("cannot write to standard output");
-    assert!(kitti_prep::commands::is_broken_pipe(
+    assert!(kitti_prep::outcome::is_broken_pipe(
         closed.as_ref().unwrap_err()
     ));
     assert_eq!(kitti_train::exit_code(closed), 0);

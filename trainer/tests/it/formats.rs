@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use clap::Parser;
-use kitti_prep::commands::Outcome;
+use kitti_prep::outcome::Outcome;
 
 #[path = "../../../tests/it/format_doc.rs"]
 mod format_doc;
