@@ -20,7 +20,12 @@ pub struct Cli {
 pub enum Command {
     Validate(crate::commands::validate::ValidateArgs),
     FixBoxes(crate::commands::fix_boxes::FixBoxesArgs),
+    #[cfg(all(feature = "tables", feature = "plots"))]
     Stats(crate::commands::stats::StatsArgs),
+    /// The statistics tables and plots: not in this build (it needs the
+    /// `tables` and `plots` features; `cargo build` has them by default).
+    #[cfg(not(all(feature = "tables", feature = "plots")))]
+    Stats(crate::commands::disabled::DisabledArgs),
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
     DepthEval(crate::commands::depth_eval::DepthEvalArgs),
@@ -33,12 +38,19 @@ pub enum Command {
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
     use crate::commands::{
-        check_aug, depth_eval, eval, fix_boxes, show, stats, submit, targets, validate,
+        check_aug, depth_eval, eval, fix_boxes, show, submit, targets, validate,
     };
     match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
-        Command::Stats(args) => stats::run(&args),
+        #[cfg(all(feature = "tables", feature = "plots"))]
+        Command::Stats(args) => crate::commands::stats::run(&args),
+        #[cfg(not(all(feature = "tables", feature = "plots")))]
+        Command::Stats(_) => Err(crate::features::missing(
+            "tables` and `plots",
+            "polars, plotters",
+            "kitti-prep stats",
+        )),
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::DepthEval(args) => depth_eval::run(&args),

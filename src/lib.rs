@@ -4,21 +4,29 @@
 //! - [`geometry`]: pure math (boxes, projection, clipping, angles, depth).
 //! - [`kitti`]: the KITTI file formats and dataset layout.
 //! - [`targets`]: pure target encoders and the `.npy` writer.
-//! - [`stats`]: the object table and the statistics tables (polars).
+//! - [`stats`]: the object table and the statistics tables (polars; the
+//!   `tables` feature).
 //! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
 //! - [`rng`]: the one seeded generator (SplitMix64).
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
 //! - [`commands`]: one module per subcommand, each a thin layer over these.
+//!
+//! Cargo features (all on by default, off in the Python package):
+//! `tables` (polars: `stats`, Parquet outputs), `plots` (plotters: PNG
+//! charts), `submit` (zip: `submit`'s archive). Without one, what needs it
+//! fails with an error naming the feature ([`features`]).
 
 pub mod cli;
 pub mod commands;
 pub mod draw;
 pub mod eval;
+pub mod features;
 pub mod geometry;
 pub mod io;
 pub mod kitti;
 pub mod plot;
 pub mod problem;
 pub mod rng;
+#[cfg(feature = "tables")]
 pub mod stats;
 pub mod targets;

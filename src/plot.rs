@@ -1,6 +1,7 @@
 //! Shared plotting setup: PNG charts with an embedded font, so no system
 //! fonts are needed (DejaVu Sans, see `assets/fonts/LICENSE-DejaVu.txt`).
 
+#[cfg(feature = "plots")]
 use std::sync::Once;
 
 /// DejaVu Sans, embedded in the binary.
@@ -9,10 +10,12 @@ pub const FONT_TTF: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 /// The font family name charts use; registered by [`register_fonts`].
 pub const FONT_FAMILY: &str = "sans-serif";
 
+#[cfg(feature = "plots")]
 static REGISTER: Once = Once::new();
 
 /// Registers the embedded font with plotters (idempotent). Call before
 /// drawing any text with plotters.
+#[cfg(feature = "plots")]
 pub fn register_fonts() {
     REGISTER.call_once(|| {
         for style in [
@@ -25,7 +28,7 @@ pub fn register_fonts() {
     });
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "plots"))]
 mod tests {
     use super::*;
     use plotters::prelude::*;

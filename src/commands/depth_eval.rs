@@ -571,11 +571,7 @@ fn write_rows(dir: &Path, ids: &[String], rows: &[ObjectRow]) -> anyhow::Result<
     let csv_path = dir.join("depth_objects.csv");
     crate::io::write_atomic(&csv_path, &csv)
         .with_context(|| format!("{}: cannot write", csv_path.display()))?;
-    crate::stats::render::write_csv_as_parquet(
-        &csv,
-        &OBJECT_COLUMNS,
-        &dir.join("depth_objects.parquet"),
-    )
+    crate::features::write_csv_as_parquet(&csv, &OBJECT_COLUMNS, &dir.join("depth_objects.parquet"))
 }
 
 #[cfg(test)]

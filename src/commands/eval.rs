@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use clap::Args;
+#[cfg(feature = "plots")]
 use image::ImageEncoder;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
@@ -926,9 +927,7 @@ fn write_matches(
     match format {
         MatchesFormat::Csv => crate::io::write_atomic(path, &csv)
             .with_context(|| format!("{}: cannot write", path.display())),
-        MatchesFormat::Parquet => {
-            crate::stats::render::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path)
-        }
+        MatchesFormat::Parquet => crate::features::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path),
     }
 }
 
@@ -1410,7 +1409,9 @@ fn class_tables(
     }
 }
 
-/// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric.
+/// Writes `pr_<class>_<metric>.csv` and `.png` for every class and metric
+/// (the `.png` only with the `plots` feature: the Python package writes the
+/// CSV files).
 pub fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let jobs: Vec<(&ClassResult, Metric)> = e
@@ -1425,13 +1426,23 @@ pub fn write_curves(e: &Evaluation, dir: &Path) -> anyhow::Result<()> {
             let csv_path = dir.join(format!("{stem}.csv"));
             crate::io::write_atomic(&csv_path, &curves_csv(c, m)?)
                 .map_err(|e| format!("{}: {e}", csv_path.display()))?;
-            let png_path = dir.join(format!("{stem}.png"));
-            let png = render_curves(c, m)?;
-            crate::io::write_atomic(&png_path, &png)
-                .map_err(|e| format!("{}: {e}", png_path.display()))
+            write_curve_png(dir, &stem, c, m)
         })
         .collect::<Result<Vec<()>, String>>()
         .map_err(anyhow::Error::msg)?;
+    Ok(())
+}
+
+#[cfg(feature = "plots")]
+fn write_curve_png(dir: &Path, stem: &str, c: &ClassResult, m: Metric) -> Result<(), String> {
+    let png_path = dir.join(format!("{stem}.png"));
+    let png = render_curves(c, m)?;
+    crate::io::write_atomic(&png_path, &png).map_err(|e| format!("{}: {e}", png_path.display()))
+}
+
+/// Without the `plots` feature the curves are the CSV files only.
+#[cfg(not(feature = "plots"))]
+fn write_curve_png(_: &Path, _: &str, _: &ClassResult, _: Metric) -> Result<(), String> {
     Ok(())
 }
 
@@ -1504,6 +1515,7 @@ pub fn curves_csv(c: &ClassResult, m: Metric) -> Result<Vec<u8>, String> {
 /// The interpolated curves of one class and metric as a PNG: recall steps
 /// on x, precision (orientation similarity for AOS) on y; R40 curves per
 /// difficulty, solid at the official IoU and dashed at the loose one.
+#[cfg(feature = "plots")]
 pub fn render_curves(c: &ClassResult, m: Metric) -> Result<Vec<u8>, String> {
     use plotters::prelude::*;
     crate::plot::register_fonts();

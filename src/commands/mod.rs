@@ -8,12 +8,14 @@
 pub mod args;
 pub mod check_aug;
 pub mod depth_eval;
+pub mod disabled;
 pub mod eval;
 pub mod fix_boxes;
 pub mod frame;
 pub mod result_dir;
 pub mod results;
 pub mod show;
+#[cfg(all(feature = "tables", feature = "plots"))]
 pub mod stats;
 pub mod submit;
 pub mod targets;

@@ -3,7 +3,6 @@
 //! The line rules are the library's (`crate::kitti::results`); this module
 //! checks the file set, gathers the problems and writes the zip.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
@@ -150,9 +149,21 @@ fn safetensors_metadata(file: &Path) -> anyhow::Result<serde_json::Map<String, s
         .unwrap_or_default())
 }
 
+/// Without the `submit` feature: an error naming it.
+#[cfg(not(feature = "submit"))]
+pub fn build_zip(_files: &[(String, &[u8])]) -> anyhow::Result<Vec<u8>> {
+    Err(crate::features::missing(
+        "submit",
+        "zip",
+        "the submission zip",
+    ))
+}
+
 /// Builds the zip in memory: `files` (name, bytes) in the order given,
 /// deflated, each with the same timestamp and mode.
+#[cfg(feature = "submit")]
 pub fn build_zip(files: &[(String, &[u8])]) -> anyhow::Result<Vec<u8>> {
+    use std::io::Write as _;
     use zip::write::SimpleFileOptions;
     let options = SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
@@ -175,6 +186,13 @@ pub fn build_zip(files: &[(String, &[u8])]) -> anyhow::Result<Vec<u8>> {
 }
 
 pub fn run(args: &SubmitArgs) -> anyhow::Result<Outcome> {
+    if cfg!(not(feature = "submit")) {
+        return Err(crate::features::missing(
+            "submit",
+            "zip",
+            "kitti-prep submit",
+        ));
+    }
     let dir = &args.result_dir;
     if !dir.is_dir() {
         anyhow::bail!("{} is not a folder", dir.display());

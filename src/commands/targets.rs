@@ -268,6 +268,13 @@ impl TryFrom<&TargetsArgs> for TargetConfig {
 }
 
 pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
+    if cfg!(not(feature = "tables")) {
+        return Err(crate::features::missing(
+            "tables",
+            "polars",
+            "kitti-prep targets (its objects.parquet)",
+        ));
+    }
     let cfg = TargetConfig::try_from(args)?;
     let ds = Dataset::open(&args.root)?;
     let split = ds.split(Some(&args.split))?;
@@ -542,7 +549,7 @@ fn samples_objects<'a>(
 /// The object table as Parquet: the CSV read back by polars, so both files
 /// hold the same rows and columns (ids stay strings, empty fields nulls).
 fn write_objects_parquet(csv_bytes: &[u8], path: &Path) -> anyhow::Result<()> {
-    crate::stats::render::write_csv_as_parquet(csv_bytes, &OBJECT_COLUMNS, path)
+    crate::features::write_csv_as_parquet(csv_bytes, &OBJECT_COLUMNS, path)
 }
 
 #[cfg(test)]

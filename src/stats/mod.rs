@@ -5,6 +5,7 @@
 //! assembles and groups.
 
 pub mod objects;
+#[cfg(feature = "plots")]
 pub mod plots;
 pub mod render;
 pub mod spread;
