@@ -32,6 +32,7 @@ pub enum Command {
     Show(crate::commands::show::ShowArgs),
     CheckAug(crate::commands::check_aug::CheckAugArgs),
     Submit(crate::commands::submit::SubmitArgs),
+    CacheImages(crate::commands::cache_images::CacheImagesArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
@@ -57,6 +58,7 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
         Command::Show(args) => show::run(&args),
         Command::CheckAug(args) => check_aug::run(&args),
         Command::Submit(args) => submit::run(&args),
+        Command::CacheImages(args) => crate::commands::cache_images::run(&args),
     }
 }
 

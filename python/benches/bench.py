@@ -12,6 +12,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -43,6 +44,19 @@ def main():
         best, med = per_item(fx, 20)
         print(f"ds[i] with image (decode, warp to 1280x384, normalise), augment={augment}, "
               f"6 fixture frames: best {best * 1e3:.2f} ms, median {med * 1e3:.2f} ms per item")
+    # The decoded-image cache of the same frames (kitti-prep cache-images).
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "trainval.kpimg"
+        subprocess.run([cli, "cache-images", REPO / "fixtures" / "kitti", "--split", "trainval",
+                        "--out", cache], check=True, capture_output=True)
+        per_frame = cache.stat().st_size / 6
+        for augment in (False, True):
+            fx = kitti_prep.Dataset(REPO / "fixtures" / "kitti", "trainval", augment=augment,
+                                    image_cache=cache)
+            best, med = per_item(fx, 20)
+            print(f"ds[i] with image from the cache (warp to 1280x384, normalise), augment={augment}, "
+                  f"6 fixture frames: best {best * 1e3:.2f} ms, median {med * 1e3:.2f} ms per item; "
+                  f"cache {per_frame / 1e6:.2f} MB a frame")
     fx = kitti_prep.Dataset(REPO / "fixtures" / "kitti", "trainval", load_images=False)
     best, med = per_item(fx, 10)
     print(f"ds[i] without image, same 6 frames: best {best * 1e3:.3f} ms, median {med * 1e3:.3f} ms")

@@ -431,6 +431,21 @@ def _torch_worker_seed() -> Optional[int]:
     return None if info is None else int(info.seed)
 
 
+def _distributed_rank() -> int:
+    """This process's rank in a torch.distributed job: the initialised
+    process group's, else ``$RANK`` (torchrun sets it, and DataLoader
+    workers inherit it), else 0. torch is never imported here."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        dist = getattr(torch, "distributed", None)
+        if dist is not None and dist.is_available() and dist.is_initialized():
+            return int(dist.get_rank())
+    try:
+        return int(os.environ.get("RANK", "0"))
+    except ValueError:
+        return 0
+
+
 class Dataset:
     """The targets of ``kitti-prep targets``, one frame per item, with the
     network input image: a map-style dataset for
@@ -482,7 +497,10 @@ class Dataset:
         seed: the augmentation seed outside DataLoader workers; inside one,
             the worker's torch seed (``get_worker_info().seed``) seeds it, so
             a run with the same ``torch.manual_seed`` (or DataLoader
-            ``generator``) draws the same samples.
+            ``generator``) draws the same samples. In a ``torch.distributed``
+            job the rank (of the process group, else ``$RANK``) is mixed in,
+            so no two ranks draw the same augmentation; rank 0 draws what a
+            single process draws.
         classes: heatmap channels in order.
         boxes: ``"projected"`` (the 2D box of the projected 3D box, as
             fix-boxes) or ``"annotated"``.
@@ -497,6 +515,13 @@ class Dataset:
         image_sizes: a table of per-frame sizes, as the CLI's
             ``--image-sizes`` (e.g. ``image_sizes_derived.tsv``), for frames
             without a PNG.
+        image_cache: a file written by ``kitti-prep cache-images ROOT
+            --split SPLIT --out FILE``: the split's decoded images, read
+            (memory-mapped) instead of decoding the PNGs, the same pixels.
+            Every frame is checked against its PNG (size in bytes and
+            modification time) when the dataset is made and at every item;
+            a changed PNG raises ``ValueError`` naming it, never a stale
+            image.
         **target_options: every other flag of ``kitti-prep targets``,
             underscores for dashes: ``stride``, ``center="3d"|"2d"``,
             ``max_objects``, ``depth_range=(2, 65)``,
@@ -528,6 +553,7 @@ class Dataset:
         maps: bool = False,
         load_images: bool = True,
         image_sizes: Optional[PathLike] = None,
+        image_cache: Optional[PathLike] = None,
         **target_options: Any,
     ) -> None:
         self._args: Dict[str, Any] = dict(
@@ -542,6 +568,7 @@ class Dataset:
             maps=maps,
             load_images=load_images,
             image_sizes=image_sizes,
+            image_cache=image_cache,
             **target_options,
         )
         if depth not in ("monodle", "geometric"):
@@ -552,6 +579,10 @@ class Dataset:
         _need_dir(root_s, "dataset root")
         if image_sizes is not None:
             _need_file(_fspath(image_sizes), "image size table")
+        if image_cache is not None:
+            if not load_images:
+                raise ValueError("image_cache= serves images: it needs load_images=True")
+            _need_file(_fspath(image_cache), "image cache")
         for key in ("out", "split", "resolution", "classes", "boxes", "maps", "image_sizes",
                     "augment", "seed", "depth_convention"):
             if key in target_options:
@@ -569,9 +600,15 @@ class Dataset:
             "Dataset",
         )
         argv += _flags(target_options, _TARGET_FLAGS, "Dataset")
-        self._native = _native.NativeDataset(argv, bool(load_images), depth)
+        self._native = _native.NativeDataset(
+            argv,
+            bool(load_images),
+            depth,
+            None if image_cache is None else _fspath(image_cache),
+        )
+        self.image_cache: Optional[str] = None if image_cache is None else _fspath(image_cache)
         self._rng: Optional[np.random.Generator] = None
-        self._rng_key: Optional[int] = None
+        self._rng_key: Optional[Tuple[int, int]] = None
         self.root = root_s
         self.split = _fspath(split)
         self.resolution: Tuple[int, int] = self._args["resolution"]
@@ -583,6 +620,13 @@ class Dataset:
         self.classes: Tuple[str, ...] = tuple(self._native.classes)
         #: (width, height) of the heatmap.
         self.output_size: Tuple[int, int] = tuple(self._native.output_size)
+        #: Mean 3D size (h, w, l) per heatmap channel, metres: what
+        #: ``size_3d`` is the residual to.
+        self.mean_sizes: Tuple[Tuple[float, float, float], ...] = tuple(
+            tuple(m) for m in self._native.mean_sizes
+        )
+        #: Network input pixels per heatmap cell.
+        self.stride: int = int(self._native.stride)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -600,13 +644,18 @@ class Dataset:
 
     def _draw_seed(self) -> int:
         """The seed of one random sample: drawn from a generator seeded by
-        the DataLoader worker's torch seed (``seed`` outside a worker), made
-        anew when this process's seed is not the one it was made with (a
-        forked worker starts with its parent's state)."""
-        key = _torch_worker_seed()
-        key = self.seed if key is None else key
+        the DataLoader worker's torch seed (``seed`` outside a worker) and,
+        in a distributed job, the rank (every rank seeds torch alike, so
+        its workers' seeds would repeat across ranks), made anew when this
+        process's key is not the one it was made with (a forked worker
+        starts with its parent's state)."""
+        seed = _torch_worker_seed()
+        seed = self.seed if seed is None else seed
+        rank = _distributed_rank()
+        key = (seed, rank)
         if self._rng is None or self._rng_key != key:
-            self._rng = np.random.default_rng(key)
+            # Rank 0 (and a single process) keeps the generator of `seed`.
+            self._rng = np.random.default_rng(seed if rank == 0 else [seed, rank])
             self._rng_key = key
         return int(self._rng.integers(0, 2**63))
 

@@ -35,6 +35,7 @@ use kitti_prep::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInpu
 use kitti_prep::targets::augment::seeded_samples;
 use kitti_prep::targets::encode::{Augment, SampleSpec, TargetConfig};
 use kitti_prep::targets::image::{read_rgb, warp_normalise};
+use kitti_prep::targets::image_cache::ImageCache;
 
 /// Columns of a label matrix, in file order without the type: what the
 /// Python layer stacks from a `read_label` dict (a 15th column, the score,
@@ -432,6 +433,8 @@ struct NativeDataset {
     specs: Vec<&'static ArraySpec>,
     load_images: bool,
     convention: DepthConvention,
+    /// Decoded images (`kitti-prep cache-images`), read instead of the PNGs.
+    cache: Option<ImageCache>,
 }
 
 /// How an item is augmented.
@@ -509,9 +512,17 @@ impl NativeDataset {
             if !self.ds.pngs.contains(id) {
                 return Err(SampleError::NotFound(path, "image"));
             }
-            let (w, h, rgb) =
-                read_rgb(&path).map_err(|e| SampleError::Invalid(format!("{e:#}")))?;
-            Some(warp_normalise(w, h, &rgb, &sample.transform((w, h))))
+            let invalid = |e: anyhow::Error| SampleError::Invalid(format!("{e:#}"));
+            match &self.cache {
+                Some(cache) => {
+                    let (w, h, rgb) = cache.rgb(id, &path).map_err(invalid)?;
+                    Some(warp_normalise(w, h, rgb, &sample.transform((w, h))))
+                }
+                None => {
+                    let (w, h, rgb) = read_rgb(&path).map_err(invalid)?;
+                    Some(warp_normalise(w, h, &rgb, &sample.transform((w, h))))
+                }
+            }
         } else {
             None
         };
@@ -529,9 +540,16 @@ type ArrayEntry<'py> = (
 #[pymethods]
 impl NativeDataset {
     /// `argv`: the flags of `kitti-prep targets` (ROOT --split S --out X
-    /// ...), parsed by its clap definition.
+    /// ...), parsed by its clap definition. `image_cache`: a file of
+    /// `kitti-prep cache-images` holding the split's decoded images.
     #[new]
-    fn new(argv: Vec<String>, load_images: bool, convention: &str) -> PyResult<Self> {
+    #[pyo3(signature = (argv, load_images, convention, image_cache=None))]
+    fn new(
+        argv: Vec<String>,
+        load_images: bool,
+        convention: &str,
+        image_cache: Option<PathBuf>,
+    ) -> PyResult<Self> {
         let convention = match convention {
             "monodle" => DepthConvention::Monodle,
             "geometric" => DepthConvention::Geometric,
@@ -555,6 +573,30 @@ impl NativeDataset {
             }
         }
         let sizes = args.sizes.load().map_err(value_error)?;
+        let cache = match image_cache {
+            None => None,
+            Some(path) => {
+                if !path.exists() {
+                    return Err(not_found(&path, "image cache"));
+                }
+                let cache = ImageCache::open(&path).map_err(value_error)?;
+                // Every frame of the split must be in it, from the PNG
+                // this dataset would decode: refused now rather than at
+                // the first item.
+                for id in &split.ids {
+                    let png = ds.image_path(id);
+                    if ds.pngs.contains(id) {
+                        cache.check(id, &png).map_err(value_error)?;
+                    } else if !cache.contains(id) {
+                        return Err(PyValueError::new_err(format!(
+                            "{}: frame {id} is not in the image cache",
+                            path.display()
+                        )));
+                    }
+                }
+                Some(cache)
+            }
+        };
         Ok(NativeDataset {
             ds,
             ids: split.ids,
@@ -563,6 +605,7 @@ impl NativeDataset {
             specs: array_specs(args.maps, true).collect(),
             load_images,
             convention,
+            cache,
         })
     }
 
@@ -586,6 +629,23 @@ impl NativeDataset {
     #[getter]
     fn output_size(&self) -> (usize, usize) {
         self.cfg.output_size()
+    }
+
+    /// Mean 3D size (h, w, l, metres) per heatmap channel: what `size_3d`
+    /// is the residual to (the `mean_size` option).
+    #[getter]
+    fn mean_sizes(&self) -> Vec<[f64; 3]> {
+        self.cfg
+            .classes
+            .iter()
+            .map(|c| self.cfg.mean_sizes.of(*c))
+            .collect()
+    }
+
+    /// Network input pixels per output cell.
+    #[getter]
+    fn stride(&self) -> u32 {
+        self.cfg.stride
     }
 
     /// Item `i`: (image `[3, H, W]` float32 or None, the arrays of the

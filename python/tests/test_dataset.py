@@ -295,3 +295,23 @@ def test_bad_augment_parameters():
     # Everything moved out of the image: an empty sample, not an error.
     far = kitti_prep.Dataset(FIXTURES, "train", augment={"shift": (1e5, 0)}, load_images=False)
     assert far[0][1]["mask_2d"].sum() == 0
+
+
+def test_ranks_draw_different_augmentations(monkeypatch):
+    # Every rank of a torch.distributed job seeds torch alike; the rank
+    # ($RANK when no process group is initialised here) is mixed in, and
+    # rank 0 draws what a single process draws.
+    def draws():
+        ds = kitti_prep.Dataset(FIXTURES, "trainval", augment=True, seed=5, load_images=False)
+        return [tuple(ds[i % len(ds)][2]["augment"]) for i in range(24)]
+
+    monkeypatch.delenv("RANK", raising=False)
+    alone = draws()
+    monkeypatch.setenv("RANK", "0")
+    assert draws() == alone
+    monkeypatch.setenv("RANK", "1")
+    rank1 = draws()
+    monkeypatch.setenv("RANK", "2")
+    rank2 = draws()
+    assert rank1 != alone and rank2 != alone and rank1 != rank2
+    assert len(set(rank1) & set(alone)) <= 2  # plain samples (no flip, no crop) may repeat

@@ -6,6 +6,7 @@
 //! result folders for evaluation) or the library.
 
 pub mod args;
+pub mod cache_images;
 pub mod check_aug;
 pub mod depth_eval;
 pub mod disabled;

@@ -4,7 +4,8 @@
 //! `encode` is pure (label + camera in, targets out), `augment` applies an
 //! augmented sample to a frame (labels, calibration, image), `image` builds
 //! the normalised network input from a PNG by the sample's transform,
-//! `arrays` declares every output array once and fills a frame's slabs,
+//! `image_cache` is the memory-mapped file of decoded images
+//! (`kitti-prep cache-images`), `arrays` declares every output array once and fills a frame's slabs,
 //! `objects` writes the object table, `manifest` is the typed
 //! `manifest.json`, and `npy` writes arrays as `.npy` files through memory
 //! maps.
@@ -13,6 +14,7 @@ pub mod arrays;
 pub mod augment;
 pub mod encode;
 pub mod image;
+pub mod image_cache;
 pub mod manifest;
 pub mod npy;
 pub mod objects;

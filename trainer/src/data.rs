@@ -20,6 +20,7 @@ use kitti_prep::kitti::{Calib, Dataset, ImageSizes, LabelFile};
 use kitti_prep::targets::arrays::{encode_into, ArraySpec, FrameInput, ARRAYS};
 use kitti_prep::targets::augment::sample_rng;
 use kitti_prep::targets::encode::{SampleSpec, TargetConfig};
+use kitti_prep::targets::image_cache::ImageCache as ImageFile;
 
 pub use kitti_prep::targets::manifest::{ArrayRecord, Manifest};
 
@@ -51,6 +52,8 @@ pub struct TargetSet {
     /// `(h, w, l)` per heatmap channel, from the manifest's `mean_size`.
     pub mean_sizes: Vec<[f32; 3]>,
     images: ImageSource,
+    /// Decoded images (`kitti-prep cache-images`), read instead of the PNGs.
+    image_cache: Option<ImageFile>,
 }
 
 /// Finds the folder holding manifest.json: DIR itself, or its only
@@ -155,7 +158,21 @@ impl TargetSet {
             max_objects,
             mean_sizes,
             images,
+            image_cache: None,
         })
+    }
+
+    /// Reads the images from a `kitti-prep cache-images` file from now on.
+    /// Every frame of the set must be in it, from the PNG that would be
+    /// decoded otherwise (same size in bytes and modification time);
+    /// [`rgb`](Self::rgb) checks that again at every read.
+    pub fn use_image_cache(&mut self, path: &Path) -> anyhow::Result<()> {
+        let cache = ImageFile::open(path)?;
+        for id in &self.manifest.frames {
+            cache.check(id, &self.images.path(id))?;
+        }
+        self.image_cache = Some(cache);
+        Ok(())
     }
 
     pub fn len(&self) -> usize {
@@ -190,7 +207,13 @@ impl TargetSet {
     pub fn rgb(&self, i: usize) -> anyhow::Result<(u32, u32, Vec<u8>)> {
         let id = &self.manifest.frames[i];
         let path = self.images.path(id);
-        let (w, h, rgb) = read_rgb(&path)?;
+        let (w, h, rgb) = match &self.image_cache {
+            Some(cache) => {
+                let (w, h, px) = cache.rgb(id, &path)?;
+                (w, h, px.to_vec())
+            }
+            None => read_rgb(&path)?,
+        };
         let size = self.i64s("image_size", i);
         if (w as i64, h as i64) != (size[0], size[1]) {
             bail!(

@@ -87,6 +87,14 @@ pub struct FitArgs {
     #[arg(long, default_value_t = 32)]
     pub width: usize,
 
+    /// Start from the weights of this checkpoint (kitti-train's, or one
+    /// written by `python -m kitti_prep.train`) instead of a fresh
+    /// initialisation: it must have this run's model configuration (--width,
+    /// --geo, the targets' classes, mean sizes and resolution). Adam starts
+    /// afresh and epochs count from 0.
+    #[arg(long, value_name = "CKPT")]
+    pub init: Option<PathBuf>,
+
     /// Seed of the weight initialisation and of the frame order.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -99,6 +107,14 @@ pub struct FitArgs {
     /// MiB (otherwise every step decodes its images).
     #[arg(long, value_name = "MIB", default_value_t = 2048)]
     pub cache_mib: usize,
+
+    /// Read the images from this file of decoded images (`kitti-prep
+    /// cache-images ROOT --split SPLIT --out FILE` for the targets' split)
+    /// instead of decoding the PNGs: the same pixels, memory-mapped. Every
+    /// frame is checked against its PNG under --images (size and
+    /// modification time); a changed PNG stops the run.
+    #[arg(long, value_name = "FILE")]
+    pub image_cache: Option<PathBuf>,
 
     /// Stop after this many steps (for benchmarks and smoke tests).
     #[arg(long, value_name = "N")]
@@ -267,7 +283,11 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     {
         bail!("--out must not be an input folder");
     }
-    let set = TargetSet::open(&args.targets, &args.images)?;
+    let mut set = TargetSet::open(&args.targets, &args.images)?;
+    if let Some(path) = &args.image_cache {
+        set.use_image_cache(path)
+            .with_context(|| format!("--image-cache {}", path.display()))?;
+    }
     if set.is_empty() {
         bail!("{}: the split has no frames", set.dir.display());
     }
@@ -308,6 +328,19 @@ pub fn run(args: &FitArgs) -> anyhow::Result<()> {
     let builder = Builder::new(args.seed, &device, DType::F32);
     let net = Network::new(&builder, config.clone())?;
     let store = builder.store.clone();
+    if let Some(path) = &args.init {
+        let (theirs, tensors) = crate::ckpt::load(path, &device)?;
+        if theirs != config {
+            bail!(
+                "--init {}: its model configuration {theirs:?} is not this run's {config:?}",
+                path.display()
+            );
+        }
+        store
+            .borrow()
+            .load(&tensors)
+            .with_context(|| format!("--init {}", path.display()))?;
+    }
     let vars = store.borrow().params.values().cloned().collect();
     let mut opt = Adam::new(vars, args.lr, args.weight_decay)?;
     let ckpt_dir = args.out.join("checkpoints");

@@ -1,0 +1,124 @@
+//! `kitti-prep cache-images`: decodes the PNGs of a split once into one
+//! memory-mappable file ([`crate::targets::image_cache`]) that
+//! `kitti_prep.Dataset(image_cache=...)` and `kitti-train fit
+//! --image-cache` read instead of decoding every epoch.
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use clap::Args;
+use serde_json::json;
+
+use super::args::ReportFormat;
+use super::Outcome;
+use crate::errln;
+use crate::io::{refuse_overlap, write_stdout};
+use crate::kitti::Dataset;
+use crate::targets::image_cache::{write_cache, ImageCache};
+
+/// Decode the images of a split once into one memory-mappable cache file.
+///
+/// FILE holds every frame's 8-bit RGB pixels (H x W x 3, 1.4 MB a KITTI
+/// frame: about 5.2 GB for the 3712-frame train split), a frame table and
+/// a manifest with each PNG's size in bytes and modification time.
+/// `kitti_prep.Dataset(..., image_cache=FILE)` and `kitti-train fit
+/// --image-cache FILE` then read the pixels from it instead of decoding the
+/// PNGs every epoch, and refuse a frame whose PNG has changed since (another
+/// size or mtime) rather than serve it stale. The layout is in
+/// docs/formats.md. The file is written beside FILE and renamed into place
+/// when complete; an existing FILE is kept unless --force. Every frame of
+/// the split needs its PNG (exit 2 naming the first one missing).
+#[derive(Debug, Clone, Args)]
+pub struct CacheImagesArgs {
+    /// Dataset root: a folder with image_2/, or one holding training/ (and
+    /// ImageSets/).
+    pub root: PathBuf,
+
+    /// Split to cache: a name (reads ImageSets/NAME.txt) or a file of ids.
+    /// Default: every frame in label_2/.
+    #[arg(long, value_name = "SPLIT")]
+    pub split: Option<String>,
+
+    /// The cache file to write (outside the image folder).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+
+    /// Replace FILE when it exists.
+    #[arg(long)]
+    pub force: bool,
+
+    /// Summary on standard output: text, or json (`{"out", "frames",
+    /// "pixel_bytes", "file_bytes", "bytes_per_frame"}`).
+    #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
+    pub format: ReportFormat,
+}
+
+pub fn run(args: &CacheImagesArgs) -> anyhow::Result<Outcome> {
+    let ds = Dataset::open(&args.root)?;
+    let split = ds.split(args.split.as_deref())?;
+    refuse_overlap("--out", &args.out, &[&ds.image_dir])?;
+    if args.out.is_dir() {
+        anyhow::bail!("--out {} is a folder; give a file name", args.out.display());
+    }
+    if args.out.exists() && !args.force {
+        anyhow::bail!(
+            "--out {} exists; it is kept (pass --force to replace it)",
+            args.out.display()
+        );
+    }
+    if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
+        anyhow::bail!(
+            "{}: no image for frame {missing} of split '{}' (every frame of a cached split needs its PNG)",
+            ds.image_path(missing).display(),
+            split.name
+        );
+    }
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create", parent.display()))?;
+    }
+    let frames: Vec<(String, PathBuf)> = split
+        .ids
+        .iter()
+        .map(|id| (id.clone(), ds.image_path(id)))
+        .collect();
+    let progress = indicatif::ProgressBar::new(frames.len() as u64);
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} frames {elapsed}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    progress.set_prefix("cache-images");
+    let summary = write_cache(
+        &args.out,
+        &frames,
+        &args.root.display().to_string(),
+        &split.name,
+        &|done| progress.set_position(done as u64),
+    )?;
+    progress.finish_and_clear();
+    // Read back what was written: the checks every reader makes.
+    ImageCache::open(&args.out)?;
+    let per_frame = summary.file_bytes / summary.frames.max(1) as u64;
+    match args.format {
+        ReportFormat::Json => write_stdout(&format!(
+            "{}\n",
+            json!({
+                "out": args.out.display().to_string(),
+                "frames": summary.frames,
+                "pixel_bytes": summary.pixel_bytes,
+                "file_bytes": summary.file_bytes,
+                "bytes_per_frame": per_frame,
+            })
+        ))?,
+        ReportFormat::Text => errln!(
+            "cache-images: {} frames of split '{}' decoded into {} ({:.1} MB, {:.2} MB a frame)",
+            summary.frames,
+            split.name,
+            args.out.display(),
+            summary.file_bytes as f64 / 1e6,
+            per_frame as f64 / 1e6
+        ),
+    }
+    Ok(Outcome::Success)
+}
