@@ -50,6 +50,7 @@ __all__ = [
     "evaluate",
     "evaluate_arrays",
     "Dataset",
+    "cache_images",
     "LABEL_FIELDS",
     "MONODLE_KEYS",
 ]
@@ -410,6 +411,27 @@ def evaluate_arrays(
             raise ValueError(f"predictions of frame {fid}: {e}") from None
     argv = _eval_argv(gt_dir, _fspath(gt_dir), split, classes, options, "evaluate_arrays")
     return _eval_result(_native.evaluate_arrays(argv, given), on_error)
+
+
+def cache_images(
+    root: PathLike,
+    split: Optional[PathLike],
+    out: PathLike,
+    *,
+    force: bool = False,
+) -> Dict[str, int]:
+    """Decode the images of a split once into a cache file for
+    ``Dataset(..., image_cache=out)``: ``kitti-prep cache-images ROOT
+    --split SPLIT --out OUT`` (the same code and file). ``split=None``:
+    every frame. An existing ``out`` is kept unless ``force``; ``out`` may
+    not lie in the image folder.
+
+    Returns:
+        ``{"frames": N, "file_bytes": B}``.
+    """
+    frames, size = _native.cache_images(
+        _fspath(root), None if split is None else _fspath(split), _fspath(out), bool(force))
+    return {"frames": int(frames), "file_bytes": int(size)}
 
 
 # Arrays of the `kitti-prep targets` table that MonoDLE names otherwise.

@@ -713,6 +713,54 @@ impl NativeDataset {
     }
 }
 
+/// `kitti-prep cache-images ROOT --split SPLIT --out OUT [--force]`: the
+/// split's decoded images into one cache file; returns (frames, file bytes).
+#[pyfunction]
+#[pyo3(signature = (root, split, out, force=false))]
+fn cache_images(
+    py: Python<'_>,
+    root: PathBuf,
+    split: Option<String>,
+    out: PathBuf,
+    force: bool,
+) -> PyResult<(usize, u64)> {
+    if !root.exists() {
+        return Err(not_found(&root, "dataset root"));
+    }
+    py.detach(|| -> anyhow::Result<(usize, u64)> {
+        let ds = Dataset::open(&root)?;
+        let split = ds.split(split.as_deref())?;
+        kitti_prep::io::refuse_overlap("out", &out, &[&ds.image_dir])?;
+        if out.exists() && !force {
+            anyhow::bail!(
+                "{} exists; it is kept (pass force=True to replace it)",
+                out.display()
+            );
+        }
+        if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
+            anyhow::bail!(
+                "{}: no image for frame {missing} of split '{}'",
+                ds.image_path(missing).display(),
+                split.name
+            );
+        }
+        let frames: Vec<(String, PathBuf)> = split
+            .ids
+            .iter()
+            .map(|id| (id.clone(), ds.image_path(id)))
+            .collect();
+        let s = kitti_prep::targets::image_cache::write_cache(
+            &out,
+            &frames,
+            &root.display().to_string(),
+            &split.name,
+            &|_| {},
+        )?;
+        Ok((s.frames, s.file_bytes))
+    })
+    .map_err(value_error)
+}
+
 #[pymodule]
 #[pyo3(name = "_native")]
 fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -722,6 +770,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(cli_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(cache_images, m)?)?;
     m.add_class::<NativeDataset>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

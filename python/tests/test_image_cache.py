@@ -15,8 +15,10 @@ import kitti_prep
 from conftest import FIXTURES, run_cli
 
 
-def cache_of(cli, root, split, out, *flags):
-    run_cli(cli, "cache-images", root, "--split", split, "--out", out, *flags)
+def cache_of(root, split, out, force=False):
+    """The package's cache_images (the command's code)."""
+    info = kitti_prep.cache_images(root, split, out, force=force)
+    assert info["file_bytes"] == out.stat().st_size
     return out
 
 
@@ -26,8 +28,8 @@ def copy_root(tmp_path):
     return root
 
 
-def test_cached_items_equal_decoded_items_and_the_layout_is_as_documented(cli, tmp_path):
-    cache = cache_of(cli, FIXTURES, "trainval", tmp_path / "trainval.kpimg")
+def test_cached_items_equal_decoded_items_and_the_layout_is_as_documented(tmp_path):
+    cache = cache_of(FIXTURES, "trainval", tmp_path / "trainval.kpimg")
     plain = kitti_prep.Dataset(FIXTURES, "trainval")
     cached = kitti_prep.Dataset(FIXTURES, "trainval", image_cache=cache)
     assert cached.image_cache == str(cache)
@@ -68,9 +70,9 @@ def test_cached_items_equal_decoded_items_and_the_layout_is_as_documented(cli, t
         assert np.array_equal(r1[i][0], r2[i][0])
 
 
-def test_a_touched_or_changed_png_is_refused(cli, tmp_path):
+def test_a_touched_or_changed_png_is_refused(tmp_path):
     root = copy_root(tmp_path)
-    cache = cache_of(cli, root, "trainval", tmp_path / "c.kpimg")
+    cache = cache_of(root, "trainval", tmp_path / "c.kpimg")
     ds = kitti_prep.Dataset(root, "trainval", image_cache=cache)
     ds[2]
     png = root / "training" / "image_2" / "000002.png"
@@ -87,13 +89,15 @@ def test_a_touched_or_changed_png_is_refused(cli, tmp_path):
     with pytest.raises(ValueError, match="changed since"):
         ds[2]
     # Written anew, it serves the new image.
-    cache_of(cli, root, "trainval", tmp_path / "c.kpimg", "--force")
+    with pytest.raises(ValueError, match="exists"):
+        cache_of(root, "trainval", tmp_path / "c.kpimg")
+    cache_of(root, "trainval", tmp_path / "c.kpimg", force=True)
     fresh = kitti_prep.Dataset(root, "trainval", image_cache=cache)
     assert np.array_equal(fresh[2][0], kitti_prep.Dataset(root, "trainval")[2][0])
 
 
-def test_bad_cache_files_raise_clearly(cli, tmp_path):
-    cache = cache_of(cli, FIXTURES, "trainval", tmp_path / "c.kpimg")
+def test_bad_cache_files_raise_clearly(tmp_path):
+    cache = cache_of(FIXTURES, "trainval", tmp_path / "c.kpimg")
     with pytest.raises(FileNotFoundError):
         kitti_prep.Dataset(FIXTURES, "trainval", image_cache=tmp_path / "none.kpimg")
     cut = tmp_path / "cut.kpimg"
@@ -107,9 +111,11 @@ def test_bad_cache_files_raise_clearly(cli, tmp_path):
     # A cache of another split lacks frames of this one.
     ids = tmp_path / "two.txt"
     ids.write_text("000000\n000001\n")
-    small = cache_of(cli, FIXTURES, str(ids), tmp_path / "two.kpimg")
+    small = cache_of(FIXTURES, str(ids), tmp_path / "two.kpimg")
     with pytest.raises(ValueError, match="frame 000002 is not in the image cache"):
         kitti_prep.Dataset(FIXTURES, "trainval", image_cache=small)
+    with pytest.raises(ValueError, match="inside the input"):
+        kitti_prep.cache_images(FIXTURES, "trainval", FIXTURES / "training" / "image_2" / "x.kpimg")
     with pytest.raises(ValueError, match="load_images=True"):
         kitti_prep.Dataset(FIXTURES, "trainval", image_cache=cache, load_images=False)
 
@@ -120,7 +126,7 @@ def test_the_command_guards_its_output(cli, tmp_path):
     p = run_cli(cli, "cache-images", root, "--split", "trainval", "--out", inside, ok=(2,))
     assert "inside the input" in p.stderr and not inside.exists()
     out = tmp_path / "c.kpimg"
-    cache_of(cli, root, "trainval", out)
+    run_cli(cli, "cache-images", root, "--split", "trainval", "--out", out)
     p = run_cli(cli, "cache-images", root, "--split", "trainval", "--out", out, ok=(2,))
     assert "exists" in p.stderr
     (root / "training" / "image_2" / "000005.png").unlink()
