@@ -71,7 +71,7 @@ def test_two_gloo_ranks_take_the_steps_of_one_process(tmp_path):
     fresh = tm.checkpoint_tensors(tm.Network(init.config))
     moved = sum(not np.allclose(a[k], fresh[k]) for k in a)
     assert moved > 0.9 * len(a), moved
-    assert meta_a["step"] == "6"
+    assert meta_a["kitti-train/step"] == "6"
     rows = (tmp_path / "two" / "log.csv").read_text().splitlines()
     assert len(rows) == 7 and rows[0].startswith("step,epoch,lr,geo_weight,total,heatmap")
     # The logged losses are the global batch's: equal in both runs.
@@ -91,7 +91,7 @@ def test_resume_continues_bit_for_bit(tmp_path):
     train(tmp_path / "resumed", *flags, "--epochs", "4", "--resume", ckpt)
     a, _ = tensors(tmp_path / "straight" / "model.safetensors")
     b, meta = tensors(tmp_path / "resumed" / "model.safetensors")
-    assert meta["step"] == "12"
+    assert meta["kitti-train/step"] == "12"
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert any(not np.array_equal(a[k], half[k]) for k in a)
