@@ -21,33 +21,59 @@ pub struct Cli {
 pub enum Command {
     Validate(crate::commands::validate::ValidateArgs),
     FixBoxes(crate::commands::fix_boxes::FixBoxesArgs),
+    #[cfg(all(feature = "tables", feature = "plots"))]
     Stats(crate::commands::stats::StatsArgs),
+    /// The statistics tables and plots: not in this build (it needs the
+    /// `tables` and `plots` features; `cargo build` has them by default).
+    #[cfg(not(all(feature = "tables", feature = "plots")))]
+    Stats(crate::commands::disabled::DisabledArgs),
     Targets(crate::commands::targets::TargetsArgs),
     Eval(crate::commands::eval::EvalArgs),
     DepthEval(crate::commands::depth_eval::DepthEvalArgs),
     Show(crate::commands::show::ShowArgs),
     CheckAug(crate::commands::check_aug::CheckAugArgs),
     Submit(crate::commands::submit::SubmitArgs),
+    #[cfg(all(feature = "tables", feature = "plots"))]
     Serve(crate::commands::serve::ServeArgs),
+    /// The dataset browser: not in this build (it needs the `tables` and
+    /// `plots` features; `cargo build` has them by default).
+    #[cfg(not(all(feature = "tables", feature = "plots")))]
+    Serve(crate::commands::disabled::DisabledArgs),
+    CacheImages(crate::commands::cache_images::CacheImagesArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
 /// (usage, I/O); `main` prints it with its context.
 pub fn run(command: Command) -> anyhow::Result<Outcome> {
     use crate::commands::{
-        check_aug, depth_eval, eval, fix_boxes, serve, show, stats, submit, targets, validate,
+        check_aug, depth_eval, eval, fix_boxes, show, submit, targets, validate,
     };
     match command {
         Command::Validate(args) => validate::run(&args),
         Command::FixBoxes(args) => fix_boxes::run(&args),
-        Command::Stats(args) => stats::run(&args),
+        #[cfg(all(feature = "tables", feature = "plots"))]
+        Command::Stats(args) => crate::commands::stats::run(&args),
+        #[cfg(not(all(feature = "tables", feature = "plots")))]
+        Command::Stats(_) => Err(crate::features::missing(
+            "tables` and `plots",
+            "polars, plotters",
+            "kitti-prep stats",
+        )),
         Command::Targets(args) => targets::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::DepthEval(args) => depth_eval::run(&args),
         Command::Show(args) => show::run(&args),
         Command::CheckAug(args) => check_aug::run(&args),
         Command::Submit(args) => submit::run(&args),
-        Command::Serve(args) => serve::run(&args),
+        #[cfg(all(feature = "tables", feature = "plots"))]
+        Command::Serve(args) => crate::commands::serve::run(&args),
+        #[cfg(not(all(feature = "tables", feature = "plots")))]
+        Command::Serve(_) => Err(crate::features::missing(
+            "tables` and `plots",
+            "polars, plotters",
+            "kitti-prep serve",
+        )),
+        Command::CacheImages(args) => crate::commands::cache_images::run(&args),
     }
 }
 

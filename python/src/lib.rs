@@ -37,6 +37,7 @@ use kitti_prep::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInpu
 use kitti_prep::targets::augment::seeded_samples;
 use kitti_prep::targets::encode::{Augment, SampleSpec, TargetConfig};
 use kitti_prep::targets::image::{read_rgb, warp_normalise};
+use kitti_prep::targets::image_cache::ImageCache;
 
 /// Columns of a label matrix, in file order without the type: what the
 /// Python layer stacks from a `read_label` dict (a 15th column, the score,
@@ -431,6 +432,8 @@ struct NativeDataset {
     specs: Vec<&'static ArraySpec>,
     load_images: bool,
     convention: DepthConvention,
+    /// Decoded images (`kitti-prep cache-images`), read instead of the PNGs.
+    cache: Option<ImageCache>,
 }
 
 /// How an item is augmented.
@@ -508,9 +511,17 @@ impl NativeDataset {
             if !self.ds.pngs.contains(id) {
                 return Err(SampleError::NotFound(path, "image"));
             }
-            let (w, h, rgb) =
-                read_rgb(&path).map_err(|e| SampleError::Invalid(format!("{e:#}")))?;
-            Some(warp_normalise(w, h, &rgb, &sample.transform((w, h))))
+            let invalid = |e: anyhow::Error| SampleError::Invalid(format!("{e:#}"));
+            match &self.cache {
+                Some(cache) => {
+                    let (w, h, rgb) = cache.rgb(id, &path).map_err(invalid)?;
+                    Some(warp_normalise(w, h, rgb, &sample.transform((w, h))))
+                }
+                None => {
+                    let (w, h, rgb) = read_rgb(&path).map_err(invalid)?;
+                    Some(warp_normalise(w, h, &rgb, &sample.transform((w, h))))
+                }
+            }
         } else {
             None
         };
@@ -528,9 +539,16 @@ type ArrayEntry<'py> = (
 #[pymethods]
 impl NativeDataset {
     /// `argv`: the flags of `kitti-prep targets` (ROOT --split S --out X
-    /// ...), parsed by its clap definition.
+    /// ...), parsed by its clap definition. `image_cache`: a file of
+    /// `kitti-prep cache-images` holding the split's decoded images.
     #[new]
-    fn new(argv: Vec<String>, load_images: bool, convention: &str) -> PyResult<Self> {
+    #[pyo3(signature = (argv, load_images, convention, image_cache=None))]
+    fn new(
+        argv: Vec<String>,
+        load_images: bool,
+        convention: &str,
+        image_cache: Option<PathBuf>,
+    ) -> PyResult<Self> {
         let convention = match convention {
             "monodle" => DepthConvention::Monodle,
             "geometric" => DepthConvention::Geometric,
@@ -554,6 +572,30 @@ impl NativeDataset {
             }
         }
         let sizes = args.sizes.load().map_err(value_error)?;
+        let cache = match image_cache {
+            None => None,
+            Some(path) => {
+                if !path.exists() {
+                    return Err(not_found(&path, "image cache"));
+                }
+                let cache = ImageCache::open(&path).map_err(value_error)?;
+                // Every frame of the split must be in it, from the PNG
+                // this dataset would decode: refused now rather than at
+                // the first item.
+                for id in &split.ids {
+                    let png = ds.image_path(id);
+                    if ds.pngs.contains(id) {
+                        cache.check(id, &png).map_err(value_error)?;
+                    } else if !cache.contains(id) {
+                        return Err(PyValueError::new_err(format!(
+                            "{}: frame {id} is not in the image cache",
+                            path.display()
+                        )));
+                    }
+                }
+                Some(cache)
+            }
+        };
         Ok(NativeDataset {
             ds,
             ids: split.ids,
@@ -562,6 +604,7 @@ impl NativeDataset {
             specs: array_specs(args.maps, true).collect(),
             load_images,
             convention,
+            cache,
         })
     }
 
@@ -585,6 +628,23 @@ impl NativeDataset {
     #[getter]
     fn output_size(&self) -> (usize, usize) {
         self.cfg.output_size()
+    }
+
+    /// Mean 3D size (h, w, l, metres) per heatmap channel: what `size_3d`
+    /// is the residual to (the `mean_size` option).
+    #[getter]
+    fn mean_sizes(&self) -> Vec<[f64; 3]> {
+        self.cfg
+            .classes
+            .iter()
+            .map(|c| self.cfg.mean_sizes.of(*c))
+            .collect()
+    }
+
+    /// Network input pixels per output cell.
+    #[getter]
+    fn stride(&self) -> u32 {
+        self.cfg.stride
     }
 
     /// Item `i`: (image `[3, H, W]` float32 or None, the arrays of the
@@ -652,6 +712,54 @@ impl NativeDataset {
     }
 }
 
+/// `kitti-prep cache-images ROOT --split SPLIT --out OUT [--force]`: the
+/// split's decoded images into one cache file; returns (frames, file bytes).
+#[pyfunction]
+#[pyo3(signature = (root, split, out, force=false))]
+fn cache_images(
+    py: Python<'_>,
+    root: PathBuf,
+    split: Option<String>,
+    out: PathBuf,
+    force: bool,
+) -> PyResult<(usize, u64)> {
+    if !root.exists() {
+        return Err(not_found(&root, "dataset root"));
+    }
+    py.detach(|| -> anyhow::Result<(usize, u64)> {
+        let ds = Dataset::open(&root)?;
+        let split = ds.split(split.as_deref())?;
+        kitti_prep::io::refuse_overlap("out", &out, &[&ds.image_dir])?;
+        if out.exists() && !force {
+            anyhow::bail!(
+                "{} exists; it is kept (pass force=True to replace it)",
+                out.display()
+            );
+        }
+        if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
+            anyhow::bail!(
+                "{}: no image for frame {missing} of split '{}'",
+                ds.image_path(missing).display(),
+                split.name
+            );
+        }
+        let frames: Vec<(String, PathBuf)> = split
+            .ids
+            .iter()
+            .map(|id| (id.clone(), ds.image_path(id)))
+            .collect();
+        let s = kitti_prep::targets::image_cache::write_cache(
+            &out,
+            &frames,
+            &root.display().to_string(),
+            &split.name,
+            &|_| {},
+        )?;
+        Ok((s.frames, s.file_bytes))
+    })
+    .map_err(value_error)
+}
+
 #[pymodule]
 #[pyo3(name = "_native")]
 fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -661,6 +769,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(cli_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(cache_images, m)?)?;
     m.add_class::<NativeDataset>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

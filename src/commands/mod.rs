@@ -6,13 +6,17 @@
 //! or the library.
 
 pub mod args;
+pub mod cache_images;
 pub mod check_aug;
 pub mod depth_eval;
+pub mod disabled;
 pub mod eval;
 pub mod fix_boxes;
 pub mod result_dir;
+#[cfg(all(feature = "tables", feature = "plots"))]
 pub mod serve;
 pub mod show;
+#[cfg(all(feature = "tables", feature = "plots"))]
 pub mod stats;
 pub mod submit;
 pub mod targets;

@@ -155,11 +155,7 @@ pub fn write_rows(dir: &Path, ids: &[String], rows: &[ObjectRow]) -> anyhow::Res
     let csv_path = dir.join("depth_objects.csv");
     crate::io::write_atomic(&csv_path, &csv)
         .with_context(|| format!("{}: cannot write", csv_path.display()))?;
-    crate::stats::render::write_csv_as_parquet(
-        &csv,
-        &OBJECT_COLUMNS,
-        &dir.join("depth_objects.parquet"),
-    )
+    crate::features::write_csv_as_parquet(&csv, &OBJECT_COLUMNS, &dir.join("depth_objects.parquet"))
 }
 
 /// A metric in the text table: two decimals, the exponent form where that

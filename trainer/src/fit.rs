@@ -97,6 +97,14 @@ pub struct FitArgs {
     #[arg(long, default_value_t = 32)]
     pub width: usize,
 
+    /// Start from the weights of this checkpoint (kitti-train's, or one
+    /// written by `python -m kitti_prep.train`) instead of a fresh
+    /// initialisation: it must have this run's model configuration (--width,
+    /// --geo, the targets' classes, mean sizes and resolution). Adam starts
+    /// afresh and epochs count from 0.
+    #[arg(long, value_name = "CKPT")]
+    pub init: Option<PathBuf>,
+
     /// Seed of the weight initialisation and of the frame order.
     #[arg(long, allow_negative_numbers = true, default_value_t = 0)]
     pub seed: u64,
@@ -109,6 +117,14 @@ pub struct FitArgs {
     /// MiB (otherwise every step decodes its images).
     #[arg(long, value_name = "MIB", default_value_t = 2048)]
     pub cache_mib: usize,
+
+    /// Read the images from this file of decoded images (`kitti-prep
+    /// cache-images ROOT --split SPLIT --out FILE` for the targets' split)
+    /// instead of decoding the PNGs: the same pixels, memory-mapped. Every
+    /// frame is checked against its PNG under --images (size and
+    /// modification time); a changed PNG stops the run.
+    #[arg(long, value_name = "FILE")]
+    pub image_cache: Option<PathBuf>,
 
     /// Stop after this many steps (for benchmarks and smoke tests).
     #[arg(long, value_name = "N")]
@@ -283,6 +299,8 @@ fn fit_inputs(args: &FitArgs, set: &TargetSet) -> Vec<PathBuf> {
         dataset(&root, &mut inputs);
         inputs.extend(args.val_gt.clone());
     }
+    inputs.extend(args.image_cache.clone());
+    inputs.extend(args.init.clone());
     inputs
 }
 
@@ -361,7 +379,11 @@ struct Training<'a> {
 impl<'a> Training<'a> {
     fn open(args: &'a FitArgs) -> anyhow::Result<Self> {
         check_args(args)?;
-        let set = TargetSet::open(&args.targets, &args.images)?;
+        let mut set = TargetSet::open(&args.targets, &args.images)?;
+        if let Some(path) = &args.image_cache {
+            set.use_image_cache(path)
+                .with_context(|| format!("--image-cache {}", path.display()))?;
+        }
         let inputs = fit_inputs(args, &set);
         let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
         check_output("--out", &args.out, OutputKind::Dir, &inputs)?;
@@ -393,6 +415,19 @@ impl<'a> Training<'a> {
         let builder = Builder::new(args.seed, &device, DType::F32);
         let net = Network::new(&builder, config.clone())?;
         let store = builder.store.clone();
+        if let Some(path) = &args.init {
+            let (theirs, tensors) = crate::ckpt::load(path, &device)?;
+            if theirs != config {
+                bail!(
+                    "--init {}: its model configuration {theirs:?} is not this run's {config:?}",
+                    path.display()
+                );
+            }
+            store
+                .borrow()
+                .load(&tensors)
+                .with_context(|| format!("--init {}", path.display()))?;
+        }
         let vars = store.borrow().params.values().cloned().collect();
         let opt = Adam::new(vars, args.lr, args.weight_decay)?;
         let ckpt_dir = args.out.join("checkpoints");
