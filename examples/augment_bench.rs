@@ -9,7 +9,6 @@
 use std::time::Instant;
 
 use kitti_prep::geometry::augment::{AugmentSampler, DepthConvention};
-use kitti_prep::geometry::projection::Divisor;
 use kitti_prep::kitti::calib::parse_calib;
 use kitti_prep::kitti::dataset::parse_size_table;
 use kitti_prep::kitti::label::{parse_labels, ScoreField};
@@ -56,7 +55,6 @@ fn main() {
                 augment: sampler.sample(&mut sample_rng(0, id, epoch), *size, cfg.input),
                 convention: DepthConvention::Geometric,
             };
-            let cam = calib.camera(Divisor::Homogeneous).unwrap();
             for b in bufs.iter_mut() {
                 b.fill(0);
             }
@@ -65,7 +63,6 @@ fn main() {
                 labels,
                 calib,
                 size: *size,
-                cam: &cam,
             };
             encode_into(input, &sample, &cfg, &specs, &mut slabs).len()
         };

@@ -2,11 +2,12 @@
 //! training targets for monocular 3D detectors.
 //!
 //! - [`geometry`]: pure math (boxes, projection, clipping, angles, depth).
-//! - [`kitti`]: the KITTI file formats and dataset layout.
-//! - [`profile`]: a dataset's conventions ([`profile::DatasetProfile`]).
+//! - [`kitti`]: the KITTI file formats and dataset layout, and a dataset's
+//!   conventions ([`kitti::profile::DatasetProfile`]).
+//! - [`names`]: the names of option values, for clap and for callers without it.
 //! - [`targets`]: pure target encoders and the `.npy` writer.
 //! - [`stats`]: the object table and the statistics tables (polars; the
-//!   `tables` feature).
+//!   `tables` feature); [`tables`]: typed Parquet tables.
 //! - [`eval`]: KITTI AP with the official devkit's semantics (pure).
 //! - [`rng`]: the one seeded generator (SplitMix64).
 //! - [`draw`], [`plot`]: rasterising, text and charts with the embedded font.
@@ -29,13 +30,14 @@ pub mod geometry;
 pub mod io;
 pub mod kitti;
 pub mod limits;
+pub mod names;
 pub mod outcome;
 pub mod plot;
 pub mod problem;
-pub mod profile;
 pub mod reference;
 pub mod rng;
 pub mod serve;
 #[cfg(feature = "tables")]
 pub mod stats;
+pub mod tables;
 pub mod targets;

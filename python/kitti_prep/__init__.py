@@ -85,11 +85,6 @@ MONODLE_KEYS: Tuple[str, ...] = (
     "mask_3d",
 )
 
-_EVAL_FLAGS, _TARGET_FLAGS = (frozenset(f) for f in _native.cli_flags())
-# Sizes written WIDTHxHEIGHT on the command line.
-_SIZE_FLAGS = frozenset({"resolution", "image-size"})
-
-
 def _warn(messages: Iterable[str]) -> None:
     for m in messages:
         warnings.warn(m, stacklevel=3)
@@ -99,39 +94,18 @@ def _fspath(path: PathLike) -> str:
     return os.fspath(path)
 
 
-def _flag_value(flag: str, value: Any) -> str:
-    if flag in _SIZE_FLAGS and not isinstance(value, str):
-        w, h = value
-        return f"{int(w)}x{int(h)}"
-    if flag == "depth-range" and not isinstance(value, str):
-        lo, hi = value
-        return f"{lo}-{hi}"
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return ",".join(str(v) for v in value)
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    return str(value)
-
-
-def _flags(options: Mapping[str, Any], known: frozenset, what: str) -> list:
-    """Keyword options as command-line flags (``depth_bins=[0, 30]`` ->
-    ``--depth-bins 0,30``; ``True`` -> the bare flag; ``None``/``False``
-    -> nothing)."""
-    argv: list = []
+def _option_values(options: Mapping[str, Any]) -> Dict[str, Any]:
+    """Keyword options as the native layer takes them: paths as strings,
+    numpy arrays as lists; the names and values are checked there, by the
+    library's own configuration types."""
+    out: Dict[str, Any] = {}
     for key, value in options.items():
-        flag = key.replace("_", "-")
-        if flag not in known or flag in ("format", "out") and what == "Dataset":
-            raise TypeError(
-                f"{what}() got an unexpected keyword argument {key!r}; "
-                f"options: {', '.join(sorted(k.replace('-', '_') for k in known))}"
-            )
-        if value is None or value is False:
-            continue
-        if value is True:
-            argv.append(f"--{flag}")
-        else:
-            argv += [f"--{flag}", _flag_value(flag, value)]
-    return argv
+        if isinstance(value, os.PathLike):
+            value = os.fspath(value)
+        elif isinstance(value, np.ndarray):
+            value = value.tolist()
+        out[key] = value
+    return out
 
 
 def _need_file(path: str, what: str) -> None:
@@ -289,25 +263,24 @@ def projected_boxes(
 _ON_ERROR = ("raise", "warn")
 
 
-def _eval_argv(
+def _eval_options(
     gt_dir: PathLike,
-    pred: str,
     split: Optional[PathLike],
     classes: Union[str, Sequence[str]],
     options: Mapping[str, Any],
     what: str,
-) -> list:
+) -> Tuple[str, Dict[str, Any]]:
     if "format" in options:
         raise TypeError(f"{what}() always returns the JSON report as a dict; drop format=")
     gt = _fspath(gt_dir)
     _need_dir(gt, "ground-truth label folder")
-    argv = ["--gt", gt, "--pred", pred]
-    if split is not None:
-        argv += ["--split", _fspath(split)]
     if isinstance(classes, str):
         classes = [classes]
-    argv += ["--classes", ",".join(classes), "--format", "json"]
-    return argv + _flags(options, _EVAL_FLAGS - {"gt", "pred", "split", "classes", "format"}, what)
+    opts = _option_values(options)
+    opts["classes"] = list(classes)
+    if split is not None:
+        opts["split"] = _fspath(split)
+    return gt, opts
 
 
 def _eval_result(out: Tuple[str, list, list, int], on_error: str) -> Dict[str, Any]:
@@ -373,8 +346,8 @@ def evaluate(
         raise ValueError(f"on_error must be 'raise' or 'warn', not {on_error!r}")
     pred = _fspath(pred_dir)
     _need_dir(pred, "result folder")
-    argv = _eval_argv(gt_dir, pred, split, classes, options, "evaluate")
-    return _eval_result(_native.evaluate(argv), on_error)
+    gt, opts = _eval_options(gt_dir, split, classes, options, "evaluate")
+    return _eval_result(_native.evaluate(gt, pred, opts), on_error)
 
 
 def evaluate_arrays(
@@ -412,8 +385,8 @@ def evaluate_arrays(
             given[str(fid)] = _label_matrix(det, with_score=True)
         except ValueError as e:
             raise ValueError(f"predictions of frame {fid}: {e}") from None
-    argv = _eval_argv(gt_dir, _fspath(gt_dir), split, classes, options, "evaluate_arrays")
-    return _eval_result(_native.evaluate_arrays(argv, given), on_error)
+    gt, opts = _eval_options(gt_dir, split, classes, options, "evaluate_arrays")
+    return _eval_result(_native.evaluate_arrays(gt, given, opts), on_error)
 
 
 def cache_images(
@@ -608,25 +581,18 @@ class Dataset:
             if not load_images:
                 raise ValueError("image_cache= serves images: it needs load_images=True")
             _need_file(_fspath(image_cache), "image cache")
-        for key in ("out", "split", "resolution", "classes", "boxes", "maps", "image_sizes",
-                    "augment", "seed", "depth_convention"):
-            if key in target_options:
-                raise TypeError(f"Dataset() got an unexpected keyword argument {key!r}")
-        argv = [root_s, "--split", _fspath(split), "--out", os.curdir]
-        argv += _flags(
-            dict(
-                resolution=self._args["resolution"],
-                classes=self._args["classes"],
-                boxes=boxes,
-                maps=maps,
-                image_sizes=image_sizes,
-            ),
-            _TARGET_FLAGS,
-            "Dataset",
+        options = _option_values(target_options)
+        options.update(
+            resolution=self._args["resolution"],
+            classes=list(self._args["classes"]),
+            boxes=boxes,
+            maps=bool(maps),
+            image_sizes=None if image_sizes is None else _fspath(image_sizes),
         )
-        argv += _flags(target_options, _TARGET_FLAGS, "Dataset")
         self._native = _native.NativeDataset(
-            argv,
+            root_s,
+            _fspath(split),
+            options,
             bool(load_images),
             depth,
             None if image_cache is None else _fspath(image_cache),

@@ -20,15 +20,20 @@ def projected_boxes(
     near: float,
     projection: str,
 ) -> Dict[str, Any]: ...
-def evaluate(argv: List[str]) -> Tuple[str, List[str], List[str], int]: ...
+def evaluate(gt: str, pred: str, options: Dict[str, Any]) -> Tuple[str, List[str], List[str], int]: ...
 def evaluate_arrays(
-    argv: List[str], predictions: Dict[str, Tuple[List[str], np.ndarray]]
+    gt: str, predictions: Dict[str, Tuple[List[str], np.ndarray]], options: Dict[str, Any]
 ) -> Tuple[str, List[str], List[str], int]: ...
-def cli_flags() -> Tuple[List[str], List[str]]: ...
 
 class NativeDataset:
     def __init__(
-        self, argv: List[str], load_images: bool, convention: str, image_cache: Optional[str] = None
+        self,
+        root: str,
+        split: str,
+        options: Dict[str, Any],
+        load_images: bool,
+        convention: str,
+        image_cache: Optional[str] = None,
     ) -> None: ...
     def __len__(self) -> int: ...
     @property

@@ -1,43 +1,46 @@
 //! `kitti_prep._native`: the Rust half of the Python package `kitti_prep`.
 //!
 //! Thin on purpose: every rule and formula is the library's, reached the way
-//! the CLI reaches it (the same parsers, `fix_box`, `encode_into` and its
-//! array table, `evaluate_split`), and options are parsed by the CLI's own
-//! clap definitions, so a flag means the same thing here and on the command
-//! line. The Python layer (`kitti_prep/__init__.py`) checks arguments, names
-//! the arrays as MonoDLE does and carries the documentation.
+//! the CLI reaches it (the same parsers, `fix_box`, `encode_frame` and its
+//! array table, `evaluate_split`). Keyword options become the library's
+//! own configurations (`EvalConfig`, `TargetSettings`) with the library's
+//! names for their values (`Named::from_name`), so an option means and
+//! checks the same here as on the command line. The Python layer
+//! (`kitti_prep/__init__.py`) checks arguments, names the arrays as MonoDLE
+//! does and carries the documentation.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use clap::{CommandFactory, Parser, ValueEnum};
 use numpy::prelude::*;
 use numpy::{PyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyFileNotFoundError, PyIndexError, PyOSError, PyValueError};
+use pyo3::exceptions::{PyFileNotFoundError, PyIndexError, PyOSError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use kitti_prep::commands::args::{ClipArg, DivisorArg};
-use kitti_prep::commands::eval::EvalArgs;
-use kitti_prep::commands::targets::TargetsArgs;
+use kitti_prep::eval::config::EvalConfig;
+use kitti_prep::eval::oracle::OracleField;
 use kitti_prep::eval::report::write_curves;
 use kitti_prep::eval::run::{evaluate_split, Predictions};
-use kitti_prep::eval::Detection;
 use kitti_prep::geometry::augment::{AugmentSampler, DepthConvention};
-use kitti_prep::geometry::projection::Camera;
+use kitti_prep::geometry::binning::parse_range;
+use kitti_prep::geometry::projection::{Camera, ClipMode, Divisor};
 use kitti_prep::geometry::Rect;
 use kitti_prep::kitti::calib::parse_calib;
 use kitti_prep::kitti::checks::object_errors;
+use kitti_prep::kitti::dataset::parse_size;
 use kitti_prep::kitti::frame::load_frame;
-use kitti_prep::kitti::label::{parse_labels, ScoreField};
+use kitti_prep::kitti::label::{parse_labels, LabelFile, ScoreField};
 use kitti_prep::kitti::repair::{fix_box, BoxFix, FixStatus};
 use kitti_prep::kitti::{Dataset, ImageSizes, Label, ObjectClass};
+use kitti_prep::names::Named;
 use kitti_prep::problem::{Problem, Severity};
-use kitti_prep::targets::arrays::{array_specs, encode_into, ArraySpec, FrameInput};
+use kitti_prep::targets::arrays::{array_specs, encode_frame, ArraySpec, FrameInput};
 use kitti_prep::targets::augment::seeded_samples;
 use kitti_prep::targets::encode::{Augment, SampleSpec, TargetConfig};
 use kitti_prep::targets::image::{read_rgb, warp_normalise};
 use kitti_prep::targets::image_cache::ImageCache;
+use kitti_prep::targets::settings::TargetSettings;
 
 /// Columns of a label matrix, in file order without the type: what the
 /// Python layer stacks from a `read_label` dict (a 15th column, the score,
@@ -247,12 +250,8 @@ fn camera(p2: &[f64], projection: &str) -> PyResult<Camera> {
     let p2: [f64; 12] = p2
         .try_into()
         .map_err(|_| PyValueError::new_err("P2 must hold 12 values (3x4)"))?;
-    let divisor = DivisorArg::from_str(projection, true).map_err(|e| {
-        PyValueError::new_err(format!(
-            "projection '{projection}': {e} (homogeneous or depth)"
-        ))
-    })?;
-    Ok(Camera::from_row_major(&p2, divisor.into()))
+    let divisor = Divisor::from_name("projection", projection).map_err(PyValueError::new_err)?;
+    Ok(Camera::from_row_major(&p2, divisor))
 }
 
 /// The fix-boxes repair of every object: `fix_box`, with fix-boxes' rule
@@ -274,8 +273,7 @@ fn projected_boxes<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let labels = labels_from(&types, &values, false)?;
     let cam = camera(&p2, projection)?;
-    let clip = ClipArg::from_str(clip, true)
-        .map_err(|e| PyValueError::new_err(format!("clip '{clip}': {e} (hull, clamp or none)")))?;
+    let clip = ClipMode::from_name("clip", clip).map_err(PyValueError::new_err)?;
     let (mut boxes, mut fitted, mut status, mut near_clipped) = (vec![], vec![], vec![], vec![]);
     for (k, l) in labels.iter().enumerate() {
         let line = lines.get(k).copied().unwrap_or(k + 1);
@@ -288,7 +286,7 @@ fn projected_boxes<'py>(
                 near_clipped: false,
             })
         } else {
-            Some(fix_box(l, &cam, image_size, clip.into(), near))
+            Some(fix_box(l, &cam, image_size, clip, near))
         };
         let r = fix.and_then(|f| f.rect).unwrap_or(l.bbox);
         boxes.extend([r.x1, r.y1, r.x2, r.y2]);
@@ -304,49 +302,233 @@ fn projected_boxes<'py>(
     Ok(d)
 }
 
-/// `kitti-prep eval`'s flags, parsed by its own clap definition.
-#[derive(Debug, Parser)]
-#[command(name = "kitti-prep eval", no_binary_name = true)]
-struct EvalCli {
-    #[command(flatten)]
-    args: EvalArgs,
+/// Keyword options from Python, taken by name; a key left over at the end
+/// is not an option (`TypeError`, as Python's own for an unknown keyword).
+struct Options<'py> {
+    what: &'static str,
+    given: Vec<(String, Bound<'py, PyAny>)>,
+    known: Vec<&'static str>,
 }
 
-/// `kitti-prep targets`' flags, parsed by its own clap definition.
-#[derive(Debug, Parser)]
-#[command(name = "kitti-prep targets", no_binary_name = true)]
-struct TargetsCli {
-    #[command(flatten)]
-    args: TargetsArgs,
+impl<'py> Options<'py> {
+    fn new(what: &'static str, dict: &Bound<'py, PyDict>) -> PyResult<Self> {
+        let mut given = Vec::with_capacity(dict.len());
+        for (k, v) in dict.iter() {
+            given.push((k.extract::<String>()?, v));
+        }
+        Ok(Options {
+            what,
+            given,
+            known: Vec::new(),
+        })
+    }
+
+    /// The value of `key`; `None` when absent or `None`.
+    fn raw(&mut self, key: &'static str) -> Option<Bound<'py, PyAny>> {
+        self.known.push(key);
+        let i = self.given.iter().position(|(k, _)| k == key)?;
+        let (_, v) = self.given.remove(i);
+        (!v.is_none()).then_some(v)
+    }
+
+    fn wrong_type(&self, key: &str, expected: &str) -> PyErr {
+        PyTypeError::new_err(format!("{}(): {key} must be {expected}", self.what))
+    }
+
+    fn string(&mut self, key: &'static str) -> PyResult<Option<String>> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => v
+                .extract::<String>()
+                .map(Some)
+                .map_err(|_| self.wrong_type(key, "a string")),
+        }
+    }
+
+    /// A string, or a sequence of strings.
+    fn strings(&mut self, key: &'static str) -> PyResult<Option<Vec<String>>> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => match v.extract::<String>() {
+                Ok(one) => Ok(Some(vec![one])),
+                Err(_) => v
+                    .extract::<Vec<String>>()
+                    .map(Some)
+                    .map_err(|_| self.wrong_type(key, "a string or a sequence of strings")),
+            },
+        }
+    }
+
+    fn floats(&mut self, key: &'static str) -> PyResult<Option<Vec<f64>>> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => v
+                .extract::<Vec<f64>>()
+                .map(Some)
+                .map_err(|_| self.wrong_type(key, "a sequence of numbers")),
+        }
+    }
+
+    fn float(&mut self, key: &'static str) -> PyResult<Option<f64>> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => v
+                .extract::<f64>()
+                .map(Some)
+                .map_err(|_| self.wrong_type(key, "a number")),
+        }
+    }
+
+    fn count(&mut self, key: &'static str) -> PyResult<Option<u64>> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => v
+                .extract::<u64>()
+                .map(Some)
+                .map_err(|_| self.wrong_type(key, "a non-negative integer")),
+        }
+    }
+
+    fn flag(&mut self, key: &'static str) -> PyResult<bool> {
+        match self.raw(key) {
+            None => Ok(false),
+            Some(v) => v
+                .extract::<bool>()
+                .map_err(|_| self.wrong_type(key, "True or False")),
+        }
+    }
+
+    fn path(&mut self, key: &'static str) -> PyResult<Option<PathBuf>> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => v
+                .extract::<PathBuf>()
+                .map(Some)
+                .map_err(|_| self.wrong_type(key, "a path")),
+        }
+    }
+
+    /// A value of a named library type (`"hull"`, `"3d"`, ...).
+    fn named<T: Named>(&mut self, key: &'static str) -> PyResult<Option<T>> {
+        self.string(key)?
+            .map(|s| T::from_name(key, &s).map_err(PyValueError::new_err))
+            .transpose()
+    }
+
+    /// `(width, height)` or `"WxH"`, read as the CLI reads `WxH`.
+    fn size(&mut self, key: &'static str) -> PyResult<Option<(u32, u32)>> {
+        let Some(v) = self.raw(key) else {
+            return Ok(None);
+        };
+        let text = match v.extract::<String>() {
+            Ok(s) => s,
+            Err(_) => {
+                let pair = v.extract::<(u64, u64)>().ok().or_else(|| {
+                    let v = v.extract::<Vec<u64>>().ok()?;
+                    (v.len() == 2).then(|| (v[0], v[1]))
+                });
+                let (w, h) =
+                    pair.ok_or_else(|| self.wrong_type(key, "(width, height) or 'WxH'"))?;
+                format!("{w}x{h}")
+            }
+        };
+        parse_size(&text)
+            .map(Some)
+            .map_err(|e| PyValueError::new_err(format!("{key}: {e}")))
+    }
+
+    /// Ranges `(lo, hi)` or `"lo-hi"`, read as the CLI reads `lo-hi`.
+    fn ranges(&mut self, key: &'static str) -> PyResult<Option<Vec<(f64, f64)>>> {
+        let Some(v) = self.raw(key) else {
+            return Ok(None);
+        };
+        let texts: Vec<String> = if let Ok(one) = v.extract::<String>() {
+            vec![one]
+        } else if let Ok(pair) = v.extract::<(f64, f64)>() {
+            vec![format!("{}-{}", pair.0, pair.1)]
+        } else if let Some(pair) = v.extract::<Vec<f64>>().ok().filter(|p| p.len() == 2) {
+            vec![format!("{}-{}", pair[0], pair[1])]
+        } else if let Ok(many) = v.extract::<Vec<String>>() {
+            many
+        } else if let Ok(pairs) = v.extract::<Vec<(f64, f64)>>() {
+            pairs.iter().map(|(lo, hi)| format!("{lo}-{hi}")).collect()
+        } else {
+            return Err(self.wrong_type(key, "'lo-hi', (lo, hi) or a sequence of them"));
+        };
+        texts
+            .iter()
+            .map(|t| parse_range(t).map_err(|e| PyValueError::new_err(format!("{key}: {e}"))))
+            .collect::<PyResult<Vec<_>>>()
+            .map(Some)
+    }
+
+    fn classes(&mut self, key: &'static str) -> PyResult<Option<Vec<ObjectClass>>> {
+        self.strings(key)?
+            .map(|names| {
+                names
+                    .iter()
+                    .map(|n| ObjectClass::from_option(key, n).map_err(PyValueError::new_err))
+                    .collect::<PyResult<Vec<_>>>()
+            })
+            .transpose()
+    }
+
+    /// Refuses the keys no getter asked for.
+    fn finish(self) -> PyResult<()> {
+        let Some((key, _)) = self.given.first() else {
+            return Ok(());
+        };
+        let mut known = self.known.clone();
+        known.sort_unstable();
+        Err(PyTypeError::new_err(format!(
+            "{}() got an unexpected keyword argument '{key}'; options: {}",
+            self.what,
+            known.join(", ")
+        )))
+    }
 }
 
-fn parse_flags<T: Parser>(argv: &[String]) -> PyResult<T> {
-    T::try_parse_from(argv).map_err(|e| PyValueError::new_err(e.render().to_string()))
-}
-
-/// The long names of a command's flags (`depth-bins`, ...).
-fn long_flags(cmd: clap::Command) -> Vec<String> {
-    cmd.get_arguments()
-        .filter_map(|a| a.get_long().map(str::to_owned))
-        .collect()
-}
-
-/// The flags of `kitti-prep eval` and `kitti-prep targets`, for the Python
-/// layer's keyword checks.
-#[pyfunction]
-fn cli_flags() -> (Vec<String>, Vec<String>) {
-    (
-        long_flags(EvalCli::command()),
-        long_flags(TargetsCli::command()),
-    )
+/// The evaluation the options ask for: `kitti-prep eval`'s flags of the
+/// same names (underscores for dashes), checked by the library when it
+/// runs.
+fn eval_config(gt: PathBuf, options: &mut Options) -> PyResult<EvalConfig> {
+    let mut c = EvalConfig::new(gt);
+    c.split = options.string("split")?;
+    if let Some(classes) = options.classes("classes")? {
+        c.classes = classes;
+    }
+    if let Some(v) = options.named("r11")? {
+        c.r11 = v;
+    }
+    if let Some(v) = options.named("recall_points")? {
+        c.recall_points = v;
+    }
+    c.depth_bins = options.floats("depth_bins")?.unwrap_or_default();
+    c.depth_ranges = options.ranges("depth_ranges")?.unwrap_or_default();
+    if let Some(v) = options.named("depth_filter")? {
+        c.depth_filter = v;
+    }
+    c.iou = options.floats("iou")?.unwrap_or_default();
+    if let Some(v) = options.named("difficulty")? {
+        c.difficulty = v;
+    }
+    if let Some(names) = options.strings("oracle")? {
+        c.oracle = names
+            .iter()
+            .map(|n| OracleField::from_name("oracle", n).map_err(PyValueError::new_err))
+            .collect::<PyResult<_>>()?;
+    }
+    c.calib = options.path("calib")?;
+    c.out = options.path("out")?;
+    Ok(c)
 }
 
 type EvalOutput = (String, Vec<String>, Vec<String>, usize);
 
-fn run_eval(py: Python<'_>, args: &EvalArgs, preds: Predictions) -> PyResult<EvalOutput> {
+fn run_eval(py: Python<'_>, config: &EvalConfig, preds: Predictions) -> PyResult<EvalOutput> {
     py.detach(|| -> anyhow::Result<EvalOutput> {
-        let report = evaluate_split(&args.config(), preds)?;
-        if let Some(dir) = &args.out {
+        let report = evaluate_split(config, preds)?;
+        if let Some(dir) = &config.out {
             write_curves(&report.evaluation, dir)?;
         }
         let (errors, warnings): (Vec<&Problem>, Vec<&Problem>) = report
@@ -363,49 +545,139 @@ fn run_eval(py: Python<'_>, args: &EvalArgs, preds: Predictions) -> PyResult<Eva
     .map_err(value_error)
 }
 
-/// `kitti-prep eval ARGV --format json`: (the JSON document, the errors
-/// and the warnings of the files read, frames without a result file).
+/// `kitti-prep eval --gt GT --pred PRED --format json` with the options
+/// as its flags: (the JSON document, the errors and the warnings of the
+/// files read, frames without a result file).
 #[pyfunction]
-fn evaluate(py: Python<'_>, argv: Vec<String>) -> PyResult<EvalOutput> {
-    let cli: EvalCli = parse_flags(&argv)?;
-    let [pred] = cli.args.pred.as_slice() else {
-        return Err(PyValueError::new_err(
-            "evaluate() takes one result folder (a path without commas)",
-        ));
-    };
-    run_eval(py, &cli.args, Predictions::Dir(pred))
+fn evaluate(
+    py: Python<'_>,
+    gt: PathBuf,
+    pred: PathBuf,
+    options: &Bound<'_, PyDict>,
+) -> PyResult<EvalOutput> {
+    let mut opts = Options::new("evaluate", options)?;
+    let config = eval_config(gt, &mut opts)?;
+    opts.finish()?;
+    run_eval(py, &config, Predictions::Dir(&pred))
+}
+
+/// One result line for a row of the Python layer's matrix: the row's
+/// values written back in the label format (shortest round-trip decimals,
+/// so the parser reads back exactly these numbers), for the parser and the
+/// result-line rules of a result file to read.
+fn result_line(id: &str, row: usize, class: &str, values: &[f64]) -> PyResult<String> {
+    if class.is_empty() || class.chars().any(char::is_whitespace) {
+        return Err(PyValueError::new_err(format!(
+            "predictions of frame {id}, row {row}: field type: '{class}' is not a class name"
+        )));
+    }
+    let mut line = class.to_string();
+    for (k, v) in values.iter().enumerate() {
+        line.push(' ');
+        if k == 1 {
+            // occluded: an integer field that no evaluation reads of a
+            // detection; any value is taken, as documented.
+            line.push_str(&(if v.is_finite() { *v as i64 } else { 0 }).to_string());
+        } else {
+            line.push_str(&v.to_string());
+        }
+    }
+    line.push('\n');
+    Ok(line)
 }
 
 /// As [`evaluate`], with the detections given per frame id: (types, an
-/// `N x 15` label matrix whose last column is the score).
+/// `N x 15` label matrix whose last column is the score). Each frame's
+/// rows are read as the lines of its result file, by the same parser and
+/// result-line rules (problems named `predictions of frame ID:ROW`).
 #[pyfunction]
 fn evaluate_arrays<'py>(
     py: Python<'py>,
-    argv: Vec<String>,
+    gt: PathBuf,
     predictions: HashMap<String, (Vec<String>, PyReadonlyArray2<'py, f64>)>,
+    options: &Bound<'py, PyDict>,
 ) -> PyResult<EvalOutput> {
-    let cli: EvalCli = parse_flags(&argv)?;
-    let mut given = HashMap::with_capacity(predictions.len());
+    let mut opts = Options::new("evaluate_arrays", options)?;
+    let config = eval_config(gt, &mut opts)?;
+    opts.finish()?;
+    let cols = LABEL_COLUMNS + 1;
+    let mut files: HashMap<String, LabelFile> = HashMap::with_capacity(predictions.len());
     for (id, (types, values)) in &predictions {
-        let labels = labels_from(types, values, true)
-            .map_err(|e| PyValueError::new_err(format!("predictions of frame {id}: {e}")))?;
-        let mut dets = Vec::with_capacity(labels.len());
-        for (row, l) in labels.iter().enumerate() {
-            let mut d = Detection::from_label(l);
-            // As eval reads result files: class names compared ignoring
-            // case, as the devkit does; any other type is an error.
-            d.class = kitti_prep::kitti::results::devkit_class(&l.class_name);
-            if d.class.is_none() {
-                return Err(PyValueError::new_err(format!(
-                    "predictions of frame {id}, row {row}: field type: '{}' is not a KITTI class",
-                    l.class_name
-                )));
-            }
-            dets.push(d);
+        let shape = values.shape();
+        if shape[1] != cols || shape[0] != types.len() {
+            return Err(PyValueError::new_err(format!(
+                "predictions of frame {id}: label matrix of shape {shape:?} for {} types: expected ({}, {cols})",
+                types.len(),
+                types.len()
+            )));
         }
-        given.insert(id.clone(), dets);
+        let v = values.as_slice()?;
+        let mut text = String::new();
+        for (row, class) in types.iter().enumerate() {
+            text.push_str(&result_line(
+                id,
+                row,
+                class,
+                &v[row * cols..(row + 1) * cols],
+            )?);
+        }
+        files.insert(
+            id.clone(),
+            parse_labels(text.into_bytes(), ScoreField::Required),
+        );
     }
-    run_eval(py, &cli.args, Predictions::Given(&given))
+    run_eval(py, &config, Predictions::Parsed(&files))
+}
+
+/// What the encoder options ask for: `kitti-prep targets`' flags of the
+/// same names (underscores for dashes) as the library's
+/// [`TargetSettings`], with `maps`, `image_size` and `image_sizes`.
+type TargetOptions = (TargetSettings, bool, Option<(u32, u32)>, Option<PathBuf>);
+
+fn target_options(o: &mut Options) -> PyResult<TargetOptions> {
+    let mut s = TargetSettings::default();
+    if let Some(v) = o.size("resolution")? {
+        s.resolution = v;
+    }
+    if let Some(v) = o.count("stride")? {
+        s.stride = u32::try_from(v).map_err(|_| PyValueError::new_err("stride: too large"))?;
+    }
+    if let Some(v) = o.classes("classes")? {
+        s.classes = v;
+    }
+    if let Some(v) = o.named("center")? {
+        s.center = v;
+    }
+    if let Some(v) = o.named("boxes")? {
+        s.boxes = v;
+    }
+    if let Some(v) = o.count("max_objects")? {
+        s.max_objects = usize::try_from(v).unwrap_or(usize::MAX);
+    }
+    if let Some(v) = o.ranges("depth_range")? {
+        let [range] = v.as_slice() else {
+            return Err(PyValueError::new_err("depth_range: one range (lo, hi)"));
+        };
+        s.depth_range = *range;
+    }
+    if let Some(v) = o.named("mean_size")? {
+        s.mean_size = v;
+    }
+    if let Some(v) = o.named("cell_rounding")? {
+        s.cell_rounding = v;
+    }
+    s.merge_classes = o.flag("merge_classes")?;
+    s.keep_unknown_difficulty = o.flag("keep_unknown_difficulty")?;
+    if let Some(v) = o.named("clip")? {
+        s.clip = v;
+    }
+    if let Some(v) = o.float("near")? {
+        s.near = v;
+    }
+    let maps = o.flag("maps")?;
+    let image_size = o.size("image_size")?;
+    let image_sizes = o.path("image_sizes")?;
+    Ok((s, maps, image_size, image_sizes))
 }
 
 /// Why a sample could not be built.
@@ -488,24 +760,8 @@ impl NativeDataset {
             }
             SampleError::Invalid(joined(&problems.iter().collect::<Vec<_>>()))
         })?;
-        let cam = parts
-            .calib
-            .camera(kitti_prep::geometry::projection::Divisor::Homogeneous)
-            .expect("usable frames have P2");
         let sample = self.sample(id, parts.size, how);
-        let mut slabs: Vec<Vec<u8>> = self
-            .specs
-            .iter()
-            .map(|s| vec![0u8; s.frame_shape(&self.cfg).iter().product::<usize>() * s.dtype.size()])
-            .collect();
-        let mut refs: Vec<&mut [u8]> = slabs.iter_mut().map(|s| s.as_mut_slice()).collect();
-        let input = FrameInput {
-            labels: parts.labels,
-            calib: parts.calib,
-            size: parts.size,
-            cam: &cam,
-        };
-        encode_into(input, &sample, &self.cfg, &self.specs, &mut refs);
+        let (slabs, _) = encode_frame(FrameInput::from(parts), &sample, &self.cfg, &self.specs);
         let image = if self.load_images {
             let path = self.ds.image_path(id);
             if !self.ds.pngs.contains(id) {
@@ -538,40 +794,37 @@ type ArrayEntry<'py> = (
 
 #[pymethods]
 impl NativeDataset {
-    /// `argv`: the flags of `kitti-prep targets` (ROOT --split S --out X
-    /// ...), parsed by its clap definition. `image_cache`: a file of
-    /// `kitti-prep cache-images` holding the split's decoded images.
+    /// The frames of `split` of the dataset at `root`, encoded with the
+    /// options of `kitti-prep targets` of the same names
+    /// ([`target_options`]). `image_cache`: a file of `kitti-prep
+    /// cache-images` holding the split's decoded images.
     #[new]
-    #[pyo3(signature = (argv, load_images, convention, image_cache=None))]
+    #[pyo3(signature = (root, split, options, load_images, convention, image_cache=None))]
     fn new(
-        argv: Vec<String>,
+        root: PathBuf,
+        split: String,
+        options: &Bound<'_, PyDict>,
         load_images: bool,
         convention: &str,
         image_cache: Option<PathBuf>,
     ) -> PyResult<Self> {
-        let convention = match convention {
-            "monodle" => DepthConvention::Monodle,
-            "geometric" => DepthConvention::Geometric,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "depth convention '{other}': monodle or geometric"
-                )))
-            }
-        };
-        let cli: TargetsCli = parse_flags(&argv)?;
-        let args = cli.args;
-        let cfg = TargetConfig::try_from(&args).map_err(value_error)?;
-        if !args.root.exists() {
-            return Err(not_found(&args.root, "dataset root"));
+        let convention =
+            DepthConvention::from_name("depth", convention).map_err(PyValueError::new_err)?;
+        let mut opts = Options::new("Dataset", options)?;
+        let (settings, maps, image_size, image_sizes) = target_options(&mut opts)?;
+        opts.finish()?;
+        let cfg = settings.encoder().map_err(value_error)?;
+        if !root.exists() {
+            return Err(not_found(&root, "dataset root"));
         }
-        let ds = Dataset::open(&args.root).map_err(value_error)?;
-        let split = ds.split(Some(&args.split)).map_err(value_error)?;
-        if let Some(t) = &args.sizes.image_sizes {
+        let ds = Dataset::open(&root).map_err(value_error)?;
+        let split = ds.split(Some(&split)).map_err(value_error)?;
+        if let Some(t) = &image_sizes {
             if !t.exists() {
                 return Err(not_found(t, "image size table"));
             }
         }
-        let sizes = args.sizes.load().map_err(value_error)?;
+        let sizes = ImageSizes::load(image_size, image_sizes.as_deref()).map_err(value_error)?;
         let cache = match image_cache {
             None => None,
             Some(path) => {
@@ -601,7 +854,7 @@ impl NativeDataset {
             ids: split.ids,
             sizes,
             cfg,
-            specs: array_specs(args.maps, true).collect(),
+            specs: array_specs(maps, true).collect(),
             load_images,
             convention,
             cache,
@@ -713,7 +966,8 @@ impl NativeDataset {
 }
 
 /// `kitti-prep cache-images ROOT --split SPLIT --out OUT [--force]`: the
-/// split's decoded images into one cache file; returns (frames, file bytes).
+/// split's decoded images into one cache file, by the library's
+/// `cache_split`; returns (frames, file bytes).
 #[pyfunction]
 #[pyo3(signature = (root, split, out, force=false))]
 fn cache_images(
@@ -726,37 +980,10 @@ fn cache_images(
     if !root.exists() {
         return Err(not_found(&root, "dataset root"));
     }
-    py.detach(|| -> anyhow::Result<(usize, u64)> {
-        let ds = Dataset::open(&root)?;
-        let split = ds.split(split.as_deref())?;
-        kitti_prep::io::refuse_overlap("out", &out, &[&ds.image_dir])?;
-        if out.exists() && !force {
-            anyhow::bail!(
-                "{} exists; it is kept (pass force=True to replace it)",
-                out.display()
-            );
-        }
-        if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
-            anyhow::bail!(
-                "{}: no image for frame {missing} of split '{}'",
-                ds.image_path(missing).display(),
-                split.name
-            );
-        }
-        let frames: Vec<(String, PathBuf)> = split
-            .ids
-            .iter()
-            .map(|id| (id.clone(), ds.image_path(id)))
-            .collect();
-        let s = kitti_prep::targets::image_cache::write_cache(
-            &out,
-            &frames,
-            &root.display().to_string(),
-            &split.name,
-            &|_| {},
-        )?;
-        Ok((s.frames, s.file_bytes))
+    py.detach(|| {
+        kitti_prep::targets::image_cache::cache_split(&root, split.as_deref(), &out, force, &|_| {})
     })
+    .map(|s| (s.frames, s.file_bytes))
     .map_err(value_error)
 }
 
@@ -768,7 +995,6 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(projected_boxes, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_arrays, m)?)?;
-    m.add_function(wrap_pyfunction!(cli_flags, m)?)?;
     m.add_function(wrap_pyfunction!(cache_images, m)?)?;
     m.add_class::<NativeDataset>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

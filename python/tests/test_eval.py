@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import kitti_prep
@@ -121,3 +122,55 @@ def test_out_never_lands_on_an_input(tmp_path):
         kitti_prep.evaluate(gt, pred, out=existing)
     assert existing.read_text() == "keep"
     assert {p.name: p.read_bytes() for p in gt.iterdir()} == before
+
+
+# One frame's detections that exercise eval's result-line rules: a
+# lowercase class (read as Car, as the devkit compares names), a zero-size
+# row and a NaN score (errors: the lines are left out), a DontCare line
+# (not evaluated; its alpha of -10 switches AOS off).
+RULE_ROWS = {
+    "000003": [
+        "car 0 0 1.55 614.24 181.78 727.31 284.77 1.57 1.73 4.15 1.00 1.75 13.22 1.62 0.9",
+        "Car 0 0 1.55 614.24 181.78 727.31 284.77 0 1.73 4.15 1.00 1.75 13.22 1.62 0.8",
+        "Car 0 0 0 100 100 200 200 1.5 1.6 3.9 1 1.7 20 0 nan",
+        "DontCare -1 -1 -10 5 229.89 214.12 367.61 -1 -1 -1 -1000 -1000 -1000 -10 0.5",
+    ],
+    "000004": [
+        "Car 0 0 1.96 280.38 185.10 344.90 215.59 1.49 1.76 4.01 -15.71 2.16 38.26 1.57 0.7",
+    ],
+}
+
+
+def test_evaluate_arrays_scores_what_the_cli_scores_under_the_line_rules(cli, tmp_path):
+    gt = FIXTURES / "training" / "label_2"
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    arrays = {}
+    for fid, lines in RULE_ROWS.items():
+        (pred / f"{fid}.txt").write_text("\n".join(lines) + "\n")
+        rows = [line.split() for line in lines]
+        v = np.array([[float(x) for x in r[1:]] for r in rows])
+        arrays[fid] = {
+            "type": [r[0] for r in rows], "truncated": v[:, 0], "occluded": v[:, 1],
+            "alpha": v[:, 2], "bbox": v[:, 3:7], "dimensions": v[:, 7:10],
+            "location": v[:, 10:13], "rotation_y": v[:, 13], "score": v[:, 14],
+        }
+    want = cli_json(cli, "eval", "--gt", gt, "--pred", pred, "--classes", "Car",
+                    "--recall-points", "exact", "--format", "json")
+    with pytest.warns(UserWarning, match="2 errors"):
+        from_files = kitti_prep.evaluate(gt, pred, classes="Car", recall_points="exact",
+                                         on_error="warn")
+    with pytest.warns(UserWarning, match="2 errors"):
+        from_arrays = kitti_prep.evaluate_arrays(gt, arrays, classes="Car", recall_points="exact",
+                                                 on_error="warn")
+    assert from_files == want and from_arrays == want
+    # The one easy car found and nothing else scored (were the zero-size
+    # row kept it would be a false positive at 0.8; were "car" not read as
+    # Car the car would be missed); two of the three moderate cars.
+    assert want["Car"]["2d"]["0.7"]["ap40"] == pytest.approx([100.0, 65.0, 65.0])
+    assert want["Car"]["aos"]["0.7"]["ap40"] is None
+    with pytest.raises(ValueError) as e:
+        kitti_prep.evaluate_arrays(gt, arrays, classes="Car")
+    msg = str(e.value)
+    assert "predictions of frame 000003:2: error[size]: field h" in msg, msg
+    assert "predictions of frame 000003:3:" in msg and "score" in msg, msg

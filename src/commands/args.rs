@@ -1,15 +1,14 @@
 //! Argument groups shared by several subcommands, declared once: `cli`
-//! and the commands both use them, and each converts into the library's
-//! own type (`ClipArg` into [`ClipMode`], ...), so no command reaches into
-//! another for a flag.
+//! and the commands both use them, so no command reaches into another for
+//! a flag. Option values are the library's own types (`ClipMode`,
+//! `Divisor`, ...), named once beside each type (`crate::names`).
 
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 
-use crate::geometry::augment::{Augment, DepthConvention};
-pub use crate::geometry::binning::{parse_range, range_key};
-use crate::geometry::projection::{ClipMode, Divisor, DEFAULT_NEAR_PLANE};
+use crate::geometry::augment::Augment;
+use crate::geometry::projection::{Divisor, DEFAULT_NEAR_PLANE};
 
 /// Where image sizes come from when a frame's PNG is absent.
 #[derive(Debug, Clone, Args, Default)]
@@ -38,8 +37,8 @@ impl ImageSizeArgs {
 pub struct ProjectionArgs {
     /// What projected coordinates are divided by: `homogeneous` (`Z + P2[2,3]`,
     /// the true pinhole projection of P2) or `depth` (Z, as MonoDLE does).
-    #[arg(long, value_enum, default_value_t = DivisorArg::Homogeneous)]
-    pub projection: DivisorArg,
+    #[arg(long, value_enum, default_value_t = Divisor::Homogeneous)]
+    pub projection: Divisor,
 
     /// Near plane in metres: box edges crossing it are cut there before
     /// projecting.
@@ -48,65 +47,9 @@ pub struct ProjectionArgs {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum DivisorArg {
-    Homogeneous,
-    Depth,
-}
-
-impl From<DivisorArg> for Divisor {
-    fn from(d: DivisorArg) -> Self {
-        match d {
-            DivisorArg::Homogeneous => Divisor::Homogeneous,
-            DivisorArg::Depth => Divisor::Depth,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ClipArg {
-    /// The projected outline clipped to the image, then its bounds.
-    Hull,
-    /// The bounds of the projected corners, clamped to the image.
-    Clamp,
-    /// The bounds of the projected corners, unclipped.
-    None,
-}
-
-impl From<ClipArg> for ClipMode {
-    fn from(c: ClipArg) -> Self {
-        match c {
-            ClipArg::Hull => ClipMode::Hull,
-            ClipArg::Clamp => ClipMode::Clamp,
-            ClipArg::None => ClipMode::None,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ReportFormat {
     Text,
     Json,
-}
-
-/// `--depth-convention`: what an augmented sample's depth target and
-/// calibration are.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum DepthConventionArg {
-    /// z * scale, no 3D loss on crops, calibration unchanged (MonoDLE,
-    /// GUPNet).
-    Monodle,
-    /// Metric z, the 3D location mirrored with a flip, the calibration of
-    /// the transformed image (the paper's geometry module).
-    Geometric,
-}
-
-impl From<DepthConventionArg> for DepthConvention {
-    fn from(d: DepthConventionArg) -> Self {
-        match d {
-            DepthConventionArg::Monodle => DepthConvention::Monodle,
-            DepthConventionArg::Geometric => DepthConvention::Geometric,
-        }
-    }
 }
 
 /// One augmentation written out, as `--augment` of `show` and `check-aug`

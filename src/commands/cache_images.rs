@@ -5,16 +5,14 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context as _;
 use clap::Args;
 use serde_json::json;
 
 use super::args::ReportFormat;
 use super::Outcome;
 use crate::errln;
-use crate::io::{refuse_overlap, write_stdout};
-use crate::kitti::Dataset;
-use crate::targets::image_cache::{write_cache, ImageCache};
+use crate::io::write_stdout;
+use crate::targets::image_cache::cache_split;
 
 /// Decode the images of a split once into one memory-mappable cache file.
 ///
@@ -54,51 +52,21 @@ pub struct CacheImagesArgs {
 }
 
 pub fn run(args: &CacheImagesArgs) -> anyhow::Result<Outcome> {
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(args.split.as_deref())?;
-    refuse_overlap("--out", &args.out, &[&ds.image_dir])?;
-    if args.out.is_dir() {
-        anyhow::bail!("--out {} is a folder; give a file name", args.out.display());
-    }
-    if args.out.exists() && !args.force {
-        anyhow::bail!(
-            "--out {} exists; it is kept (pass --force to replace it)",
-            args.out.display()
-        );
-    }
-    if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
-        anyhow::bail!(
-            "{}: no image for frame {missing} of split '{}' (every frame of a cached split needs its PNG)",
-            ds.image_path(missing).display(),
-            split.name
-        );
-    }
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("{}: cannot create", parent.display()))?;
-    }
-    let frames: Vec<(String, PathBuf)> = split
-        .ids
-        .iter()
-        .map(|id| (id.clone(), ds.image_path(id)))
-        .collect();
-    let progress = indicatif::ProgressBar::new(frames.len() as u64);
+    let progress = indicatif::ProgressBar::new(0);
     progress.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} frames {elapsed}")
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {pos} frames {elapsed}")
             .unwrap()
             .progress_chars("=> "),
     );
     progress.set_prefix("cache-images");
-    let summary = write_cache(
+    let summary = cache_split(
+        &args.root,
+        args.split.as_deref(),
         &args.out,
-        &frames,
-        &args.root.display().to_string(),
-        &split.name,
+        args.force,
         &|done| progress.set_position(done as u64),
     )?;
     progress.finish_and_clear();
-    // Read back what was written: the checks every reader makes.
-    ImageCache::open(&args.out)?;
     let per_frame = summary.file_bytes / summary.frames.max(1) as u64;
     match args.format {
         ReportFormat::Json => write_stdout(&format!(
@@ -114,7 +82,7 @@ pub fn run(args: &CacheImagesArgs) -> anyhow::Result<Outcome> {
         ReportFormat::Text => errln!(
             "cache-images: {} frames of split '{}' decoded into {} ({:.1} MB, {:.2} MB a frame)",
             summary.frames,
-            split.name,
+            summary.split,
             args.out.display(),
             summary.file_bytes as f64 / 1e6,
             per_frame as f64 / 1e6

@@ -9,10 +9,11 @@ use std::path::PathBuf;
 use clap::Args;
 use rayon::prelude::*;
 
-use super::args::{parse_augment_spec, AugmentSpec, DepthConventionArg, ImageSizeArgs};
+use super::args::{parse_augment_spec, AugmentSpec, ImageSizeArgs};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::augment::AugmentSampler;
+use crate::geometry::augment::DepthConvention;
 use crate::geometry::projection::Divisor;
 use crate::io::write_stdout;
 use crate::kitti::frame::load_frame;
@@ -57,8 +58,8 @@ pub struct CheckAugArgs {
     pub augment: Option<AugmentSpec>,
 
     /// Depth convention of the samples.
-    #[arg(long, value_enum, default_value_t = DepthConventionArg::Geometric)]
-    pub depth_convention: DepthConventionArg,
+    #[arg(long, value_enum, default_value_t = DepthConvention::Geometric)]
+    pub depth_convention: DepthConvention,
 
     /// Largest accepted distance, in network-input pixels.
     #[arg(
@@ -92,7 +93,7 @@ pub fn run(args: &CheckAugArgs) -> anyhow::Result<Outcome> {
     }
     let sizes = args.sizes.load()?;
     let sampler = AugmentSampler::default();
-    let convention = args.depth_convention.into();
+    let convention = args.depth_convention;
     // Per frame: (its problems, samples checked, objects checked, worst px).
     let per_frame: Vec<(Vec<Problem>, usize, usize, f64)> = split
         .ids

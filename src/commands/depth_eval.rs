@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use clap::Args;
 use rayon::prelude::*;
 
-use super::args::{parse_range, ReportFormat};
+use super::args::ReportFormat;
 use super::Outcome;
 use crate::errln;
 use crate::eval::depth_eval::{
@@ -22,6 +22,7 @@ use crate::eval::files::{
     label_dataset, load_p2, load_results, load_truth, results_outside_split, LoadedResults,
     LoadedTruth,
 };
+use crate::geometry::binning::parse_range;
 use crate::geometry::projection::Divisor;
 use crate::geometry::Camera;
 use crate::io::{check_output, write_stdout, OutputKind};
@@ -76,7 +77,7 @@ pub struct DepthEvalArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_value = crate::profile::KITTI_EVALUATED_NAMES
+        default_value = crate::kitti::profile::KITTI_EVALUATED_NAMES
     )]
     pub classes: Vec<ObjectClass>,
 

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use rayon::prelude::*;
 
-use super::args::{parse_range, ReportFormat};
+use super::args::ReportFormat;
 use super::Outcome;
 use crate::errln;
 use crate::eval::bootstrap::{bootstrap, Resampler};
@@ -21,6 +21,7 @@ use crate::eval::oracle::OracleField;
 use crate::eval::report::{matches_format, write_curves, write_matches, Report};
 use crate::eval::run::{load_run, Run};
 use crate::eval::DifficultyRules;
+use crate::geometry::binning::parse_range;
 use crate::io::write_stdout;
 use crate::kitti::dataset::Split;
 use crate::kitti::ObjectClass;
@@ -73,7 +74,7 @@ pub struct EvalArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_value = crate::profile::KITTI_EVALUATED_NAMES
+        default_value = crate::kitti::profile::KITTI_EVALUATED_NAMES
     )]
     pub classes: Vec<ObjectClass>,
 
@@ -91,8 +92,8 @@ pub struct EvalArgs {
     /// with 11 recall steps and its own 11 thresholds, which no public
     /// devkit shipped. They differ by up to 9.1 points (one step in 11)
     /// when the highest recall lies between about 0.9 and 0.975.
-    #[arg(long, value_enum, default_value_t = R11Arg::R40Steps)]
-    pub r11: R11Arg,
+    #[arg(long, value_enum, default_value_t = R11Source::R40Steps)]
+    pub r11: R11Source,
 
     /// Which score thresholds sample the recall axis: `devkit`, the
     /// devkit's own (what papers report; at most one per recall step, so a
@@ -136,8 +137,8 @@ pub struct EvalArgs {
     /// `gt`, ground truth only (the rule of DEVIANT's per-distance
     /// devkits), or `both`, detections whose z is outside the bin are also
     /// left out (CLOCs' rule).
-    #[arg(long, value_enum, default_value_t = DepthFilterArg::Gt)]
-    pub depth_filter: DepthFilterArg,
+    #[arg(long, value_enum, default_value_t = DepthFilter::Gt)]
+    pub depth_filter: DepthFilter,
 
     /// IoU thresholds to evaluate every metric of every class at,
     /// comma-separated (e.g. `0.1,0.3,0.5,0.7`), in place of the two
@@ -153,8 +154,8 @@ pub struct EvalArgs {
     /// `none` (one level with every object of the class and every
     /// detection, e.g. for nuScenes-style labels converted to KITTI files;
     /// JSON lists then hold one value).
-    #[arg(long, value_enum, default_value_t = DifficultyArg::Kitti)]
-    pub difficulty: DifficultyArg,
+    #[arg(long, value_enum, default_value_t = DifficultyRules::Kitti)]
+    pub difficulty: DifficultyRules,
 
     /// Frame-level bootstrap with N resamples: the split's frames drawn
     /// with replacement N times, every figure recomputed on each, its 95%
@@ -199,79 +200,12 @@ pub struct EvalArgs {
     /// <the usual object>, ...}`, text one set of tables each and a summary
     /// (3D and BEV AP|R40 at the official IoU). One --pred, no --bootstrap.
     #[arg(long, value_enum, value_name = "FIELDS", value_delimiter = ',', num_args = 1..)]
-    pub oracle: Vec<OracleArg>,
+    pub oracle: Vec<OracleField>,
 
     /// Calibration folder (NNNNNN.txt) for `--oracle depth`; default
     /// `calib/` beside LABEL_DIR.
     #[arg(long, value_name = "DIR")]
     pub calib: Option<PathBuf>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum OracleArg {
-    Depth,
-    Dims,
-    Heading,
-    Location,
-}
-
-impl From<OracleArg> for OracleField {
-    fn from(a: OracleArg) -> Self {
-        match a {
-            OracleArg::Depth => OracleField::Depth,
-            OracleArg::Dims => OracleField::Dims,
-            OracleArg::Heading => OracleField::Heading,
-            OracleArg::Location => OracleField::Location,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum DifficultyArg {
-    Kitti,
-    Height,
-    None,
-}
-
-impl From<DifficultyArg> for DifficultyRules {
-    fn from(d: DifficultyArg) -> Self {
-        match d {
-            DifficultyArg::Kitti => DifficultyRules::Kitti,
-            DifficultyArg::Height => DifficultyRules::Height,
-            DifficultyArg::None => DifficultyRules::None,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum DepthFilterArg {
-    Gt,
-    Both,
-}
-
-impl From<DepthFilterArg> for DepthFilter {
-    fn from(a: DepthFilterArg) -> Self {
-        match a {
-            DepthFilterArg::Gt => DepthFilter::Gt,
-            DepthFilterArg::Both => DepthFilter::Both,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum R11Arg {
-    R40Steps,
-    #[value(name = "variant-11-steps")]
-    ElevenStepVariant,
-}
-
-impl From<R11Arg> for R11Source {
-    fn from(a: R11Arg) -> Self {
-        match a {
-            R11Arg::ElevenStepVariant => R11Source::ElevenStepVariant,
-            R11Arg::R40Steps => R11Source::R40Steps,
-        }
-    }
 }
 
 impl EvalArgs {
@@ -282,14 +216,14 @@ impl EvalArgs {
             gt: self.gt.clone(),
             split: self.split.clone(),
             classes: self.classes.clone(),
-            r11: self.r11.into(),
+            r11: self.r11,
             recall_points: self.recall_points,
             depth_bins: self.depth_bins.clone(),
             depth_ranges: self.depth_ranges.clone(),
-            depth_filter: self.depth_filter.into(),
+            depth_filter: self.depth_filter,
             iou: self.iou.clone(),
-            difficulty: self.difficulty.into(),
-            oracle: self.oracle.iter().map(|&o| o.into()).collect(),
+            difficulty: self.difficulty,
+            oracle: self.oracle.clone(),
             calib: self.calib.clone(),
             out: self.out.clone(),
             matches: self.matches.clone(),

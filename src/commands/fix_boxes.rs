@@ -10,17 +10,17 @@ use rayon::prelude::*;
 
 use anyhow::Context as _;
 
-use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs};
+use super::args::{ImageSizeArgs, ProjectionArgs};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::iou::iou_2d;
-use crate::geometry::projection::{ClipMode, Divisor};
+use crate::geometry::projection::ClipMode;
 use crate::geometry::Rect;
 use crate::io::{check_output, remove_stale_temp_files, write_atomic, write_stdout, OutputKind};
 use crate::kitti::difficulty::{truncation_level, TRUNCATION_LEVELS};
 use crate::kitti::frame::{dataset_inputs, load_frame, FrameParts};
 use crate::kitti::label::{format_coord, rewrite_boxes};
-use crate::kitti::repair::{fix_box, BoxFix, FixStatus};
+use crate::kitti::repair::{fix_box, BoxFix, FixConfig, FixStatus};
 use crate::kitti::{Dataset, ImageSizes};
 use crate::problem::{Problem, Severity};
 
@@ -47,8 +47,8 @@ pub struct FixBoxesArgs {
     pub split: Option<String>,
 
     /// How the projected box is fitted into the image.
-    #[arg(long, value_enum, default_value_t = ClipArg::Hull)]
-    pub clip: ClipArg,
+    #[arg(long, value_enum, default_value_t = ClipMode::Hull)]
+    pub clip: ClipMode,
 
     /// Write one CSV row per object: frame, line, class, truncation,
     /// occlusion, depth, annotated box, new box, IoU, clip status (never
@@ -89,19 +89,11 @@ impl ObjectFix {
     }
 }
 
-/// What a fix-boxes run does, from its flags.
-#[derive(Debug, Clone, Copy)]
-pub struct FixConfig {
-    pub divisor: Divisor,
-    pub clip: ClipMode,
-    pub near: f64,
-}
-
 impl From<&FixBoxesArgs> for FixConfig {
     fn from(args: &FixBoxesArgs) -> Self {
         FixConfig {
-            divisor: args.projection.projection.into(),
-            clip: args.clip.into(),
+            divisor: args.projection.projection,
+            clip: args.clip,
             near: args.projection.near,
         }
     }
@@ -415,4 +407,24 @@ pub fn summary(fixes: &[ObjectFix]) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: FixBoxesArgs,
+    }
+
+    #[test]
+    fn the_flags_defaults_are_the_librarys() {
+        let cli = Cli::try_parse_from(["fix-boxes", ".", "--out", "o"]).unwrap();
+        assert_eq!(FixConfig::from(&cli.args), FixConfig::default());
+        let cli = Cli::try_parse_from(["fix-boxes", ".", "--out", "o", "--clip", "clamp"]).unwrap();
+        assert_eq!(FixConfig::from(&cli.args).clip, ClipMode::Clamp);
+    }
 }

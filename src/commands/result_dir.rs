@@ -11,10 +11,10 @@ use rayon::prelude::*;
 
 use crate::io::read_small;
 use crate::kitti::png::read_png_size;
+use crate::kitti::profile::DatasetProfile;
 use crate::kitti::results::{check_result_file, min_height_px, ResultCheck};
 use crate::kitti::{ImageSizeSource, ImageSizes};
 use crate::problem::{Problem, Severity};
-use crate::profile::DatasetProfile;
 
 /// The files a result folder must hold.
 #[derive(Debug, Clone)]

@@ -280,7 +280,7 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
         .par_iter()
         .map(|id| load_truth(&ds.label_dir, id))
         .collect();
-    let eval_classes = crate::profile::DatasetProfile::kitti().evaluated_classes();
+    let eval_classes = crate::kitti::profile::DatasetProfile::kitti().evaluated_classes();
     let specs = class_specs(&eval_classes)?;
     let mut evaluations = Vec::new();
     for (k, dir) in args.pred.iter().enumerate() {
@@ -393,7 +393,7 @@ fn stats_tables(records: &[crate::stats::objects::ObjectRecord]) -> anyhow::Resu
     use crate::stats::render::json_rows;
     use crate::stats::tables;
     let opts = crate::stats::StatsOptions::default();
-    let classes: Vec<String> = crate::profile::DatasetProfile::kitti()
+    let classes: Vec<String> = crate::kitti::profile::DatasetProfile::kitti()
         .evaluated_classes()
         .iter()
         .map(|c| c.name().to_string())
@@ -655,7 +655,7 @@ fn show_options(
             let spec = parse_augment_spec(spec).map_err(|e| format!("augment: {e}"))?;
             Some(SampleSpec {
                 augment: spec.augment(TargetConfig::default().input),
-                convention: super::args::DepthConventionArg::Geometric.into(),
+                convention: crate::geometry::augment::DepthConvention::Geometric,
             })
         }
     };

@@ -10,10 +10,11 @@ use rayon::prelude::*;
 
 use anyhow::Context as _;
 
-use super::args::{ClipArg, ImageSizeArgs, ProjectionArgs, ReportFormat};
+use super::args::{ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::binning::Rounding;
+use crate::geometry::projection::ClipMode;
 use crate::io::{check_output, write_stdout, OutputKind};
 use crate::kitti::frame::{dataset_inputs, load_frame, FrameParts};
 use crate::kitti::{Dataset, ImageSizes, ObjectClass};
@@ -49,7 +50,7 @@ pub struct StatsArgs {
         value_enum,
         ignore_case = true,
         value_delimiter = ',',
-        default_value = crate::profile::KITTI_EVALUATED_NAMES,
+        default_value = crate::kitti::profile::KITTI_EVALUATED_NAMES,
         conflicts_with = "all_classes"
     )]
     pub classes: Vec<ObjectClass>,
@@ -69,8 +70,8 @@ pub struct StatsArgs {
     pub format: ReportFormat,
 
     /// How the projected box is fitted into the image (tables 4 and 5).
-    #[arg(long, value_enum, default_value_t = ClipArg::Hull)]
-    pub clip: ClipArg,
+    #[arg(long, value_enum, default_value_t = ClipMode::Hull)]
+    pub clip: ClipMode,
 
     /// Table 3: which 2D box the height h is measured on. `annotated`
     /// (the label's box) reproduces the paper's table; `projected` uses the
@@ -181,8 +182,8 @@ impl StatsArgs {
         };
         let config = StatsConfig {
             options: StatsOptions {
-                divisor: self.projection.projection.into(),
-                clip: self.clip.into(),
+                divisor: self.projection.projection,
+                clip: self.clip,
                 near: self.projection.near,
                 spread_height: SpreadHeight {
                     source: self.spread_box.into(),

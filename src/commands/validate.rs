@@ -142,7 +142,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
         .as_ref()
         .expect("clap requires ROOT without --results");
     let checks = ObjectChecks::from(args);
-    let divisor: Divisor = args.projection.projection.into();
+    let divisor: Divisor = args.projection.projection;
     let ds = Dataset::open(root)?;
     let split = ds.split(args.split.as_deref())?;
     let sizes = args.sizes.load()?;

@@ -13,8 +13,8 @@ use crate::eval::{ClassSpec, DepthRange, DifficultyRules, Options};
 use crate::geometry::binning::range_key;
 use crate::io::{check_output, OutputKind};
 use crate::kitti::dataset::Split;
+use crate::kitti::profile::DatasetProfile;
 use crate::kitti::{Dataset, ObjectClass};
-use crate::profile::DatasetProfile;
 
 /// Which side an evaluation by distance filters (`--depth-filter`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -25,6 +25,11 @@ pub enum DepthFilter {
     /// Detections whose z is outside the bin are left out too (CLOCs').
     Both,
 }
+
+crate::value_names!(DepthFilter {
+    "gt" => DepthFilter::Gt;
+    "both" => DepthFilter::Both;
+});
 
 /// One evaluation's configuration; [`EvalConfig::new`] gives `eval`'s
 /// defaults (the flags' defaults).

@@ -64,6 +64,11 @@ pub enum R11Source {
     ElevenStepVariant,
 }
 
+crate::value_names!(R11Source {
+    "r40-steps" => R11Source::R40Steps;
+    "variant-11-steps" => R11Source::ElevenStepVariant;
+});
+
 /// Which score thresholds sample the recall axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum RecallPoints {
@@ -83,20 +88,12 @@ pub enum RecallPoints {
     Exact,
 }
 
-/// `--recall-points` of `eval` and `kitti-train fit --val-recall-points`:
-/// one parser for both binaries.
-impl clap::ValueEnum for RecallPoints {
-    fn value_variants<'a>() -> &'a [Self] {
-        &[RecallPoints::Devkit, RecallPoints::Exact]
-    }
-
-    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
-        Some(clap::builder::PossibleValue::new(match self {
-            RecallPoints::Devkit => "devkit",
-            RecallPoints::Exact => "exact",
-        }))
-    }
-}
+// `--recall-points` of `eval` and `kitti-train fit --val-recall-points`:
+// one parser for both binaries.
+crate::value_names!(RecallPoints {
+    "devkit" => RecallPoints::Devkit;
+    "exact" => RecallPoints::Exact;
+});
 
 /// For each recall step `k` (of `points`, step 0 at recall 0) that some
 /// threshold reaches, the index of the first such threshold. `tp` holds the

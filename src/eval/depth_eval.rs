@@ -97,7 +97,7 @@ pub struct DepthEvalConfig {
 impl Default for DepthEvalConfig {
     fn default() -> Self {
         DepthEvalConfig {
-            classes: crate::profile::DatasetProfile::kitti().evaluated_classes(),
+            classes: crate::kitti::profile::DatasetProfile::kitti().evaluated_classes(),
             ranges: [10.0, 20.0, 30.0, 40.0]
                 .map(|hi| ZRange { lo: 0.0, hi })
                 .to_vec(),

@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use serde_json::{json, Map, Value};
 
 use crate::eval::depth_eval::{CountedObjects, DepthEvaluation, DepthMatching, ObjectRow};
-use crate::targets::objects::ColumnType;
+use crate::tables::ColumnType;
 
 /// Where the predicted depths came from, for the text header.
 #[derive(Debug, Clone, Copy)]
@@ -155,7 +155,7 @@ pub fn write_rows(dir: &Path, ids: &[String], rows: &[ObjectRow]) -> anyhow::Res
     let csv_path = dir.join("depth_objects.csv");
     crate::io::write_atomic(&csv_path, &csv)
         .with_context(|| format!("{}: cannot write", csv_path.display()))?;
-    crate::features::write_csv_as_parquet(&csv, &OBJECT_COLUMNS, &dir.join("depth_objects.parquet"))
+    crate::tables::write_csv_as_parquet(&csv, &OBJECT_COLUMNS, &dir.join("depth_objects.parquet"))
 }
 
 /// A metric in the text table: two decimals, the exponent form where that

@@ -11,10 +11,10 @@ use crate::eval::{detections_of, Detection, GroundTruth};
 use crate::kitti::calib::parse_calib;
 use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::profile::DatasetProfile;
 use crate::kitti::results::result_line_errors;
 use crate::kitti::{Dataset, Label, LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
-use crate::profile::DatasetProfile;
 
 /// Where named splits are looked up for a label folder: an `ImageSets`
 /// folder beside it or one level higher (`training/label_2` ->
@@ -37,6 +37,7 @@ pub struct LoadedTruth {
 }
 
 /// One frame's detections from one result folder, with line numbers.
+#[derive(Default)]
 pub struct LoadedResults {
     pub detections: Vec<Detection>,
     pub lines: Vec<usize>,
@@ -107,49 +108,93 @@ pub fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
 /// lines the line rules check (other classes' lines are read and ignored,
 /// as the devkit ignores them).
 pub fn load_results(pred_dir: &Path, id: &str, evaluated: &[ObjectClass]) -> LoadedResults {
-    let mut out = LoadedResults {
-        detections: Vec::new(),
-        lines: Vec::new(),
-        problems: Vec::new(),
-        missing: false,
-        not_evaluated: Vec::new(),
-    };
     let pred_path = pred_dir.join(format!("{id}.txt"));
     match read_labels(&pred_path, ScoreField::Required) {
-        Ok(Some(f)) => {
-            let (detections, lines, mut problems) = detections_of(&f);
-            // The line rules `submit` applies (kitti::results): a line with
-            // an empty 2D box or a non-positive size is an error and is
-            // left out, as the parser's bad lines are.
-            let mut line_errors = result_line_errors(&f);
-            let mut ignored_lines = Vec::new();
-            for (d, n) in detections.into_iter().zip(lines) {
-                match d.class {
-                    Some(c) if !evaluated.contains(&c) => {
-                        ignored_lines.push(n);
-                        match out.not_evaluated.iter_mut().find(|(k, _)| *k == c) {
-                            Some((_, count)) => *count += 1,
-                            None => out.not_evaluated.push((c, 1)),
-                        }
-                    }
-                    _ if line_errors.iter().any(|p| p.line == Some(n)) => continue,
-                    _ => {}
-                }
-                out.detections.push(d);
-                out.lines.push(n);
-            }
-            line_errors.retain(|p| !p.line.is_some_and(|n| ignored_lines.contains(&n)));
-            problems.extend(line_errors);
-            out.problems = problems
-                .into_iter()
-                .map(|p| p.in_file(&pred_path, Some(id)))
-                .collect();
-        }
-        Ok(None) => out.missing = true,
-        Err(msg) => out
-            .problems
-            .push(error(&pred_path, id, "missing_file", msg)),
+        Ok(Some(f)) => results_of(&f, &pred_path, id, evaluated),
+        Ok(None) => LoadedResults {
+            missing: true,
+            ..LoadedResults::default()
+        },
+        Err(msg) => LoadedResults {
+            problems: vec![error(&pred_path, id, "missing_file", msg)],
+            ..LoadedResults::default()
+        },
     }
+}
+
+/// The detections eval scores of one parsed result file, its problems
+/// placed in `file`: [`result_lines`].
+pub fn results_of(
+    f: &LabelFile,
+    file: &Path,
+    id: &str,
+    evaluated: &[ObjectClass],
+) -> LoadedResults {
+    let lines = result_lines(f, evaluated);
+    LoadedResults {
+        detections: lines.detections,
+        lines: lines.lines,
+        problems: lines
+            .problems
+            .into_iter()
+            .map(|p| p.in_file(file, Some(id)))
+            .collect(),
+        missing: false,
+        not_evaluated: lines.not_evaluated,
+    }
+}
+
+/// What the evaluation takes of a parsed result file, before its problems
+/// are placed in a file.
+pub struct ResultLines {
+    /// The detections scored, in file order, and their lines.
+    pub detections: Vec<Detection>,
+    pub lines: Vec<usize>,
+    /// The lines left out (each with an error among `problems`).
+    pub rejected: Vec<usize>,
+    pub problems: Vec<crate::problem::LineProblem>,
+    /// As [`LoadedResults::not_evaluated`].
+    pub not_evaluated: Vec<(ObjectClass, usize)>,
+}
+
+/// The result-line rules, once for `eval`, `show --pred`, `serve` and the
+/// Python package's `evaluate_arrays`: class names compared ignoring case
+/// as the devkit does; the rules `submit` applies (kitti::results: an
+/// empty 2D box or a non-positive size is an error and the line is left
+/// out, as the parser's bad lines are) on the lines of evaluated classes;
+/// lines of other classes (DontCare among them) kept but not checked.
+pub fn result_lines(f: &LabelFile, evaluated: &[ObjectClass]) -> ResultLines {
+    let (detections, lines, mut problems) = detections_of(f);
+    let mut line_errors = result_line_errors(f);
+    let mut out = ResultLines {
+        detections: Vec::new(),
+        lines: Vec::new(),
+        rejected: Vec::new(),
+        problems: Vec::new(),
+        not_evaluated: Vec::new(),
+    };
+    let mut ignored_lines = Vec::new();
+    for (d, n) in detections.into_iter().zip(lines) {
+        match d.class {
+            Some(c) if !evaluated.contains(&c) => {
+                ignored_lines.push(n);
+                match out.not_evaluated.iter_mut().find(|(k, _)| *k == c) {
+                    Some((_, count)) => *count += 1,
+                    None => out.not_evaluated.push((c, 1)),
+                }
+            }
+            _ if line_errors.iter().any(|p| p.line == Some(n)) => {
+                out.rejected.push(n);
+                continue;
+            }
+            _ => {}
+        }
+        out.detections.push(d);
+        out.lines.push(n);
+    }
+    line_errors.retain(|p| !p.line.is_some_and(|n| ignored_lines.contains(&n)));
+    problems.extend(line_errors);
+    out.problems = problems;
     out
 }
 

@@ -151,7 +151,24 @@ impl ClassSpec {
     /// Van; Pedestrian 0.5 / 0.25, neighbour Person_sitting; Cyclist 0.5 /
     /// 0.25); `None` for other classes.
     pub fn of(class: ObjectClass) -> Option<ClassSpec> {
-        crate::profile::DatasetProfile::kitti().class_spec(class)
+        ClassSpec::of_profile(crate::kitti::profile::DatasetProfile::kitti(), class)
+    }
+
+    /// The evaluation of `class` under `profile` (thresholds, neighbour),
+    /// `None` for a class the profile does not evaluate.
+    pub fn of_profile(
+        profile: &crate::kitti::profile::DatasetProfile,
+        class: ObjectClass,
+    ) -> Option<ClassSpec> {
+        profile
+            .evaluated
+            .iter()
+            .find(|e| e.class == class)
+            .map(|e| ClassSpec {
+                class,
+                neighbour: e.neighbour,
+                ious: e.ious.to_vec(),
+            })
     }
 
     /// The same class at other IoU thresholds (`--iou`), in the order given.
@@ -405,6 +422,12 @@ pub enum DifficultyRules {
     /// detection; the three levels are then the same.
     None,
 }
+
+crate::value_names!(DifficultyRules {
+    "kitti" => DifficultyRules::Kitti;
+    "height" => DifficultyRules::Height;
+    "none" => DifficultyRules::None;
+});
 
 /// A depth bin `(lo, hi]` of the label z (metres). A ground-truth object of
 /// the evaluated class outside it is ignored exactly as one too hard for

@@ -24,6 +24,13 @@ pub enum OracleField {
     Location,
 }
 
+crate::value_names!(OracleField {
+    "depth" => OracleField::Depth;
+    "dims" => OracleField::Dims;
+    "heading" => OracleField::Heading;
+    "location" => OracleField::Location;
+});
+
 impl OracleField {
     pub const ALL: [OracleField; 4] = [
         OracleField::Depth,

@@ -21,7 +21,21 @@ use crate::eval::{
     ClassResult, ClassSpec, Difficulty, DifficultyRules, Evaluation, Frame, Metric, Options,
     OverlapKind,
 };
-use crate::targets::objects::ColumnType;
+use crate::tables::ColumnType;
+
+impl crate::eval::run::EvalReport {
+    /// The document of `--format json` for one run: [`to_json`] of the
+    /// evaluation, with `"by_depth"` and `"by_range"` when there are
+    /// sections and `"oracle"` with `--oracle`.
+    pub fn json(&self) -> Value {
+        let evaluations: Vec<Evaluation> = std::iter::once(self.evaluation.clone())
+            .chain(self.by_section.iter().cloned())
+            .collect();
+        let mut doc = with_sections(&self.sections, &|i| to_json(&evaluations[i]));
+        add_oracles(&mut doc, &self.sections, &self.oracles);
+        doc
+    }
+}
 
 /// The levels reported: easy, moderate, hard, or the one level of
 /// `--difficulty none`.
@@ -121,7 +135,7 @@ pub fn write_matches(
     match format {
         MatchesFormat::Csv => crate::io::write_atomic(path, &csv)
             .with_context(|| format!("{}: cannot write", path.display())),
-        MatchesFormat::Parquet => crate::features::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path),
+        MatchesFormat::Parquet => crate::tables::write_csv_as_parquet(&csv, &MATCH_COLUMNS, path),
     }
 }
 

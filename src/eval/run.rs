@@ -5,17 +5,16 @@
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use serde_json::Value;
 
 use crate::eval::config::{EvalConfig, Section, Setup};
 use crate::eval::files::{
-    load_p2, load_results, load_truth, results_outside_split, LoadedResults, LoadedTruth,
+    load_p2, load_results, load_truth, results_of, results_outside_split, LoadedResults,
+    LoadedTruth,
 };
 use crate::eval::oracle::{substitute, OracleField};
-use crate::eval::report::{add_oracles, to_json, with_sections};
 use crate::eval::{evaluate_each, evaluate_each_3d_changed, Detection, Evaluation, Frame};
 use crate::kitti::dataset::Split;
-use crate::kitti::ObjectClass;
+use crate::kitti::{LabelFile, ObjectClass};
 use crate::problem::{Problem, Severity};
 
 /// One result folder's frames and what was reported reading them.
@@ -40,8 +39,14 @@ pub enum Predictions<'a> {
     /// A result folder: one `NNNNNN.txt` per frame, a missing file meaning
     /// no detections.
     Dir(&'a Path),
-    /// Detections given per frame id (the Python package's
-    /// `evaluate_arrays`); a frame absent from the map has no detections.
+    /// Result files given parsed, per frame id (the Python package's
+    /// `evaluate_arrays` renders its rows as result lines): read by the
+    /// rules of a result folder ([`result_lines`](crate::eval::files::result_lines)),
+    /// their problems placed in `predictions of frame ID`. A frame absent from the
+    /// map has no detections.
+    Parsed(&'a std::collections::HashMap<String, LabelFile>),
+    /// Detections computed in-process (the trainer's validation), taken as
+    /// they are; a frame absent from the map has no detections.
     Given(&'a std::collections::HashMap<String, Vec<Detection>>),
 }
 
@@ -73,18 +78,6 @@ impl EvalReport {
             .filter(|p| p.severity == Severity::Error)
             .count()
     }
-
-    /// The document of `--format json` for one run: [`to_json`] of the
-    /// evaluation, with `"by_depth"` and `"by_range"` when there are
-    /// sections and `"oracle"` with `--oracle`.
-    pub fn json(&self) -> Value {
-        let evaluations: Vec<Evaluation> = std::iter::once(self.evaluation.clone())
-            .chain(self.by_section.iter().cloned())
-            .collect();
-        let mut doc = with_sections(&self.sections, &|i| to_json(&evaluations[i]));
-        add_oracles(&mut doc, &self.sections, &self.oracles);
-        doc
-    }
 }
 
 /// Reads the ground truth of `config.gt` and the detections of `preds`
@@ -94,7 +87,7 @@ impl EvalReport {
 pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result<EvalReport> {
     let dirs: Vec<&Path> = match preds {
         Predictions::Dir(d) => vec![d],
-        Predictions::Given(_) => Vec::new(),
+        Predictions::Given(_) | Predictions::Parsed(_) => Vec::new(),
     };
     let setup = config.setup(&dirs)?;
     let truth: Vec<LoadedTruth> = setup
@@ -107,6 +100,11 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
     let (mut evaluations, oracles, missing) = match preds {
         Predictions::Dir(dir) => {
             let (run, run_problems) = load_run(dir, &setup, &truth)?;
+            problems.extend(run_problems);
+            (run.evaluations, run.oracles, run.missing)
+        }
+        Predictions::Parsed(by_frame) => {
+            let (run, run_problems) = parsed_run(by_frame, &setup, &truth);
             problems.extend(run_problems);
             (run.evaluations, run.oracles, run.missing)
         }
@@ -216,13 +214,49 @@ pub fn load_run(
     setup: &Setup,
     truth: &[LoadedTruth],
 ) -> anyhow::Result<(Run, Vec<Problem>)> {
-    let split = &setup.split;
     let evaluated: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
-    let loaded: Vec<LoadedResults> = split
+    let loaded: Vec<LoadedResults> = setup
+        .split
         .ids
         .par_iter()
         .map(|id| load_results(dir, id, &evaluated))
         .collect();
+    let (run, mut problems) = assemble_run(dir, loaded, setup, truth);
+    problems.extend(results_outside_split(dir, &setup.split)?);
+    Ok((run, problems))
+}
+
+/// [`load_run`] of result files given parsed by frame id.
+fn parsed_run(
+    by_frame: &std::collections::HashMap<String, LabelFile>,
+    setup: &Setup,
+    truth: &[LoadedTruth],
+) -> (Run, Vec<Problem>) {
+    let evaluated: Vec<ObjectClass> = setup.specs.iter().map(|s| s.class).collect();
+    let loaded: Vec<LoadedResults> = setup
+        .split
+        .ids
+        .par_iter()
+        .map(|id| match by_frame.get(id) {
+            Some(f) => results_of(
+                f,
+                Path::new(&format!("predictions of frame {id}")),
+                id,
+                &evaluated,
+            ),
+            None => LoadedResults::default(),
+        })
+        .collect();
+    assemble_run(Path::new("predictions"), loaded, setup, truth)
+}
+
+/// The run of the detections read for every frame of the split.
+fn assemble_run(
+    dir: &Path,
+    loaded: Vec<LoadedResults>,
+    setup: &Setup,
+    truth: &[LoadedTruth],
+) -> (Run, Vec<Problem>) {
     let mut problems = Vec::new();
     let mut missing = 0;
     let mut not_evaluated: Vec<(ObjectClass, usize)> = Vec::new();
@@ -243,7 +277,6 @@ pub fn load_run(
         });
         det_lines.push(l.lines);
     }
-    problems.extend(results_outside_split(dir, split)?);
     let evaluations = evaluate_each(&frames, &setup.specs, &setup.option_sets);
     let (oracles, oracle_problems) = oracle_runs(&frames, setup, &evaluations);
     problems.extend(oracle_problems);
@@ -256,5 +289,5 @@ pub fn load_run(
         missing,
         not_evaluated,
     };
-    Ok((run, problems))
+    (run, problems)
 }

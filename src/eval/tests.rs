@@ -33,7 +33,7 @@ pub(super) fn as_detection(g: &GroundTruth, score: f64) -> Detection {
 }
 
 pub(super) fn specs() -> Vec<ClassSpec> {
-    crate::profile::DatasetProfile::kitti()
+    crate::kitti::profile::DatasetProfile::kitti()
         .evaluated_classes()
         .iter()
         .map(|&c| ClassSpec::of(c).unwrap())

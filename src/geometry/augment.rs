@@ -190,6 +190,13 @@ pub enum DepthConvention {
     Geometric,
 }
 
+crate::value_names!(DepthConvention {
+    "monodle" => DepthConvention::Monodle,
+        help = "z * scale, no 3D loss on crops, calibration unchanged (MonoDLE, GUPNet)";
+    "geometric" => DepthConvention::Geometric,
+        help = "Metric z, the 3D location mirrored with a flip, the calibration of the transformed image (the paper's geometry module)";
+});
+
 impl DepthConvention {
     pub fn as_str(&self) -> &'static str {
         match self {

@@ -22,6 +22,11 @@ pub enum Divisor {
     Depth,
 }
 
+crate::value_names!(Divisor {
+    "homogeneous" => Divisor::Homogeneous;
+    "depth" => Divisor::Depth;
+});
+
 /// A camera as KITTI's `P2` describes it, with the projection convention.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
@@ -105,6 +110,12 @@ pub enum ClipMode {
     /// The bounds of the projected corners, unclipped (may leave the image).
     None,
 }
+
+crate::value_names!(ClipMode {
+    "hull" => ClipMode::Hull, help = "The projected outline clipped to the image, then its bounds";
+    "clamp" => ClipMode::Clamp, help = "The bounds of the projected corners, clamped to the image";
+    "none" => ClipMode::None, help = "The bounds of the projected corners, unclipped";
+});
 
 /// Where a projected box ended up relative to the image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use super::png::read_png_size;
-use crate::profile::DatasetProfile;
+use crate::kitti::profile::DatasetProfile;
 
 /// The size used for a frame with no PNG, no table row and no
 /// `--image-size`: the most common KITTI size (recording day 2011_09_26).

@@ -33,17 +33,26 @@ impl Difficulty {
 
     /// Smallest 2D box height in pixels (40 / 25 / 25).
     pub fn min_height(self) -> f64 {
-        crate::profile::DatasetProfile::kitti().difficulty.levels[self.index()].0
+        crate::kitti::profile::DatasetProfile::kitti()
+            .difficulty
+            .levels[self.index()]
+        .0
     }
 
     /// Largest occlusion state (0 / 1 / 2).
     pub fn max_occlusion(self) -> i32 {
-        crate::profile::DatasetProfile::kitti().difficulty.levels[self.index()].1
+        crate::kitti::profile::DatasetProfile::kitti()
+            .difficulty
+            .levels[self.index()]
+        .1
     }
 
     /// Largest truncation (0.15 / 0.3 / 0.5).
     pub fn max_truncation(self) -> f64 {
-        crate::profile::DatasetProfile::kitti().difficulty.levels[self.index()].2
+        crate::kitti::profile::DatasetProfile::kitti()
+            .difficulty
+            .levels[self.index()]
+        .2
     }
 
     /// Whether a ground-truth object of the evaluated class is too hard for

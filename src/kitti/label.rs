@@ -10,7 +10,7 @@ use crate::problem::LineProblem;
 
 /// An object class: one name of a dataset's class vocabulary. The
 /// vocabulary is an open set: KITTI's nine classes are the constants below,
-/// and a dataset profile ([`crate::profile::DatasetProfile`]) may name
+/// and a dataset profile ([`crate::kitti::profile::DatasetProfile`]) may name
 /// others ([`ObjectClass::intern`]). A class is cheap to copy and compare:
 /// its name is interned once, and classes order by their rank (KITTI's in
 /// the devkit's order, then others in the order they were first named).
@@ -139,6 +139,26 @@ impl std::fmt::Debug for ObjectClass {
 impl std::fmt::Display for ObjectClass {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name)
+    }
+}
+
+impl ObjectClass {
+    /// A class named as a `--classes` value is (a KITTI spelling, ASCII
+    /// case ignored; DontCare is not one), for callers without clap (the
+    /// Python package); `Err` names the option `what` and lists the
+    /// choices, as the command line does.
+    pub fn from_option(what: &str, name: &str) -> Result<ObjectClass, String> {
+        ObjectClass::OBJECTS
+            .iter()
+            .find(|c| c.name().eq_ignore_ascii_case(name))
+            .copied()
+            .ok_or_else(|| {
+                let names: Vec<&str> = ObjectClass::OBJECTS.iter().map(|c| c.name()).collect();
+                format!(
+                    "{what}: invalid value '{name}' (possible values: {})",
+                    names.join(", ")
+                )
+            })
     }
 }
 

@@ -9,6 +9,7 @@ pub mod difficulty;
 pub mod frame;
 pub mod label;
 pub mod png;
+pub mod profile;
 pub mod repair;
 pub mod results;
 

@@ -9,6 +9,26 @@ use crate::geometry::Rect;
 use crate::kitti::label::format_coord;
 use crate::kitti::Label;
 
+/// What a fix-boxes run does to each box: the projection, the fit into
+/// the image and the near plane (`fix-boxes --projection --clip --near`;
+/// `Default` is fix-boxes without flags).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixConfig {
+    pub divisor: crate::geometry::projection::Divisor,
+    pub clip: ClipMode,
+    pub near: f64,
+}
+
+impl Default for FixConfig {
+    fn default() -> Self {
+        FixConfig {
+            divisor: crate::geometry::projection::Divisor::Homogeneous,
+            clip: ClipMode::Hull,
+            near: crate::geometry::projection::DEFAULT_NEAR_PLANE,
+        }
+    }
+}
+
 /// Which 2D box of an object a computation takes: the annotated one, or
 /// the box of the projected 3D box (the repair below, or its unrounded
 /// fit in `targets`).
@@ -19,6 +39,11 @@ pub enum BoxSource {
     /// The annotated 2D box of the label.
     Annotated,
 }
+
+crate::value_names!(BoxSource {
+    "projected" => BoxSource::Projected;
+    "annotated" => BoxSource::Annotated;
+});
 
 impl BoxSource {
     pub fn as_str(&self) -> &'static str {

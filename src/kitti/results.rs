@@ -18,9 +18,9 @@
 
 use super::checks::{outside_image, BOUND_SLACK};
 use super::label::{parse_labels, Label, LabelFile, ObjectClass, ScoreField};
+use crate::kitti::profile::DatasetProfile;
 use crate::limits::num;
 use crate::problem::LineProblem;
-use crate::profile::DatasetProfile;
 
 /// The class the devkit reads a type name as: a KITTI class name in any
 /// case (it compares with `strcasecmp`), `None` for anything else.

@@ -8,7 +8,7 @@ use polars::prelude::*;
 use serde_json::{Map, Value};
 
 use crate::io::write_atomic;
-use crate::targets::objects::ColumnType;
+use crate::tables::write_parquet;
 
 /// How floats are printed in Markdown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -132,38 +132,5 @@ pub fn write_csv(df: &DataFrame, path: &Path) -> anyhow::Result<()> {
         .include_header(true)
         .finish(&mut df.clone())
         .map_err(|e| anyhow::anyhow!("{}: cannot encode CSV: {e}", path.display()))?;
-    write_atomic(path, &buf).with_context(|| format!("{}: cannot write", path.display()))
-}
-
-/// A table written as CSV (header first) saved as Parquet with the given
-/// column types, never inferred from the text: a column keeps its type
-/// whatever its values, empty fields become nulls and ids stay strings.
-pub fn write_csv_as_parquet(
-    csv_bytes: &[u8],
-    columns: &[(&str, ColumnType)],
-    path: &Path,
-) -> anyhow::Result<()> {
-    let schema = Schema::from_iter(columns.iter().map(|&(name, kind)| {
-        let dtype = match kind {
-            ColumnType::Int => DataType::Int64,
-            ColumnType::Float => DataType::Float64,
-            ColumnType::Text => DataType::String,
-        };
-        Field::new(name.into(), dtype)
-    }));
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .with_schema(Some(Arc::new(schema)))
-        .into_reader_with_file_handle(std::io::Cursor::new(csv_bytes.to_vec()))
-        .finish()
-        .map_err(|e| anyhow::anyhow!("{}: table: {e}", path.display()))?;
-    write_parquet(&df, path)
-}
-
-pub fn write_parquet(df: &DataFrame, path: &Path) -> anyhow::Result<()> {
-    let mut buf = Vec::new();
-    ParquetWriter::new(&mut buf)
-        .finish(&mut df.clone())
-        .map_err(|e| anyhow::anyhow!("{}: cannot encode Parquet: {e}", path.display()))?;
     write_atomic(path, &buf).with_context(|| format!("{}: cannot write", path.display()))
 }

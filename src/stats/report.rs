@@ -12,9 +12,12 @@ use serde_json::{json, Value};
 
 use crate::geometry::binning::centimetres;
 use crate::stats::objects::{frame_table, object_table, FrameRecord, ObjectRecord};
-use crate::stats::render::{json_rows, markdown, write_parquet, write_table, FloatStyle};
+#[cfg(feature = "plots")]
+use crate::stats::plots;
+use crate::stats::render::{json_rows, markdown, write_table, FloatStyle};
 use crate::stats::spread::{paper_layout, PaperLayout};
-use crate::stats::{plots, tables, StatsOptions};
+use crate::stats::{tables, StatsOptions};
+use crate::tables::write_parquet;
 
 /// What `kitti-prep stats` computes and prints besides the data.
 /// `Default` is the command without flags.
@@ -216,6 +219,7 @@ impl StatsTables {
 
     /// Writes the PNG plots into `out` (none unless `config.plots`); the
     /// paths written, in order.
+    #[cfg(feature = "plots")]
     pub fn write_plots(&self, out: &Path, config: &StatsConfig) -> anyhow::Result<Vec<PathBuf>> {
         let mut written: Vec<PathBuf> = Vec::new();
         if !config.plots {

@@ -6,11 +6,11 @@
 
 use super::encode::{
     dense_maps, encode_sample, heatmaps, DenseMaps, ImageTransform, ObjectTarget, SampleSpec,
-    TargetConfig,
+    TargetConfig, TARGET_PROJECTION,
 };
 use super::npy::{Dtype, PutLe};
 use crate::geometry::augment::SampleCalibration;
-use crate::geometry::projection::Camera;
+use crate::kitti::frame::FrameParts;
 use crate::kitti::{Calib, Label, LabelFile};
 
 /// One sample's targets, as every array row reads them.
@@ -434,17 +434,29 @@ pub fn array_specs(maps: bool, augment: bool) -> impl Iterator<Item = &'static A
     })
 }
 
-/// What a frame is encoded from.
+/// What a frame is encoded from: a usable frame's labels, calibration and
+/// image size ([`FrameParts`], which decides what a usable frame is).
 #[derive(Debug, Clone, Copy)]
 pub struct FrameInput<'a> {
     pub labels: &'a LabelFile,
     pub calib: &'a Calib,
     pub size: (u32, u32),
-    pub cam: &'a Camera,
+}
+
+impl<'a> From<FrameParts<'a>> for FrameInput<'a> {
+    fn from(parts: FrameParts<'a>) -> Self {
+        FrameInput {
+            labels: parts.labels,
+            calib: parts.calib,
+            size: parts.size,
+        }
+    }
 }
 
 /// Encodes one sample of a frame and fills its slab of every array in
 /// `specs` (`slabs[i]` belongs to `specs[i]`); returns its encoded objects.
+/// The frame is projected with [`TARGET_PROJECTION`], as the manifest
+/// records.
 pub fn encode_into(
     frame: FrameInput,
     sample: &SampleSpec,
@@ -452,9 +464,13 @@ pub fn encode_into(
     specs: &[&ArraySpec],
     slabs: &mut [&mut [u8]],
 ) -> Vec<ObjectTarget> {
+    let cam = frame
+        .calib
+        .camera(TARGET_PROJECTION)
+        .expect("usable frames have P2");
     let objects: Vec<_> = frame.labels.objects().collect();
     let size = frame.size;
-    let targets = encode_sample(&objects, frame.cam, frame.calib, size, cfg, sample);
+    let targets = encode_sample(&objects, &cam, frame.calib, size, cfg, sample);
     let with_maps = specs.iter().any(|s| s.group == ArrayGroup::Maps);
     let transform = sample.transform(size);
     let p2 = frame.calib.p[2].expect("usable frames have P2");
@@ -466,8 +482,7 @@ pub fn encode_into(
             .map(|(t, (_, l))| (t, *l))
             .collect(),
         heat: heatmaps(&targets, &objects, cfg),
-        maps: with_maps
-            .then(|| dense_maps(&targets, frame.cam, &transform, sample.mirrors_3d(), cfg)),
+        maps: with_maps.then(|| dense_maps(&targets, &cam, &transform, sample.mirrors_3d(), cfg)),
         size,
         sample,
         transform,
@@ -479,6 +494,24 @@ pub fn encode_into(
     }
     drop(arrays);
     targets
+}
+
+/// [`encode_into`] into fresh buffers: one little-endian slab per array of
+/// `specs`, in order, and the encoded objects (what the Python package and
+/// the trainer's on-the-fly augmentation hand on per sample).
+pub fn encode_frame(
+    frame: FrameInput,
+    sample: &SampleSpec,
+    cfg: &TargetConfig,
+    specs: &[&ArraySpec],
+) -> (Vec<Vec<u8>>, Vec<ObjectTarget>) {
+    let mut bufs: Vec<Vec<u8>> = specs
+        .iter()
+        .map(|s| vec![0u8; s.frame_shape(cfg).iter().product::<usize>() * s.dtype.size()])
+        .collect();
+    let mut slabs: Vec<&mut [u8]> = bufs.iter_mut().map(Vec::as_mut_slice).collect();
+    let targets = encode_into(frame, sample, cfg, specs, &mut slabs);
+    (bufs, targets)
 }
 
 #[cfg(test)]

@@ -72,6 +72,12 @@ pub fn draw_gaussian(
     }
 }
 
+/// How targets project a frame's boxes: the true pinhole projection of
+/// `P2` (`projection: "homogeneous"` in the manifest). `targets`, `show`,
+/// the trainer and the Python package all encode with it.
+pub const TARGET_PROJECTION: crate::geometry::projection::Divisor =
+    crate::geometry::projection::Divisor::Homogeneous;
+
 /// Class mean sizes `(h, w, l)` in metres.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum MeanSizes {
@@ -84,12 +90,18 @@ pub enum MeanSizes {
     None,
 }
 
+crate::value_names!(MeanSizes {
+    "monodle" => MeanSizes::Monodle, help = "MonoDLE's table (`meanshape: True`; its Car length 3.526 m)";
+    "gupnet" => MeanSizes::Gupnet, help = "GUPNet's table (Car length 3.883 m)";
+    "none" => MeanSizes::None, help = "No mean: the residual is the size itself, as MonoDLE's shipped config (`meanshape: False`) trains";
+});
+
 impl MeanSizes {
     /// The mean size `[h, w, l]` of `class`: the KITTI profile's table
     /// (MonoDLE's), GUPNet's (the same but Car's length), or zeros. A class
     /// outside the vocabulary gets the profile's Misc size.
     pub fn of(&self, class: ObjectClass) -> [f64; 3] {
-        let profile = crate::profile::DatasetProfile::kitti();
+        let profile = crate::kitti::profile::DatasetProfile::kitti();
         let table = |c: ObjectClass| profile.mean_size(c);
         match (class, self) {
             (_, MeanSizes::None) => [0.0; 3],
@@ -113,6 +125,11 @@ pub enum CenterMode {
     #[serde(rename = "TwoD")]
     Box2d,
 }
+
+crate::value_names!(CenterMode {
+    "3d" => CenterMode::Projected3d;
+    "2d" => CenterMode::Box2d;
+});
 
 /// Everything that decides the targets.
 #[derive(Debug, Clone, PartialEq)]
@@ -148,6 +165,11 @@ pub enum CellRounding {
     /// lands on cell 0 with a negative offset, and the object is kept.
     Truncate,
 }
+
+crate::value_names!(CellRounding {
+    "floor" => CellRounding::Floor;
+    "truncate" => CellRounding::Truncate;
+});
 
 impl CellRounding {
     pub fn cell(self, x: f64) -> i64 {

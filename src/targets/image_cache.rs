@@ -97,6 +97,8 @@ pub struct CacheManifest {
 /// What [`write_cache`] wrote.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WriteSummary {
+    /// The split's name.
+    pub split: String,
     pub frames: usize,
     pub pixel_bytes: u64,
     pub file_bytes: u64,
@@ -118,6 +120,58 @@ fn layout(sizes: &[(u32, u32)], manifest_len: u64) -> (Vec<u64>, u64, u64) {
         at = align(at + 3 * w as u64 * h as u64, FRAME_ALIGN);
     }
     (offsets, data, at)
+}
+
+/// Caches the images of `split` of the dataset at `root` (`None`: every
+/// frame) into `out`: what `kitti-prep cache-images` and
+/// `kitti_prep.cache_images` do. Refuses an `out` that is an input, a
+/// folder, or an existing file without `force`, and a split with a frame
+/// without its PNG; reads the written file back with the checks every
+/// reader makes. `progress`: frames written so far.
+pub fn cache_split(
+    root: &Path,
+    split: Option<&str>,
+    out: &Path,
+    force: bool,
+    progress: &(dyn Fn(usize) + Sync),
+) -> anyhow::Result<WriteSummary> {
+    let ds = crate::kitti::Dataset::open(root)?;
+    let split = ds.split(split)?;
+    crate::io::refuse_overlap("--out", out, &[&ds.image_dir])?;
+    if out.is_dir() {
+        bail!("--out {} is a folder; give a file name", out.display());
+    }
+    if out.exists() && !force {
+        bail!(
+            "--out {} exists; it is kept (pass --force to replace it)",
+            out.display()
+        );
+    }
+    if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
+        bail!(
+            "{}: no image for frame {missing} of split '{}' (every frame of a cached split needs its PNG)",
+            ds.image_path(missing).display(),
+            split.name
+        );
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create", parent.display()))?;
+    }
+    let frames: Vec<(String, PathBuf)> = split
+        .ids
+        .iter()
+        .map(|id| (id.clone(), ds.image_path(id)))
+        .collect();
+    let summary = write_cache(
+        out,
+        &frames,
+        &root.display().to_string(),
+        &split.name,
+        progress,
+    )?;
+    ImageCache::open(out)?;
+    Ok(summary)
 }
 
 /// Decodes the PNG of each `(id, path)` and writes the cache to `out`
@@ -253,6 +307,7 @@ pub fn write_cache(
         return Err(e.context(format!("{}: cannot write the image cache", out.display())));
     }
     Ok(WriteSummary {
+        split: split.to_string(),
         frames: frames.len(),
         pixel_bytes: sizes.iter().map(|&(w, h)| 3 * w as u64 * h as u64).sum(),
         file_bytes: file_len,

@@ -6,19 +6,7 @@
 use super::encode::ObjectTarget;
 use crate::kitti::difficulty::difficulty_name;
 use crate::kitti::LabelFile;
-
-/// The type of an object-table column: the Parquet file is read from the
-/// CSV with these types, never inferred from the text, so no value can
-/// change a column's type (a score of `1e20` stays a float).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ColumnType {
-    /// 64-bit integers.
-    Int,
-    /// 64-bit floats; empty where undefined.
-    Float,
-    /// Text; empty for none.
-    Text,
-}
+use crate::tables::ColumnType;
 
 /// Columns of objects.csv, in order, with their types.
 pub const OBJECT_COLUMNS: [(&str, ColumnType); 58] = [

@@ -14,10 +14,9 @@ use crate::loss::BatchTargets;
 use crate::model::CameraBatch;
 use crate::npy::{Dtype, NpyArray};
 use kitti_prep::geometry::augment::{Augment, AugmentSampler, DepthConvention};
-use kitti_prep::geometry::projection::Divisor;
 use kitti_prep::kitti::frame::load_frame;
 use kitti_prep::kitti::{Calib, Dataset, ImageSizes, LabelFile};
-use kitti_prep::targets::arrays::{encode_into, ArraySpec, FrameInput, ARRAYS};
+use kitti_prep::targets::arrays::{encode_frame, ArraySpec, FrameInput, ARRAYS};
 use kitti_prep::targets::augment::sample_rng;
 use kitti_prep::targets::encode::{SampleSpec, TargetConfig};
 use kitti_prep::targets::image_cache::ImageCache as ImageFile;
@@ -349,7 +348,7 @@ pub struct SampleArrays {
 /// On-the-fly augmentation: every sample drawn afresh (MonoDLE's flip and
 /// crop, the `geometric` convention, seeded by the seed, the frame id and
 /// the epoch) and encoded by the library's one code path
-/// ([`encode_into`]) from the frame's labels and calib, with the options
+/// ([`encode_frame`]) from the frame's labels and calib, with the options
 /// the targets were written with.
 pub struct Augmenter {
     /// Per frame index: labels, calib, image size.
@@ -424,25 +423,12 @@ impl Augmenter {
     /// The arrays of `sample` of frame `i`, encoded by the library.
     pub fn arrays(&self, i: usize, sample: &SampleSpec) -> SampleArrays {
         let (labels, calib, size) = &self.frames[i];
-        let cam = calib
-            .camera(Divisor::Homogeneous)
-            .expect("usable frames have P2");
-        let mut bufs: Vec<Vec<u8>> = self
-            .specs
-            .iter()
-            .map(|s| {
-                let n: usize = s.frame_shape(&self.cfg).iter().product();
-                vec![0u8; n * s.dtype.size()]
-            })
-            .collect();
-        let mut slabs: Vec<&mut [u8]> = bufs.iter_mut().map(|b| b.as_mut_slice()).collect();
         let input = FrameInput {
             labels,
             calib,
             size: *size,
-            cam: &cam,
         };
-        encode_into(input, sample, &self.cfg, &self.specs, &mut slabs);
+        let (bufs, _) = encode_frame(input, sample, &self.cfg, &self.specs);
         let mut out = SampleArrays {
             f32s: HashMap::new(),
             i64s: HashMap::new(),
@@ -566,7 +552,9 @@ impl ImageCache {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
+    use kitti_prep::geometry::projection::Divisor;
+    use kitti_prep::targets::build::write_targets;
+    use kitti_prep::targets::settings::TargetsJob;
 
     fn fixtures() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/kitti")
@@ -574,22 +562,9 @@ mod tests {
 
     /// Targets of the six fixture frames at 160x48, written by the library.
     fn make_targets(out: &Path) -> PathBuf {
-        let cli = kitti_prep::cli::Cli::try_parse_from([
-            "kitti-prep",
-            "targets",
-            fixtures().to_str().unwrap(),
-            "--split",
-            "trainval",
-            "--resolution",
-            "160x48",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .unwrap();
-        let kitti_prep::cli::Command::Targets(args) = cli.command else {
-            unreachable!()
-        };
-        kitti_prep::commands::targets::run(&args).unwrap();
+        let mut job = TargetsJob::new(fixtures(), "trainval", out);
+        job.settings.resolution = (160, 48);
+        write_targets(&job).unwrap();
         out.join("trainval")
     }
 

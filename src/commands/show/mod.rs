@@ -35,9 +35,10 @@ use clap::Args;
 use image::RgbImage;
 use rayon::prelude::*;
 
-use super::args::{parse_augment_spec, AugmentSpec, DepthConventionArg, ImageSizeArgs};
+use super::args::{parse_augment_spec, AugmentSpec, ImageSizeArgs};
 use super::Outcome;
 use crate::errln;
+use crate::geometry::augment::DepthConvention;
 use crate::io::{check_output, write_atomic, write_stdout, OutputKind};
 use crate::kitti::dataset::check_frame_id;
 use crate::kitti::frame::load_frame;
@@ -124,8 +125,8 @@ pub struct ShowArgs {
     /// the image and draws them with the transformed calibration;
     /// `monodle` leaves them (and projects them with the image-space
     /// mirror).
-    #[arg(long, value_enum, default_value_t = DepthConventionArg::Geometric, requires = "augment")]
-    pub depth_convention: DepthConventionArg,
+    #[arg(long, value_enum, default_value_t = DepthConvention::Geometric, requires = "augment")]
+    pub depth_convention: DepthConvention,
 
     #[command(flatten)]
     pub sizes: ImageSizeArgs,
@@ -234,26 +235,17 @@ pub fn read_frame(
                 Vec::new()
             }
         };
-        // eval's line rules: a line eval rejects (a bad field count, an
-        // empty 2D box, a non-positive size) is reported and not drawn;
-        // the rest of the file is. DontCare lines are not checked.
+        // eval's line rules (one function for both): a line eval rejects
+        // (a bad field count, an empty 2D box, a non-positive size) is
+        // reported and not drawn; the rest of the file is.
         let mut f = parse_labels(bytes, ScoreField::Required);
-        let (_, _, mut problems) = crate::eval::detections_of(&f);
-        let dontcare: Vec<usize> = f
-            .objects()
-            .filter(|(_, l)| l.is_dontcare())
-            .map(|(n, _)| n)
-            .collect();
-        let line_errors: Vec<_> = crate::kitti::results::result_line_errors(&f)
-            .into_iter()
-            .filter(|p| !p.line.is_some_and(|n| dontcare.contains(&n)))
-            .collect();
+        let read = crate::eval::files::result_lines(&f, &ds.profile.evaluated_classes());
         for line in &mut f.lines {
-            if line_errors.iter().any(|p| p.line == Some(line.number)) {
+            if read.rejected.contains(&line.number) {
                 line.content = crate::kitti::label::LineContent::Invalid;
             }
         }
-        problems.extend(line_errors);
+        let problems = read.problems;
         for p in problems {
             let p = p.in_file(&path, Some(id));
             if p.severity == Severity::Error {
@@ -387,7 +379,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
         targets: TargetConfig::default(),
         sample: args.augment.map(|spec| SampleSpec {
             augment: spec.augment(TargetConfig::default().input),
-            convention: args.depth_convention.into(),
+            convention: args.depth_convention,
         }),
         second_name: args.labels.as_ref().or(args.pred.as_ref()).map(|d| {
             d.file_name()

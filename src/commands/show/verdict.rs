@@ -39,7 +39,7 @@ impl Verdict {
             ground_truth,
             detections,
         };
-        let specs: Vec<ClassSpec> = crate::profile::DatasetProfile::kitti()
+        let specs: Vec<ClassSpec> = crate::kitti::profile::DatasetProfile::kitti()
             .evaluated_classes()
             .iter()
             .filter_map(|&c| ClassSpec::of(c))

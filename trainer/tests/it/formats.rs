@@ -8,11 +8,9 @@
 //! `tests/it/formats.rs`, from the same file).
 
 use std::collections::BTreeMap;
-use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use clap::Parser;
 use kitti_prep::outcome::Outcome;
 
 #[path = "../../../tests/it/format_doc.rs"]
@@ -54,22 +52,12 @@ fn checkpoints_and_the_log_have_their_documented_version_and_keys() {
     let fixtures = root.join("fixtures/kitti");
     let tmp = tempfile::tempdir().unwrap();
     let targets = tmp.path().join("targets");
-    let argv: Vec<OsString> = [
-        "kitti-prep".as_ref(),
-        "targets".as_ref(),
-        fixtures.as_os_str(),
-        "--split".as_ref(),
-        "trainval".as_ref(),
-        "--resolution".as_ref(),
-        "320x96".as_ref(),
-        "--out".as_ref(),
-        targets.as_os_str(),
-    ]
-    .iter()
-    .map(|a: &&std::ffi::OsStr| a.to_os_string())
-    .collect();
-    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(kitti_prep::cli::run(cli.command).unwrap(), Outcome::Success);
+    let mut job = kitti_prep::targets::settings::TargetsJob::new(&fixtures, "trainval", &targets);
+    job.settings.resolution = (320, 96);
+    assert_eq!(
+        kitti_prep::targets::build::write_targets(&job).unwrap(),
+        Outcome::Success
+    );
 
     // Two epochs of one step each, a checkpoint after each; the second
     // run validates after each epoch.

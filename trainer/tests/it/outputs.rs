@@ -4,11 +4,9 @@
 //! `--force`; counts bounded before the work. Every refusal is exit 2 with
 //! one line, and the inputs are unchanged byte for byte.
 
-use std::ffi::{OsStr, OsString};
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-use clap::Parser as _;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/kitti")
@@ -174,19 +172,9 @@ fn fit_never_writes_into_its_inputs_and_keeps_an_earlier_run() {
     let tmp = tempfile::tempdir().unwrap();
     let (root, _) = dataset_and_checkpoint(tmp.path());
     let targets = tmp.path().join("targets");
-    let argv: Vec<OsString> = vec![
-        "kitti-prep".into(),
-        "targets".into(),
-        root.clone().into(),
-        "--split".into(),
-        "trainval".into(),
-        "--resolution".into(),
-        "160x48".into(),
-        "--out".into(),
-        targets.clone().into(),
-    ];
-    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap();
-    kitti_prep::cli::run(cli.command).unwrap();
+    let mut job = kitti_prep::targets::settings::TargetsJob::new(&root, "trainval", &targets);
+    job.settings.resolution = (160, 48);
+    kitti_prep::targets::build::write_targets(&job).unwrap();
     let before = (snapshot(&root), snapshot(&targets));
     let fit = |out: &Path, extra: &[&str]| {
         let mut args: Vec<&OsStr> = vec![

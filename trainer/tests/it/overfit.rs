@@ -28,16 +28,15 @@ fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// `kitti-prep targets <args>`, parsed by kitti-prep's own CLI and run in
-/// this process; it must succeed.
-fn kitti_prep_targets(args: &[&std::ffi::OsStr]) {
-    let argv = std::iter::once(OsString::from("kitti-prep"))
-        .chain(std::iter::once(OsString::from("targets")))
-        .chain(args.iter().map(|a| a.to_os_string()));
-    let cli = kitti_prep::cli::Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("{e}"));
-    let outcome = kitti_prep::cli::run(cli.command)
-        .unwrap_or_else(|e| panic!("kitti-prep targets {args:?}: {e:#}"));
-    assert_eq!(outcome, Outcome::Success, "kitti-prep targets {args:?}");
+/// The targets of `split` of `root` at `resolution`, written by the
+/// library's `targets` run (`kitti-prep targets ROOT --split SPLIT
+/// --resolution WxH --out OUT`); it must succeed.
+fn write_targets(root: &Path, split: &str, resolution: (u32, u32), out: &Path) {
+    let mut job = kitti_prep::targets::settings::TargetsJob::new(root, split, out);
+    job.settings.resolution = resolution;
+    let outcome = kitti_prep::targets::build::write_targets(&job)
+        .unwrap_or_else(|e| panic!("targets {job:?}: {e:#}"));
+    assert_eq!(outcome, Outcome::Success, "targets {job:?}");
 }
 
 /// A label or result file, which must read without an error (what
@@ -305,15 +304,7 @@ fn overfits_the_fixture_frames_and_detects_their_cars() {
     let fixtures = root.join("fixtures/kitti");
     let tmp = tempfile::tempdir().unwrap();
     let targets = tmp.path().join("targets");
-    kitti_prep_targets(&[
-        fixtures.as_os_str(),
-        "--split".as_ref(),
-        "trainval".as_ref(),
-        "--resolution".as_ref(),
-        "320x96".as_ref(),
-        "--out".as_ref(),
-        targets.as_os_str(),
-    ]);
+    write_targets(&fixtures, "trainval", (320, 96), &targets);
 
     let train = env!("CARGO_BIN_EXE_kitti-train");
     let out = tmp.path().join("run");

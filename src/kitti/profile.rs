@@ -18,7 +18,6 @@
 
 use std::sync::LazyLock;
 
-use crate::eval::ClassSpec;
 use crate::kitti::label::ObjectClass;
 
 /// Where a dataset keeps its files.
@@ -221,19 +220,6 @@ impl DatasetProfile {
         self.evaluated.iter().any(|e| e.class == class)
     }
 
-    /// The evaluation of `class` (thresholds, neighbour), `None` for a
-    /// class the benchmark does not evaluate.
-    pub fn class_spec(&self, class: ObjectClass) -> Option<ClassSpec> {
-        self.evaluated
-            .iter()
-            .find(|e| e.class == class)
-            .map(|e| ClassSpec {
-                class,
-                neighbour: e.neighbour,
-                ious: e.ious.to_vec(),
-            })
-    }
-
     /// The class's conventions, `None` outside the vocabulary.
     pub fn class(&self, class: ObjectClass) -> Option<&ClassConvention> {
         self.classes.iter().find(|c| c.class == class)
@@ -296,8 +282,8 @@ mod tests {
                 ObjectClass::CYCLIST
             ]
         );
-        assert_eq!(p.class_spec(ObjectClass::CAR).unwrap().ious, [0.7, 0.5]);
-        assert!(p.class_spec(ObjectClass::VAN).is_none());
+        assert_eq!(p.evaluated[0].ious, [0.7, 0.5]);
+        assert!(!p.evaluates(ObjectClass::VAN));
         assert_eq!(p.difficulty.smallest_height(), 25.0);
         assert_eq!(p.class_named_ignoring_case("car"), Some(ObjectClass::CAR));
         assert_eq!(p.class_named("car"), None);

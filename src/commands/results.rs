@@ -1,0 +1,230 @@
+//! Reading the label and result folders of the evaluation commands
+//! (`eval`, `depth-eval`) frame by frame, every problem placed in its file
+//! and line: one rule for both, so they see the same objects and
+//! detections.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+
+use crate::eval::{detections_of, Detection, GroundTruth};
+use crate::kitti::calib::parse_calib;
+use crate::kitti::dataset::Split;
+use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::results::result_line_errors;
+use crate::kitti::{Dataset, LabelFile};
+use crate::problem::{Problem, Severity};
+
+/// Where named splits are looked up for a label folder: an `ImageSets`
+/// folder beside it or one level higher (`training/label_2` ->
+/// `ImageSets` next to `training`).
+pub fn imagesets_for(gt: &Path) -> Option<PathBuf> {
+    let parent = gt.parent()?;
+    let mut candidates = vec![parent.join("ImageSets")];
+    if let Some(grand) = parent.parent() {
+        candidates.push(grand.join("ImageSets"));
+    }
+    candidates.into_iter().find(|p| p.is_dir())
+}
+
+/// One frame's ground truth as read: the objects with their line numbers.
+pub struct LoadedTruth {
+    pub ground_truth: Vec<GroundTruth>,
+    pub lines: Vec<usize>,
+    pub problems: Vec<Problem>,
+}
+
+/// One frame's detections from one result folder, with line numbers.
+pub struct LoadedResults {
+    pub detections: Vec<Detection>,
+    pub lines: Vec<usize>,
+    pub problems: Vec<Problem>,
+    pub missing: bool,
+}
+
+fn read_labels(path: &Path, score: ScoreField) -> Result<Option<LabelFile>, String> {
+    match std::fs::read(path) {
+        Ok(bytes) => Ok(Some(parse_labels(bytes, score))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(format!("cannot read: {e}")),
+    }
+}
+
+fn error(path: &Path, id: &str, check: &'static str, msg: impl Into<String>) -> Problem {
+    let mut p = Problem::new(Severity::Error, check, Some(path), msg);
+    p.frame = Some(id.to_string());
+    p
+}
+
+pub fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
+    let mut out = LoadedTruth {
+        ground_truth: Vec::new(),
+        lines: Vec::new(),
+        problems: Vec::new(),
+    };
+    let gt_path = gt_dir.join(format!("{id}.txt"));
+    match read_labels(&gt_path, ScoreField::Optional) {
+        Ok(Some(f)) => {
+            out.problems.extend(
+                f.problems
+                    .iter()
+                    .cloned()
+                    .map(|p| p.in_file(&gt_path, Some(id))),
+            );
+            for (n, l) in f.objects() {
+                if let Some(g) = GroundTruth::from_label(l) {
+                    out.ground_truth.push(g);
+                    out.lines.push(n);
+                }
+            }
+        }
+        Ok(None) => out.problems.push(error(
+            &gt_path,
+            id,
+            "missing_file",
+            "label file does not exist",
+        )),
+        Err(msg) => out.problems.push(error(&gt_path, id, "missing_file", msg)),
+    }
+    out
+}
+
+pub fn load_results(pred_dir: &Path, id: &str) -> LoadedResults {
+    let mut out = LoadedResults {
+        detections: Vec::new(),
+        lines: Vec::new(),
+        problems: Vec::new(),
+        missing: false,
+    };
+    let pred_path = pred_dir.join(format!("{id}.txt"));
+    match read_labels(&pred_path, ScoreField::Required) {
+        Ok(Some(f)) => {
+            let (detections, lines, mut problems) = detections_of(&f);
+            // The line rules `submit` applies (kitti::results): a line with
+            // an empty 2D box or a non-positive size is an error and is
+            // left out, as the parser's bad lines are.
+            let line_errors = result_line_errors(&f);
+            for (d, n) in detections.into_iter().zip(lines) {
+                if !line_errors.iter().any(|p| p.line == Some(n)) {
+                    out.detections.push(d);
+                    out.lines.push(n);
+                }
+            }
+            problems.extend(line_errors);
+            out.problems = problems
+                .into_iter()
+                .map(|p| p.in_file(&pred_path, Some(id)))
+                .collect();
+        }
+        Ok(None) => out.missing = true,
+        Err(msg) => out
+            .problems
+            .push(error(&pred_path, id, "missing_file", msg)),
+    }
+    out
+}
+
+/// At most this many result files outside the split are named one by one;
+/// the rest are counted in one more line.
+const OUTSIDE_SPLIT_NAMED: usize = 10;
+
+/// The result files (`*.txt`) in `pred_dir` for frames not in the split,
+/// as warnings: they are not evaluated, so a misnamed file (`1.txt` for
+/// `000001.txt`) or results against the wrong split do not pass unnoticed.
+/// Not errors: evaluating a subset of a result folder (val results on a
+/// smaller split) is ordinary, and the figures are those of the split.
+pub fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<Vec<Problem>> {
+    let ids: std::collections::HashSet<&str> = split.ids.iter().map(String::as_str).collect();
+    let mut outside: Vec<PathBuf> = Vec::new();
+    let entries = std::fs::read_dir(pred_dir)
+        .with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("--pred {}: cannot list", pred_dir.display()))?;
+        let path = entry.path();
+        let stem = path.file_stem().and_then(|s| s.to_str());
+        let is_txt = path.extension().is_some_and(|e| e == "txt");
+        // The listing's own file type: no stat per file (a split has
+        // thousands), and a link to a result file still counts.
+        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+        if is_txt && !is_dir && !stem.is_some_and(|s| ids.contains(s)) {
+            outside.push(path);
+        }
+    }
+    outside.sort();
+    let mut problems: Vec<Problem> = outside
+        .iter()
+        .take(OUTSIDE_SPLIT_NAMED)
+        .map(|path| {
+            let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+            Problem::new(
+                Severity::Warning,
+                "frame",
+                Some(path),
+                format!(
+                    "frame '{stem}' is not in split {}: this result file is not evaluated",
+                    split.name
+                ),
+            )
+        })
+        .collect();
+    if outside.len() > OUTSIDE_SPLIT_NAMED {
+        problems.push(Problem::new(
+            Severity::Warning,
+            "frame",
+            Some(pred_dir),
+            format!(
+                "{} more result files are for frames not in split {} (not evaluated)",
+                outside.len() - OUTSIDE_SPLIT_NAMED,
+                split.name
+            ),
+        ));
+    }
+    Ok(problems)
+}
+
+/// The dataset a label folder belongs to, for its splits and calibrations:
+/// `calib/` beside the label folder unless `calib_dir` says otherwise, and
+/// named splits found by [`imagesets_for`]. Evaluation never reads images.
+pub fn label_dataset(gt: &Path, calib_dir: Option<&Path>) -> Dataset {
+    let data_dir = gt.parent().unwrap_or(Path::new(".")).to_path_buf();
+    Dataset {
+        label_dir: gt.to_path_buf(),
+        calib_dir: calib_dir
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| data_dir.join("calib")),
+        image_dir: data_dir.join("image_2"),
+        imagesets_dir: imagesets_for(gt),
+        data_dir,
+        pngs: Default::default(),
+    }
+}
+
+/// One frame's P2 (row-major 3x4), or the problem that keeps it from
+/// being read (a missing file, a calib without a usable P2), placed in the
+/// calib file.
+pub fn load_p2(ds: &Dataset, id: &str) -> Result<[f64; 12], Vec<Problem>> {
+    let path = ds.calib_path(id);
+    let bytes = std::fs::read(&path).map_err(|e| {
+        vec![error(
+            &path,
+            id,
+            "missing_file",
+            format!("cannot read: {e}"),
+        )]
+    })?;
+    let (calib, problems) = parse_calib(&bytes);
+    match calib.and_then(|c| c.p[2]) {
+        Some(p2) => Ok(p2),
+        None => {
+            let mut errors: Vec<Problem> = problems
+                .into_iter()
+                .filter(|p| p.severity == Severity::Error)
+                .map(|p| p.in_file(&path, Some(id)))
+                .collect();
+            if errors.is_empty() {
+                errors.push(error(&path, id, "calib", "no usable P2"));
+            }
+            Err(errors)
+        }
+    }
+}
