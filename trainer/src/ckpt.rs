@@ -39,8 +39,40 @@ pub fn save(
     let views: Vec<(&str, &Tensor)> = tensors.iter().map(|(k, t)| (k.as_str(), t)).collect();
     let bytes = safetensors::tensor::serialize(views, Some(meta))
         .with_context(|| format!("{}: cannot serialise the tensors", path.display()))?;
+    let bytes = with_sorted_metadata(bytes)
+        .with_context(|| format!("{}: cannot serialise the tensors", path.display()))?;
     kitti_prep::io::write_atomic(path, &bytes)
         .with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// The file with its header's keys in sorted order: safetensors writes
+/// the metadata map in hash order, which differs from run to run, so the
+/// same weights would give different bytes. The header is JSON after an
+/// 8-byte little-endian length, padded with spaces to a multiple of 8;
+/// readers find tensors by name and offsets, never by position.
+fn with_sorted_metadata(bytes: Vec<u8>) -> anyhow::Result<Vec<u8>> {
+    use serde_json::{Map, Value};
+    let len = u64::from_le_bytes(bytes[..8].try_into()?) as usize;
+    let header: Map<String, Value> = serde_json::from_slice(&bytes[8..8 + len])?;
+    let sorted = |m: Map<String, Value>| -> Map<String, Value> {
+        let mut entries: Vec<(String, Value)> = m.into_iter().collect();
+        entries.sort_by(|a, b| a.0.cmp(&b.0));
+        entries.into_iter().collect()
+    };
+    let header: Map<String, Value> = sorted(header)
+        .into_iter()
+        .map(|(k, v)| match v {
+            Value::Object(m) if k == "__metadata__" => (k, Value::Object(sorted(m))),
+            v => (k, v),
+        })
+        .collect();
+    let mut text = serde_json::to_vec(&Value::Object(header))?;
+    text.resize(text.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + text.len() + bytes.len() - 8 - len);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + len..]);
+    Ok(out)
 }
 
 /// Reads a checkpoint: the model configuration and every tensor.
@@ -74,6 +106,34 @@ mod tests {
     use crate::model::{GeoMode, Network};
     use crate::nn::Builder;
     use candle_core::DType;
+
+    /// The metadata map is written in hash order by safetensors: two saves
+    /// of the same weights must still give the same bytes.
+    #[test]
+    fn the_same_weights_give_the_same_bytes() {
+        let config = ModelConfig {
+            width: 2,
+            geo: GeoMode::Cat3d,
+            classes: vec!["Car".into()],
+            mean_sizes: vec![[1.5, 1.6, 3.9]],
+            input: (64, 32),
+            stride: 4,
+        };
+        let a = Builder::new(1, &Device::Cpu, DType::F32);
+        Network::new(&a, config.clone()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let extra = [("epoch", "3".to_string()), ("split", "train".to_string())];
+        let files: Vec<Vec<u8>> = (0..8)
+            .map(|k| {
+                let path = dir.path().join(format!("m{k}.safetensors"));
+                save(&path, &a.store.borrow(), &config, &extra).unwrap();
+                std::fs::read(&path).unwrap()
+            })
+            .collect();
+        assert!(files.iter().all(|f| f == &files[0]));
+        let (back, _) = load(&dir.path().join("m0.safetensors"), &Device::Cpu).unwrap();
+        assert_eq!(back, config);
+    }
 
     #[test]
     fn a_checkpoint_round_trips_weights_statistics_and_config() {
