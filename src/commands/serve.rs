@@ -796,14 +796,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<Outcome> {
     }
     let addr = format!("{}:{}", args.host, args.port);
     // Listen first: a port taken is known before the data is read.
-    let server = tiny_http::Server::http(&addr).map_err(|e| {
-        let hint = if e.to_string().contains("in use") {
-            " (another server has the port: give --port N, or --port 0 for any free one)"
-        } else {
-            ""
-        };
-        anyhow::anyhow!("{addr}: cannot listen: {e}{hint}")
-    })?;
+    let server = listen(&addr)?;
     let started = Instant::now();
     let state = load(args)?;
     let errors = state
@@ -873,6 +866,43 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<Outcome> {
         served.load(Ordering::SeqCst)
     );
     Ok(Outcome::Success)
+}
+
+/// The server on `addr`, its sockets without Nagle's delay: tiny_http
+/// writes a reply's headers and its body in two writes, and with Nagle the
+/// body waited for the browser's delayed ACK of the headers, 40 ms on every
+/// reply over a kilobyte (Linux passes the option on to accepted sockets).
+fn listen(addr: &str) -> anyhow::Result<tiny_http::Server> {
+    let cannot = |e: &dyn std::fmt::Display| {
+        let hint = if e.to_string().contains("in use") {
+            " (another server has the port: give --port N, or --port 0 for any free one)"
+        } else {
+            ""
+        };
+        anyhow::anyhow!("{addr}: cannot listen: {e}{hint}")
+    };
+    let listener = std::net::TcpListener::bind(addr).map_err(|e| cannot(&e))?;
+    let on: libc::c_int = 1;
+    // SAFETY: a valid socket descriptor owned by `listener`, and a c_int
+    // option of the size given.
+    let rc = unsafe {
+        use std::os::fd::AsRawFd as _;
+        libc::setsockopt(
+            listener.as_raw_fd(),
+            libc::IPPROTO_TCP,
+            libc::TCP_NODELAY,
+            (&on as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if rc != 0 {
+        // Slower replies, not wrong ones.
+        errln!(
+            "kitti-prep serve: note: TCP_NODELAY not set: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    tiny_http::Server::from_listener(listener, None).map_err(|e| cannot(&e))
 }
 
 fn answer(state: &State, req: tiny_http::Request) {

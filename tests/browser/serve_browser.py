@@ -286,10 +286,12 @@ def main():
             want_png = f.read()
         browser.goto(base + f"/frame/000001?source={PRED}&class=Car&sort=-score&at=0&bev=1", "frame")
         browser.wait(f"document.getElementById('img-{PRED}').complete && document.getElementById('img-{PRED}').naturalWidth > 0")
-        t0 = time.time()
+        # The picture's own request, as the page made it (Resource Timing:
+        # request start to the last byte), not this script's polling.
+        timings["frame_png_ms"] = browser.eval(
+            f"(e => e.responseEnd - e.requestStart)(performance.getEntriesByName(document.getElementById('img-{PRED}').src)[0])")
         got_png = browser.eval(f"""fetch(document.getElementById('img-{PRED}').src).then(r => r.arrayBuffer()).then(b => {{
             let s = ''; const u = new Uint8Array(b); for (let i = 0; i < u.length; i++) s += String.fromCharCode(u[i]); return btoa(s); }})""")
-        timings["frame_png_ms"] = (time.time() - t0) * 1000
         check(base64.b64decode(got_png) == want_png, "the frame view's picture is show --pred --bev's PNG, byte for byte")
         nat = browser.eval(f"[document.getElementById('img-{PRED}').naturalWidth, document.getElementById('img-gt').naturalWidth]")
         check(nat[0] == nat[1] and nat[0] > 1000, f"ground truth and detections drawn side by side: {nat}")
@@ -309,10 +311,12 @@ def main():
         here = browser.eval("location.pathname + location.search")
         check(here.startswith(f"/frame/{nav['row']['frame']}?") and "at=1" in here,
               f"ArrowRight moves to the next object of the filter: {here}")
-        t0 = time.time()
         browser.goto(base + "/frame/000006?at=0&source=gt", "frame")
         browser.wait("document.getElementById('img-gt').complete && document.getElementById('img-gt').naturalWidth > 0")
-        timings["frame_view_ms"] = (time.time() - t0) * 1000
+        # From the navigation's start to the picture's last byte, in the
+        # page's own clock (the script's polling is not counted).
+        timings["frame_view_ms"] = browser.eval(
+            "performance.getEntriesByName(document.getElementById('img-gt').src)[0].responseEnd")
         with open(sizes) as f:
             table = [l.split("\t") for l in f if l.startswith("000006\t")]
         want_w = int(table[0][4])

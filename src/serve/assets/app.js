@@ -163,8 +163,11 @@ async function frameView(id) {
   tq.delete('page');
   let frame, nav = null;
   try {
-    frame = await getJSON(`/api/frame/${encodeURIComponent(id)}?${tq}`);
-    if (params.has('at')) nav = await getJSON(`/api/nav?${tq}&at=${params.get('at')}`);
+    // Both at once: neither needs the other.
+    [frame, nav] = await Promise.all([
+      getJSON(`/api/frame/${encodeURIComponent(id)}?${tq}`),
+      params.has('at') ? getJSON(`/api/nav?${tq}&at=${params.get('at')}`) : null,
+    ]);
   } catch (e) {
     app.replaceChildren(el('p', { class: 'error' }, e.message));
     return;
