@@ -329,12 +329,15 @@ def evaluate(
         on_error: ``"raise"`` (default): an unreadable result or label line
             raises ``ValueError`` naming the file and line; ``"warn"``: the
             lines are left out with a warning, as the CLI does.
-        **options: every other flag of ``kitti-prep eval``, underscores for
-            dashes: ``r11="r40-steps"|"variant-11-steps"``,
+        **options: the flags of ``kitti-prep eval`` that shape one
+            evaluation, underscores for dashes, checked by the library's
+            ``EvalConfig`` as the CLI's are: ``r11="r40-steps"|"variant-11-steps"``,
             ``recall_points="devkit"|"exact"``, ``depth_bins=[0, 15, 30]``
-            (adds ``"by_depth"``), ``depth_filter="gt"|"both"``,
+            (adds ``"by_depth"``), ``depth_ranges=["0-30", (20, 40)]``
+            (adds ``"by_range"``), ``depth_filter="gt"|"both"``,
             ``iou=[0.3, 0.5, 0.7]``, ``difficulty="kitti"|"height"|"none"``,
-            ``out=DIR`` (also writes the precision-recall curves).
+            ``oracle=["depth", "dims"]`` (adds ``"oracle"``), ``calib=DIR``,
+            ``out=DIR`` (also writes the precision-recall curves' CSV files).
 
     Raises:
         FileNotFoundError: a folder does not exist.
@@ -520,8 +523,9 @@ class Dataset:
             modification time) when the dataset is made and at every item;
             a changed PNG raises ``ValueError`` naming it, never a stale
             image.
-        **target_options: every other flag of ``kitti-prep targets``,
-            underscores for dashes: ``stride``, ``center="3d"|"2d"``,
+        **target_options: every other encoder flag of ``kitti-prep
+            targets``, underscores for dashes, checked by the library's
+            ``TargetSettings`` as the CLI's are: ``stride``, ``center="3d"|"2d"``,
             ``max_objects``, ``depth_range=(2, 65)``,
             ``mean_size="monodle"|"gupnet"|"none"``,
             ``cell_rounding="floor"|"truncate"``, ``merge_classes``,
