@@ -266,7 +266,8 @@ _ON_ERROR = ("raise", "warn")
 def _eval_options(
     gt_dir: PathLike,
     split: Optional[PathLike],
-    classes: Union[str, Sequence[str]],
+    classes: Union[str, Sequence[str], None],
+    dataset: Optional[PathLike],
     options: Mapping[str, Any],
     what: str,
 ) -> Tuple[str, Dict[str, Any]]:
@@ -277,9 +278,12 @@ def _eval_options(
     if isinstance(classes, str):
         classes = [classes]
     opts = _option_values(options)
-    opts["classes"] = list(classes)
+    if classes is not None:
+        opts["classes"] = list(classes)
     if split is not None:
         opts["split"] = _fspath(split)
+    if dataset is not None:
+        opts["dataset"] = _fspath(dataset)
     return gt, opts
 
 
@@ -301,8 +305,9 @@ def evaluate(
     gt_dir: PathLike,
     pred_dir: PathLike,
     split: Optional[PathLike] = None,
-    classes: Union[str, Sequence[str]] = ("Car", "Pedestrian", "Cyclist"),
+    classes: Union[str, Sequence[str], None] = None,
     *,
+    dataset: Optional[PathLike] = None,
     on_error: str = "raise",
     **options: Any,
 ) -> Dict[str, Any]:
@@ -325,7 +330,13 @@ def evaluate(
         split: a split name looked up in an ``ImageSets`` folder beside the
             labels (``"val"``) or a file of frame ids; default every label
             file.
-        classes: the classes to evaluate (Car, Pedestrian, Cyclist).
+        classes: the classes to evaluate; default the profile's evaluated
+            classes (KITTI's: Car, Pedestrian, Cyclist).
+        dataset: the dataset's conventions, as ``--dataset``: a built-in
+            profile (``"kitti"``, the default, ``"nuscenes"``, ``"waymo"``,
+            ``"kitti360"``, ``"rope3d"``, ``"dair-v2x"``) or a profile file
+            (``.toml`` or ``.json``); docs/datasets.md. Its distance ranges
+            are evaluated (``"by_range"``) unless ``depth_ranges`` is given.
         on_error: ``"raise"`` (default): an unreadable result or label line
             raises ``ValueError`` naming the file and line; ``"warn"``: the
             lines are left out with a warning, as the CLI does.
@@ -349,7 +360,7 @@ def evaluate(
         raise ValueError(f"on_error must be 'raise' or 'warn', not {on_error!r}")
     pred = _fspath(pred_dir)
     _need_dir(pred, "result folder")
-    gt, opts = _eval_options(gt_dir, split, classes, options, "evaluate")
+    gt, opts = _eval_options(gt_dir, split, classes, dataset, options, "evaluate")
     return _eval_result(_native.evaluate(gt, pred, opts), on_error)
 
 
@@ -357,8 +368,9 @@ def evaluate_arrays(
     gt_dir: PathLike,
     predictions: Mapping[str, Mapping[str, Any]],
     split: Optional[PathLike] = None,
-    classes: Union[str, Sequence[str]] = ("Car", "Pedestrian", "Cyclist"),
+    classes: Union[str, Sequence[str], None] = None,
     *,
+    dataset: Optional[PathLike] = None,
     on_error: str = "raise",
     **options: Any,
 ) -> Dict[str, Any]:
@@ -388,7 +400,7 @@ def evaluate_arrays(
             given[str(fid)] = _label_matrix(det, with_score=True)
         except ValueError as e:
             raise ValueError(f"predictions of frame {fid}: {e}") from None
-    gt, opts = _eval_options(gt_dir, split, classes, options, "evaluate_arrays")
+    gt, opts = _eval_options(gt_dir, split, classes, dataset, options, "evaluate_arrays")
     return _eval_result(_native.evaluate_arrays(gt, given, opts), on_error)
 
 
@@ -398,18 +410,25 @@ def cache_images(
     out: PathLike,
     *,
     force: bool = False,
+    dataset: Optional[PathLike] = None,
 ) -> Dict[str, int]:
     """Decode the images of a split once into a cache file for
     ``Dataset(..., image_cache=out)``: ``kitti-prep cache-images ROOT
     --split SPLIT --out OUT`` (the same code and file). ``split=None``:
     every frame. An existing ``out`` is kept unless ``force``; ``out`` may
-    not lie in the image folder.
+    not lie in the image folder. ``dataset``: the profile, as for
+    :class:`Dataset`.
 
     Returns:
         ``{"frames": N, "file_bytes": B}``.
     """
     frames, size = _native.cache_images(
-        _fspath(root), None if split is None else _fspath(split), _fspath(out), bool(force))
+        _fspath(root),
+        None if split is None else _fspath(split),
+        _fspath(out),
+        bool(force),
+        None if dataset is None else _fspath(dataset),
+    )
     return {"frames": int(frames), "file_bytes": int(size)}
 
 
@@ -502,7 +521,8 @@ class Dataset:
             job the rank (of the process group, else ``$RANK``) is mixed in,
             so no two ranks draw the same augmentation; rank 0 draws what a
             single process draws.
-        classes: heatmap channels in order.
+        classes: heatmap channels in order; default the profile's (KITTI's:
+            Pedestrian, Car, Cyclist).
         boxes: ``"projected"`` (the 2D box of the projected 3D box, as
             fix-boxes) or ``"annotated"``.
         depth: the depth convention of augmented samples (docs/targets.md):
@@ -523,6 +543,11 @@ class Dataset:
             modification time) when the dataset is made and at every item;
             a changed PNG raises ``ValueError`` naming it, never a stale
             image.
+        dataset: the dataset's conventions, as ``--dataset``: a built-in
+            profile (``"kitti"``, the default, ``"nuscenes"``, ``"waymo"``,
+            ``"kitti360"``, ``"rope3d"``, ``"dair-v2x"``) or a profile file
+            (``.toml`` or ``.json``): its folders and extensions, label
+            rules, classes, mean sizes and difficulty levels.
         **target_options: every other encoder flag of ``kitti-prep
             targets``, underscores for dashes, checked by the library's
             ``TargetSettings`` as the CLI's are: ``stride``, ``center="3d"|"2d"``,
@@ -549,13 +574,14 @@ class Dataset:
         resolution: Tuple[int, int] = (1280, 384),
         augment: Union[bool, Mapping[str, Any]] = False,
         seed: int = 0,
-        classes: Sequence[str] = ("Pedestrian", "Car", "Cyclist"),
+        classes: Optional[Sequence[str]] = None,
         boxes: str = "projected",
         depth: str = "monodle",
         maps: bool = False,
         load_images: bool = True,
         image_sizes: Optional[PathLike] = None,
         image_cache: Optional[PathLike] = None,
+        dataset: Optional[PathLike] = None,
         **target_options: Any,
     ) -> None:
         self._args: Dict[str, Any] = dict(
@@ -564,13 +590,14 @@ class Dataset:
             resolution=tuple(resolution),
             augment=augment,
             seed=seed,
-            classes=tuple(classes),
+            classes=None if classes is None else tuple(classes),
             boxes=boxes,
             depth=depth,
             maps=maps,
             load_images=load_images,
             image_sizes=image_sizes,
             image_cache=image_cache,
+            dataset=dataset,
             **target_options,
         )
         if depth not in ("monodle", "geometric"):
@@ -588,11 +615,14 @@ class Dataset:
         options = _option_values(target_options)
         options.update(
             resolution=self._args["resolution"],
-            classes=list(self._args["classes"]),
             boxes=boxes,
             maps=bool(maps),
             image_sizes=None if image_sizes is None else _fspath(image_sizes),
         )
+        if classes is not None:
+            options["classes"] = list(classes)
+        if dataset is not None:
+            options["dataset"] = _fspath(dataset)
         self._native = _native.NativeDataset(
             root_s,
             _fspath(split),

@@ -30,7 +30,8 @@ use kitti_prep::kitti::calib::parse_calib;
 use kitti_prep::kitti::checks::object_errors;
 use kitti_prep::kitti::dataset::parse_size;
 use kitti_prep::kitti::frame::load_frame;
-use kitti_prep::kitti::label::{parse_labels, LabelFile, ScoreField};
+use kitti_prep::kitti::label::{parse_labels, parse_labels_as, LabelFile, ScoreField};
+use kitti_prep::kitti::profile::DatasetProfile;
 use kitti_prep::kitti::repair::{fix_box, BoxFix, FixStatus};
 use kitti_prep::kitti::{Dataset, ImageSizes, Label, ObjectClass};
 use kitti_prep::names::Named;
@@ -241,6 +242,9 @@ fn labels_from(
                 z: r[12],
                 ry: r[13],
                 score: with_score.then(|| r[14]),
+                lidar_points: None,
+                two_d_only: false,
+                truncation_state: false,
             }
         })
         .collect())
@@ -467,7 +471,10 @@ impl<'py> Options<'py> {
             .map(|names| {
                 names
                     .iter()
-                    .map(|n| ObjectClass::from_option(key, n).map_err(PyValueError::new_err))
+                    .map(|n| {
+                        kitti_prep::kitti::label::parse_class_option(n)
+                            .map_err(|e| PyValueError::new_err(format!("{key}: {e}")))
+                    })
                     .collect::<PyResult<Vec<_>>>()
             })
             .transpose()
@@ -488,11 +495,21 @@ impl<'py> Options<'py> {
     }
 }
 
+/// `dataset=`: a built-in profile's name or a profile file, as
+/// `--dataset`; KITTI's when absent.
+fn dataset_profile(options: &mut Options) -> PyResult<&'static DatasetProfile> {
+    match options.string("dataset")? {
+        None => Ok(DatasetProfile::kitti()),
+        Some(spec) => DatasetProfile::resolve(&spec).map_err(value_error),
+    }
+}
+
 /// The evaluation the options ask for: `kitti-prep eval`'s flags of the
 /// same names (underscores for dashes), checked by the library when it
 /// runs.
 fn eval_config(gt: PathBuf, options: &mut Options) -> PyResult<EvalConfig> {
-    let mut c = EvalConfig::new(gt);
+    let profile = dataset_profile(options)?;
+    let mut c = EvalConfig::new(gt).with_profile(profile);
     c.split = options.string("split")?;
     if let Some(classes) = options.classes("classes")? {
         c.classes = classes;
@@ -504,7 +521,10 @@ fn eval_config(gt: PathBuf, options: &mut Options) -> PyResult<EvalConfig> {
         c.recall_points = v;
     }
     c.depth_bins = options.floats("depth_bins")?.unwrap_or_default();
-    c.depth_ranges = options.ranges("depth_ranges")?.unwrap_or_default();
+    // The profile's benchmark ranges unless others are given, as `eval`.
+    c.depth_ranges = options
+        .ranges("depth_ranges")?
+        .unwrap_or_else(|| profile.distance_ranges.clone());
     if let Some(v) = options.named("depth_filter")? {
         c.depth_filter = v;
     }
@@ -623,7 +643,7 @@ fn evaluate_arrays<'py>(
         }
         files.insert(
             id.clone(),
-            parse_labels(text.into_bytes(), ScoreField::Required),
+            parse_labels_as(text.into_bytes(), ScoreField::Required, config.profile),
         );
     }
     run_eval(py, &config, Predictions::Parsed(&files))
@@ -635,7 +655,12 @@ fn evaluate_arrays<'py>(
 type TargetOptions = (TargetSettings, bool, Option<(u32, u32)>, Option<PathBuf>);
 
 fn target_options(o: &mut Options) -> PyResult<TargetOptions> {
-    let mut s = TargetSettings::default();
+    let profile = dataset_profile(o)?;
+    let mut s = TargetSettings {
+        classes: profile.heatmap_classes.clone(),
+        profile,
+        ..TargetSettings::default()
+    };
     if let Some(v) = o.size("resolution")? {
         s.resolution = v;
     }
@@ -817,8 +842,8 @@ impl NativeDataset {
         if !root.exists() {
             return Err(not_found(&root, "dataset root"));
         }
-        let ds = Dataset::open(&root).map_err(value_error)?;
-        let split = ds.split(Some(&split)).map_err(value_error)?;
+        let (ds, split) =
+            Dataset::open_split(&root, settings.profile, Some(&split)).map_err(value_error)?;
         if let Some(t) = &image_sizes {
             if !t.exists() {
                 return Err(not_found(t, "image size table"));
@@ -969,19 +994,31 @@ impl NativeDataset {
 /// split's decoded images into one cache file, by the library's
 /// `cache_split`; returns (frames, file bytes).
 #[pyfunction]
-#[pyo3(signature = (root, split, out, force=false))]
+#[pyo3(signature = (root, split, out, force=false, dataset=None))]
 fn cache_images(
     py: Python<'_>,
     root: PathBuf,
     split: Option<String>,
     out: PathBuf,
     force: bool,
+    dataset: Option<String>,
 ) -> PyResult<(usize, u64)> {
     if !root.exists() {
         return Err(not_found(&root, "dataset root"));
     }
+    let profile = match dataset {
+        None => DatasetProfile::kitti(),
+        Some(spec) => DatasetProfile::resolve(&spec).map_err(value_error)?,
+    };
     py.detach(|| {
-        kitti_prep::targets::image_cache::cache_split(&root, split.as_deref(), &out, force, &|_| {})
+        kitti_prep::targets::image_cache::cache_split(
+            &root,
+            profile,
+            split.as_deref(),
+            &out,
+            force,
+            &|_| {},
+        )
     })
     .map(|s| (s.frames, s.file_bytes))
     .map_err(value_error)

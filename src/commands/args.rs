@@ -10,6 +10,24 @@ use clap::{Args, ValueEnum};
 use crate::geometry::augment::Augment;
 use crate::geometry::projection::{Divisor, DEFAULT_NEAR_PLANE};
 
+/// `--dataset`: whose conventions the files follow.
+#[derive(Debug, Clone, Args)]
+pub struct DatasetArgs {
+    /// The dataset's conventions (folders, extensions, classes, label
+    /// rules, calibration form, evaluation defaults): a built-in profile
+    /// (kitti, nuscenes, waymo, kitti360, rope3d, dair-v2x) or a profile
+    /// file (.toml or .json); docs/datasets.md.
+    #[arg(long, value_name = "NAME|FILE", default_value = "kitti")]
+    pub dataset: String,
+}
+
+impl DatasetArgs {
+    /// The profile named or read.
+    pub fn profile(&self) -> anyhow::Result<&'static crate::kitti::profile::DatasetProfile> {
+        crate::kitti::profile::DatasetProfile::resolve(&self.dataset)
+    }
+}
+
 /// Where image sizes come from when a frame's PNG is absent.
 #[derive(Debug, Clone, Args, Default)]
 pub struct ImageSizeArgs {

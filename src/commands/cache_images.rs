@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use clap::Args;
 use serde_json::json;
 
-use super::args::ReportFormat;
+use super::args::{DatasetArgs, ReportFormat};
 use super::Outcome;
 use crate::errln;
 use crate::io::write_stdout;
@@ -45,6 +45,9 @@ pub struct CacheImagesArgs {
     #[arg(long)]
     pub force: bool,
 
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
+
     /// Summary on standard output: text, or json (`{"out", "frames",
     /// "pixel_bytes", "file_bytes", "bytes_per_frame"}`).
     #[arg(long, value_enum, default_value_t = ReportFormat::Text)]
@@ -61,6 +64,7 @@ pub fn run(args: &CacheImagesArgs) -> anyhow::Result<Outcome> {
     progress.set_prefix("cache-images");
     let summary = cache_split(
         &args.root,
+        args.dataset.profile()?,
         args.split.as_deref(),
         &args.out,
         args.force,

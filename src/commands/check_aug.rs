@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::Args;
 use rayon::prelude::*;
 
-use super::args::{parse_augment_spec, AugmentSpec, ImageSizeArgs};
+use super::args::{parse_augment_spec, AugmentSpec, DatasetArgs, ImageSizeArgs};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::augment::AugmentSampler;
@@ -71,6 +71,9 @@ pub struct CheckAugArgs {
     pub tolerance: f64,
 
     #[command(flatten)]
+    pub dataset: DatasetArgs,
+
+    #[command(flatten)]
     pub sizes: ImageSizeArgs,
 }
 
@@ -82,9 +85,9 @@ pub fn run(args: &CheckAugArgs) -> anyhow::Result<Outcome> {
             args.tolerance
         );
     }
-    let cfg = TargetConfig::default();
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(args.split.as_deref())?;
+    let (ds, split) =
+        Dataset::open_split(&args.root, args.dataset.profile()?, args.split.as_deref())?;
+    let cfg = TargetConfig::of_profile(ds.profile);
     if split.ids.is_empty() {
         anyhow::bail!(
             "{}: no frames to check (label_2/ holds no label file)",

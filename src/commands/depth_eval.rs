@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use clap::Args;
 use rayon::prelude::*;
 
-use super::args::ReportFormat;
+use super::args::{DatasetArgs, ReportFormat};
 use super::Outcome;
 use crate::errln;
 use crate::eval::depth_eval::{
@@ -69,17 +69,19 @@ pub struct DepthEvalArgs {
     #[arg(long, value_name = "SPLIT")]
     pub split: Option<String>,
 
-    /// Classes to evaluate, comma-separated (KITTI class names, case does
-    /// not matter).
+    /// Classes to evaluate, comma-separated (case does not matter for
+    /// KITTI's names). Default: the profile's evaluated classes (kitti:
+    /// Car, Pedestrian, Cyclist).
     #[arg(
         long,
         value_name = "LIST",
-        value_enum,
-        ignore_case = true,
-        value_delimiter = ',',
-        default_value = crate::kitti::profile::KITTI_EVALUATED_NAMES
+        value_parser = crate::kitti::label::parse_class_option,
+        value_delimiter = ','
     )]
-    pub classes: Vec<ObjectClass>,
+    pub classes: Option<Vec<ObjectClass>>,
+
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
 
     /// Depth ranges `lo-hi` in metres, comma-separated; an object is in a
     /// range when lo <= z < hi (label z). The default is the seed paper's
@@ -171,12 +173,26 @@ impl TryFrom<&DepthEvalArgs> for DepthEvalConfig {
             .iter()
             .map(|&(lo, hi)| ZRange { lo, hi })
             .collect();
-        DepthEvalConfig::new(
-            &args.classes,
+        let profile = args.dataset.profile()?;
+        let classes = args
+            .classes
+            .clone()
+            .unwrap_or_else(|| profile.evaluated_classes());
+        if let Some(c) = classes.iter().find(|c| profile.class(**c).is_none()) {
+            anyhow::bail!(
+                "--classes: '{c}' is not a class of profile {} ({})",
+                profile.name,
+                profile.class_names().join(", ")
+            );
+        }
+        let mut config = DepthEvalConfig::new(
+            &classes,
             &ranges,
             args.matching.into(),
             args.objects.into(),
-        )
+        )?;
+        config.levels = profile.difficulty;
+        Ok(config)
     }
 }
 
@@ -216,10 +232,10 @@ fn read_frames(
 ) -> Vec<ReadFrame> {
     ids.par_iter()
         .map(|id| {
-            let truth = load_truth(&args.gt, id);
+            let truth = load_truth(&args.gt, id, ds.profile);
             let mut problems = Vec::new();
             let results = args.pred.as_deref().map(|dir| {
-                let mut loaded = load_results(dir, id, classes);
+                let mut loaded = load_results(dir, id, classes, ds.profile);
                 problems.append(&mut loaded.problems);
                 loaded
             });
@@ -254,7 +270,7 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
             anyhow::bail!("--pred {}: not a directory", dir.display());
         }
     }
-    let ds = label_dataset(&args.gt, args.calib.as_deref());
+    let ds = label_dataset(&args.gt, args.calib.as_deref(), args.dataset.profile()?);
     let centre = config.matching == DepthMatching::Centre && args.pred.is_some();
     if centre && !ds.calib_dir.is_dir() {
         anyhow::bail!(
@@ -268,6 +284,9 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
             "--gt {}: no frames to evaluate (no label file in the folder)",
             args.gt.display()
         );
+    }
+    if let Some(guess) = crate::kitti::dialect::guess(&ds, &split.ids) {
+        anyhow::bail!("--gt {}: {}", args.gt.display(), guess.message(ds.profile));
     }
     let mut inputs: Vec<&Path> = vec![args.gt.as_path()];
     inputs.extend(args.pred.as_deref());

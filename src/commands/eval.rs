@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use rayon::prelude::*;
 
-use super::args::ReportFormat;
+use super::args::{DatasetArgs, ReportFormat};
 use super::Outcome;
 use crate::errln;
 use crate::eval::bootstrap::{bootstrap, Resampler};
@@ -66,17 +66,19 @@ pub struct EvalArgs {
     #[arg(long, value_name = "SPLIT")]
     pub split: Option<String>,
 
-    /// Classes to evaluate, comma-separated (any of Car, Pedestrian,
-    /// Cyclist; case does not matter).
+    /// Classes to evaluate, comma-separated: classes the profile evaluates
+    /// (kitti: Car, Pedestrian, Cyclist; case does not matter for KITTI's
+    /// names). Default: all of them.
     #[arg(
         long,
         value_name = "LIST",
-        value_enum,
-        ignore_case = true,
-        value_delimiter = ',',
-        default_value = crate::kitti::profile::KITTI_EVALUATED_NAMES
+        value_parser = crate::kitti::label::parse_class_option,
+        value_delimiter = ','
     )]
-    pub classes: Vec<ObjectClass>,
+    pub classes: Option<Vec<ObjectClass>>,
+
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
 
     /// Report format on stdout: the devkit-style summary, or one JSON object
     /// `{"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m,
@@ -211,15 +213,24 @@ pub struct EvalArgs {
 impl EvalArgs {
     /// The evaluation these flags ask for (`--pred`, `--format`, `--out`,
     /// `--matches` and `--bootstrap` are the command's own).
-    pub fn config(&self) -> EvalConfig {
-        EvalConfig {
+    pub fn config(&self) -> anyhow::Result<EvalConfig> {
+        let profile = self.dataset.profile()?;
+        Ok(EvalConfig {
             gt: self.gt.clone(),
             split: self.split.clone(),
-            classes: self.classes.clone(),
+            classes: self
+                .classes
+                .clone()
+                .unwrap_or_else(|| profile.evaluated_classes()),
             r11: self.r11,
             recall_points: self.recall_points,
             depth_bins: self.depth_bins.clone(),
-            depth_ranges: self.depth_ranges.clone(),
+            // The profile's benchmark ranges unless others are given.
+            depth_ranges: if self.depth_ranges.is_empty() {
+                profile.distance_ranges.clone()
+            } else {
+                self.depth_ranges.clone()
+            },
             depth_filter: self.depth_filter,
             iou: self.iou.clone(),
             difficulty: self.difficulty,
@@ -227,7 +238,8 @@ impl EvalArgs {
             calib: self.calib.clone(),
             out: self.out.clone(),
             matches: self.matches.clone(),
-        }
+            profile,
+        })
     }
 }
 
@@ -256,7 +268,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         anyhow::bail!("--oracle evaluates one run: give a single --pred and no --bootstrap");
     }
     let pred_dirs: Vec<&Path> = args.pred.iter().map(PathBuf::as_path).collect();
-    let setup = args.config().setup(&pred_dirs)?;
+    let config = args.config()?;
+    let setup = config.setup(&pred_dirs)?;
     if let Some(w) = duplicate_frames_warning(&setup.split) {
         errln!("{w}");
     }
@@ -270,7 +283,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let truth: Vec<LoadedTruth> = split
         .ids
         .par_iter()
-        .map(|id| load_truth(&args.gt, id))
+        .map(|id| load_truth(&args.gt, id, config.profile))
         .collect();
     let mut errors = 0;
     let mut report = |problems: &[Problem]| {

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use anyhow::Context as _;
 
-use super::args::{ImageSizeArgs, ProjectionArgs};
+use super::args::{DatasetArgs, ImageSizeArgs, ProjectionArgs};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::iou::iou_2d;
@@ -59,6 +59,9 @@ pub struct FixBoxesArgs {
     /// Print no summary table.
     #[arg(long, short)]
     pub quiet: bool,
+
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
 
     #[command(flatten)]
     pub sizes: ImageSizeArgs,
@@ -195,8 +198,8 @@ fn fix_frame(
 
 pub fn run(args: &FixBoxesArgs) -> anyhow::Result<Outcome> {
     let config = FixConfig::from(args);
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(args.split.as_deref())?;
+    let (ds, split) =
+        Dataset::open_split(&args.root, args.dataset.profile()?, args.split.as_deref())?;
     let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     check_output("--out", &args.out, OutputKind::Dir, &inputs)?;

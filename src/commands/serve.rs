@@ -25,7 +25,7 @@ use clap::Args;
 use rayon::prelude::*;
 use serde_json::{json, Value as Json};
 
-use super::args::{parse_augment_spec, ImageSizeArgs};
+use super::args::{parse_augment_spec, DatasetArgs, ImageSizeArgs};
 use super::show::{encode_png, read_frame, Layer, ShowOptions};
 use super::Outcome;
 use crate::errln;
@@ -88,6 +88,9 @@ pub struct ServeArgs {
     /// Stop after SECS seconds (for scripts and tests).
     #[arg(long, value_name = "SECS")]
     pub stop_after: Option<f64>,
+
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
 
     #[command(flatten)]
     pub sizes: ImageSizeArgs,
@@ -167,14 +170,17 @@ fn frame_rows(ds: &Dataset, sizes: &ImageSizes, id: &str, frame: usize) -> Frame
                 p.labels,
                 p.calib,
                 p.size,
-                &crate::stats::StatsOptions::default(),
+                &crate::stats::StatsOptions {
+                    levels: ds.profile.difficulty,
+                    ..crate::stats::StatsOptions::default()
+                },
             );
             Some(encode_frame(
                 &objects,
                 cam,
                 p.calib,
                 p.size,
-                &TargetConfig::default(),
+                &TargetConfig::of_profile(ds.profile),
             ))
         }
         _ => None,
@@ -199,7 +205,8 @@ fn frame_rows(ds: &Dataset, sizes: &ImageSizes, id: &str, frame: usize) -> Frame
             frame,
             line: *line,
             class: label.class_name.clone(),
-            difficulty: crate::kitti::difficulty::difficulty(
+            difficulty: crate::kitti::difficulty::difficulty_in(
+                &ds.profile.difficulty,
                 label,
                 crate::kitti::difficulty::HeightRule::Devkit,
             ),
@@ -228,8 +235,8 @@ fn frame_rows(ds: &Dataset, sizes: &ImageSizes, id: &str, frame: usize) -> Frame
 
 /// Reads the split, every prediction folder, and builds the table.
 pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(args.split.as_deref())?;
+    let (ds, split) =
+        Dataset::open_split(&args.root, args.dataset.profile()?, args.split.as_deref())?;
     if split.ids.is_empty() {
         anyhow::bail!("split '{}' has no frames", split.name);
     }
@@ -278,16 +285,16 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
     // type left out), then each folder's assignment.
     let truth: Vec<_> = ids
         .par_iter()
-        .map(|id| load_truth(&ds.label_dir, id))
+        .map(|id| load_truth(&ds.label_dir, id, ds.profile))
         .collect();
-    let eval_classes = crate::kitti::profile::DatasetProfile::kitti().evaluated_classes();
-    let specs = class_specs(&eval_classes)?;
+    let eval_classes = ds.profile.evaluated_classes();
+    let specs = class_specs(&eval_classes, ds.profile)?;
     let mut evaluations = Vec::new();
     for (k, dir) in args.pred.iter().enumerate() {
         let source = k + 1;
         let loaded: Vec<_> = ids
             .par_iter()
-            .map(|id| load_results(dir, id, &eval_classes))
+            .map(|id| load_results(dir, id, &eval_classes, ds.profile))
             .collect();
         let mut frames = Vec::with_capacity(ids.len());
         let mut det_rows: Vec<Vec<usize>> = Vec::with_capacity(ids.len());
@@ -373,7 +380,7 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
         }
         evaluations.push(evaluate(&frames, &specs, Options::default()));
     }
-    let stats = stats_tables(&records).unwrap_or_else(|e| json!({"error": e.to_string()}));
+    let stats = stats_tables(&records, ds.profile).unwrap_or_else(|e| json!({"error": e.to_string()}));
     Ok(State {
         ds,
         split_name: split.name,
@@ -389,11 +396,17 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
 }
 
 /// stats' tables of the split (its default options and classes).
-fn stats_tables(records: &[crate::stats::objects::ObjectRecord]) -> anyhow::Result<Json> {
+fn stats_tables(
+    records: &[crate::stats::objects::ObjectRecord],
+    profile: &crate::kitti::profile::DatasetProfile,
+) -> anyhow::Result<Json> {
     use crate::stats::render::json_rows;
     use crate::stats::tables;
-    let opts = crate::stats::StatsOptions::default();
-    let classes: Vec<String> = crate::kitti::profile::DatasetProfile::kitti()
+    let opts = crate::stats::StatsOptions {
+        levels: profile.difficulty,
+        ..crate::stats::StatsOptions::default()
+    };
+    let classes: Vec<String> = profile
         .evaluated_classes()
         .iter()
         .map(|c| c.name().to_string())
@@ -670,7 +683,7 @@ fn show_options(
         ShowOptions {
             layers,
             bev: matches!(param(q, "bev"), Some("1") | Some("true")),
-            targets: TargetConfig::default(),
+            targets: TargetConfig::of_profile(state.ds.profile),
             sample,
             second_name,
         },

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use anyhow::Context as _;
 
-use super::args::{ImageSizeArgs, ProjectionArgs, ReportFormat};
+use super::args::{DatasetArgs, ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::binning::Rounding;
@@ -41,19 +41,18 @@ pub struct StatsArgs {
     #[arg(long, value_name = "SPLIT")]
     pub split: Option<String>,
 
-    /// Classes of tables 2-5 and the plots, comma-separated KITTI names
-    /// (case does not matter). The dataset summary (table 1) always counts
-    /// every class.
+    /// Classes of tables 2-5 and the plots, comma-separated (case does not
+    /// matter for KITTI's names). Default: the profile's evaluated classes
+    /// (kitti: Car,Pedestrian,Cyclist). The dataset summary (table 1)
+    /// always counts every class.
     #[arg(
         long,
         value_name = "CLASS,...",
-        value_enum,
-        ignore_case = true,
+        value_parser = crate::kitti::label::parse_class_option,
         value_delimiter = ',',
-        default_value = crate::kitti::profile::KITTI_EVALUATED_NAMES,
         conflicts_with = "all_classes"
     )]
-    pub classes: Vec<ObjectClass>,
+    pub classes: Option<Vec<ObjectClass>>,
 
     /// Tables 2-5 and the plots for every class but DontCare, in place of
     /// --classes.
@@ -122,6 +121,9 @@ pub struct StatsArgs {
     pub no_plots: bool,
 
     #[command(flatten)]
+    pub dataset: DatasetArgs,
+
+    #[command(flatten)]
     pub sizes: ImageSizeArgs,
 
     #[command(flatten)]
@@ -168,12 +170,24 @@ impl From<RoundingArg> for Rounding {
 impl StatsArgs {
     /// The library's configuration of these flags, checked.
     pub fn config(&self) -> anyhow::Result<StatsConfig> {
+        let profile = self.dataset.profile()?;
+        let chosen = self
+            .classes
+            .clone()
+            .unwrap_or_else(|| profile.evaluated_classes());
+        if let Some(c) = chosen.iter().find(|c| profile.class(**c).is_none()) {
+            anyhow::bail!(
+                "--classes: '{c}' is not a class of profile {} ({})",
+                profile.name,
+                profile.class_names().join(", ")
+            );
+        }
         // An empty list means every class.
         let classes: Vec<String> = if self.all_classes {
             Vec::new()
         } else {
             let mut names: Vec<String> = Vec::new();
-            for c in &self.classes {
+            for c in &chosen {
                 if !names.iter().any(|n| n == c.name()) {
                     names.push(c.name().to_string());
                 }
@@ -192,6 +206,7 @@ impl StatsArgs {
                 },
                 depth_bin_m: self.depth_bin,
                 coarse_bin_m: self.coarse_bin,
+                levels: profile.difficulty,
             },
             classes,
             print_spread: self.print_spread.clone(),
@@ -279,8 +294,8 @@ fn read_frames(
 
 pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let config = args.config()?;
-    let ds = Dataset::open(&args.root)?;
-    let split = ds.split(args.split.as_deref())?;
+    let (ds, split) =
+        Dataset::open_split(&args.root, args.dataset.profile()?, args.split.as_deref())?;
     let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
     check_output("--out", &args.out, OutputKind::Dir, &inputs)?;

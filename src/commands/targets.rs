@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::args::ImageSizeArgs;
+use super::args::{DatasetArgs, ImageSizeArgs};
 use super::Outcome;
 use crate::geometry::augment::DepthConvention;
 use crate::geometry::projection::ClipMode;
@@ -45,15 +45,15 @@ pub struct TargetsArgs {
     pub stride: u32,
 
     /// Heatmap channels in order (channel i = class i); case does not
-    /// matter.
+    /// matter for KITTI's names. Default: the profile's (kitti:
+    /// Pedestrian,Car,Cyclist).
     #[arg(
         long,
-        value_enum,
-        ignore_case = true,
-        value_delimiter = ',',
-        default_value = "Pedestrian,Car,Cyclist"
+        value_name = "CLASS,...",
+        value_parser = crate::kitti::label::parse_class_option,
+        value_delimiter = ','
     )]
-    pub classes: Vec<ObjectClass>,
+    pub classes: Option<Vec<ObjectClass>>,
 
     /// Heatmap centre: the projected 3D centre or the 2D box centre.
     #[arg(long, value_enum, default_value_t = CenterMode::Projected3d)]
@@ -130,6 +130,9 @@ pub struct TargetsArgs {
     pub batch: usize,
 
     #[command(flatten)]
+    pub dataset: DatasetArgs,
+
+    #[command(flatten)]
     pub sizes: ImageSizeArgs,
 }
 
@@ -152,15 +155,19 @@ fn parse_depth_range(s: &str) -> Result<(f64, f64), String> {
 
 impl TargetsArgs {
     /// The run these flags ask for (checked by the library when it runs).
-    pub fn job(&self) -> TargetsJob {
-        TargetsJob {
+    pub fn job(&self) -> anyhow::Result<TargetsJob> {
+        let profile = self.dataset.profile()?;
+        Ok(TargetsJob {
             root: self.root.clone(),
             split: self.split.clone(),
             out: self.out.clone(),
             settings: TargetSettings {
                 resolution: self.resolution,
                 stride: self.stride,
-                classes: self.classes.clone(),
+                classes: self
+                    .classes
+                    .clone()
+                    .unwrap_or_else(|| profile.heatmap_classes.clone()),
                 center: self.center,
                 boxes: self.boxes,
                 max_objects: self.max_objects,
@@ -171,6 +178,7 @@ impl TargetsArgs {
                 keep_unknown_difficulty: self.keep_unknown_difficulty,
                 clip: self.clip,
                 near: self.near,
+                profile,
             },
             maps: self.maps,
             augment: (self.augment > 0).then_some(AugmentCopies {
@@ -181,12 +189,12 @@ impl TargetsArgs {
             image_size: self.sizes.image_size,
             image_sizes: self.sizes.image_sizes.clone(),
             batch: self.batch,
-        }
+        })
     }
 }
 
 pub fn run(args: &TargetsArgs) -> anyhow::Result<Outcome> {
-    write_targets(&args.job())
+    write_targets(&args.job()?)
 }
 
 #[cfg(test)]
@@ -209,7 +217,7 @@ mod tests {
     /// The flags' defaults are the library's.
     #[test]
     fn the_default_flags_are_the_default_job() {
-        assert_eq!(parsed(&[]).job(), TargetsJob::new(".", "train", "."));
+        assert_eq!(parsed(&[]).job().unwrap(), TargetsJob::new(".", "train", "."));
     }
 
     #[test]
@@ -229,7 +237,8 @@ mod tests {
             "--depth-range",
             "1-40",
         ])
-        .job();
+        .job()
+        .unwrap();
         assert_eq!(
             job.settings.classes,
             vec![ObjectClass::CAR, ObjectClass::CYCLIST]
@@ -246,6 +255,6 @@ mod tests {
                 convention: DepthConvention::Geometric
             })
         );
-        assert_eq!(parsed(&["--augment", "0"]).job().augment, None);
+        assert_eq!(parsed(&["--augment", "0"]).job().unwrap().augment, None);
     }
 }

@@ -9,13 +9,14 @@ use serde::Serialize;
 
 use std::fmt::Write as _;
 
-use super::args::{ImageSizeArgs, ProjectionArgs, ReportFormat};
+use super::args::{DatasetArgs, ImageSizeArgs, ProjectionArgs, ReportFormat};
 use super::result_dir::{check_result_dir, expected_ids, Expected, KnownSizes};
 use super::Outcome;
 use crate::geometry::projection::Divisor;
 use crate::io::write_stdout;
 use crate::kitti::checks::{check_object, ObjectChecks};
 use crate::kitti::frame::load_frame;
+use crate::kitti::label::ReadNotes;
 use crate::kitti::{Dataset, ImageSizeSource, Split};
 use crate::problem::{Problem, Severity};
 
@@ -86,6 +87,9 @@ pub struct ValidateArgs {
     pub max_warnings: usize,
 
     #[command(flatten)]
+    pub dataset: DatasetArgs,
+
+    #[command(flatten)]
     pub sizes: ImageSizeArgs,
 
     #[command(flatten)]
@@ -143,13 +147,12 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
         .expect("clap requires ROOT without --results");
     let checks = ObjectChecks::from(args);
     let divisor: Divisor = args.projection.projection;
-    let ds = Dataset::open(root)?;
-    let split = ds.split(args.split.as_deref())?;
+    let (ds, split) = Dataset::open_split(root, args.dataset.profile()?, args.split.as_deref())?;
     let sizes = args.sizes.load()?;
 
     let mut problems = check_layout(&ds, &split);
 
-    let per_frame: Vec<(Vec<Problem>, usize, Option<ImageSizeSource>)> = split
+    let per_frame: Vec<FrameCheck> = split
         .ids
         .par_iter()
         .map(|id| {
@@ -167,7 +170,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
                     );
                 }
             }
-            if args.require_images && frame.size.is_some_and(|(_, s)| s != ImageSizeSource::Png) {
+            if args.require_images && frame.size.is_some_and(|(_, s)| !s.is_image_file()) {
                 let mut p = Problem::new(
                     Severity::Error,
                     "image_missing",
@@ -177,22 +180,29 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
                 p.frame = Some(id.clone());
                 frame.problems.push(p);
             }
-            (frame.problems, objects, frame.size.map(|s| s.1))
+            let notes = frame
+                .labels
+                .as_ref()
+                .map(|l| l.notes.clone())
+                .unwrap_or_default();
+            (frame.problems, objects, frame.size.map(|s| s.1), notes)
         })
         .collect();
 
     let mut image_sizes: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut objects = 0;
-    for (ps, n, src) in per_frame {
+    let mut read_notes = ReadNotes::default();
+    for (ps, n, src, notes) in per_frame {
         problems.extend(ps);
         objects += n;
+        read_notes.add(&notes);
         if let Some(src) = src {
             *image_sizes.entry(src.as_str()).or_default() += 1;
         }
     }
     let defaulted = image_sizes.get("default").copied().unwrap_or(0);
     if defaulted > 0 {
-        let (w, h) = crate::kitti::dataset::DEFAULT_IMAGE_SIZE;
+        let (w, h) = ds.profile.default_image_size;
         problems.push(Problem::new(
             Severity::Warning,
             "image_size_default",
@@ -200,7 +210,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
             format!(
                 "{defaulted} frames have no PNG and no size from --image-size/--image-sizes: assumed {w}x{h}; \
                  box bounds and projected boxes of other recording days may be off{}",
-                jpg_note(&ds.image_dir)
+                jpg_note(&ds)
             ),
         ));
     }
@@ -221,10 +231,14 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<Outcome> {
         totals,
         by_check,
         problems,
-        notes: Vec::new(),
+        notes: read_notes.describe(ds.profile),
     };
     write_report(&report, args)
 }
+
+/// One frame's problems, objects, image-size source and what the
+/// profile's label rules changed.
+type FrameCheck = (Vec<Problem>, usize, Option<ImageSizeSource>, ReadNotes);
 
 /// `validate --results DIR`: the result folder checked as `submit` checks
 /// it, reported as the dataset is.
@@ -238,7 +252,7 @@ fn run_results(args: &ValidateArgs, dir: &Path) -> anyhow::Result<Outcome> {
     };
     let (expected, split_name) = match (&args.root, &args.split) {
         (Some(root), split) => {
-            let ds = Dataset::open(root)?;
+            let ds = Dataset::open_as(root, args.dataset.profile()?)?;
             let split = ds.split(split.as_deref())?;
             sizes.images = Some(ds.image_dir.clone());
             (Expected::Ids(split.ids.into_iter().collect()), split.name)
@@ -295,7 +309,11 @@ fn write_report(report: &Report, args: &ValidateArgs) -> anyhow::Result<Outcome>
 
 /// What to add to the "no PNG" warning when the image folder holds JPEG
 /// images: sizes are read from PNG headers only.
-fn jpg_note(image_dir: &std::path::Path) -> String {
+fn jpg_note(ds: &Dataset) -> String {
+    if crate::kitti::png::is_jpeg_ext(&ds.profile.layout.image_ext) {
+        return String::new();
+    }
+    let image_dir = &ds.image_dir;
     let jpgs = ["jpg", "jpeg", "JPG", "JPEG"]
         .iter()
         .map(|e| crate::kitti::dataset::list_stems(image_dir, e).len())
@@ -304,9 +322,11 @@ fn jpg_note(image_dir: &std::path::Path) -> String {
         return String::new();
     }
     format!(
-        " ({} holds {jpgs} .jpg images: kitti-prep reads image sizes from PNG headers only; \
-         give --image-sizes or convert the images to PNG)",
-        image_dir.display()
+        " ({} holds {jpgs} .jpg images: profile {} reads .{} images; \
+         give a profile whose images are .jpg (--dataset), --image-sizes, or convert the images to PNG)",
+        image_dir.display(),
+        ds.profile.name,
+        ds.profile.layout.image_ext
     )
 }
 

@@ -63,6 +63,9 @@ pub struct EvalConfig {
     pub out: Option<PathBuf>,
     /// Where the run's `--matches` table goes, checked likewise.
     pub matches: Option<PathBuf>,
+    /// The dataset's conventions (`--dataset`): label rules, evaluated
+    /// classes and their thresholds, difficulty levels.
+    pub profile: &'static DatasetProfile,
 }
 
 impl EvalConfig {
@@ -85,7 +88,15 @@ impl EvalConfig {
             calib: None,
             out: None,
             matches: None,
+            profile: DatasetProfile::kitti(),
         }
+    }
+
+    /// `self` under `profile`, with its evaluated classes.
+    pub fn with_profile(mut self, profile: &'static DatasetProfile) -> EvalConfig {
+        self.profile = profile;
+        self.classes = profile.evaluated_classes();
+        self
     }
 }
 
@@ -182,13 +193,23 @@ pub fn bin_key(r: &DepthRange) -> String {
 }
 
 /// The evaluated classes of `--classes`, each once, in the order given.
-pub fn class_specs(classes: &[ObjectClass]) -> anyhow::Result<Vec<ClassSpec>> {
+pub fn class_specs(
+    classes: &[ObjectClass],
+    profile: &DatasetProfile,
+) -> anyhow::Result<Vec<ClassSpec>> {
     let mut out: Vec<ClassSpec> = Vec::new();
     for &class in classes {
-        let Some(spec) = ClassSpec::of(class) else {
+        let Some(spec) = ClassSpec::of_profile(profile, class) else {
+            let names: Vec<&str> = profile.evaluated_classes().iter().map(|c| c.name()).collect();
             anyhow::bail!(
-                "--classes: '{}' is not an evaluated class (Car, Pedestrian, Cyclist)",
-                class.name()
+                "--classes: '{}' is not an evaluated class ({}){}",
+                class.name(),
+                names.join(", "),
+                if profile.is_kitti() {
+                    String::new()
+                } else {
+                    format!(" of profile {}", profile.name)
+                }
             );
         };
         if !out.iter().any(|s| s.class == spec.class) {
@@ -225,7 +246,7 @@ impl EvalConfig {
     /// the folders, the split): what every evaluation of it shares. The
     /// messages name the `eval` flag of each field.
     pub fn setup(&self, pred_dirs: &[&Path]) -> anyhow::Result<Setup> {
-        let mut specs = class_specs(&self.classes)?;
+        let mut specs = class_specs(&self.classes, self.profile)?;
         if !self.iou.is_empty() {
             let mut ious: Vec<f64> = Vec::new();
             for &iou in &self.iou {
@@ -278,7 +299,7 @@ impl EvalConfig {
                 anyhow::bail!("--pred {}: not a directory", dir.display());
             }
         }
-        let dataset = label_dataset(&self.gt, self.calib.as_deref());
+        let dataset = label_dataset(&self.gt, self.calib.as_deref(), self.profile);
         if oracles.contains(&OracleField::Depth) && !dataset.calib_dir.is_dir() {
             anyhow::bail!(
                 "--oracle depth needs the calibrations: {} is not a directory (give --calib DIR)",
@@ -288,6 +309,9 @@ impl EvalConfig {
         let split = dataset.split(self.split.as_deref())?;
         if split.ids.is_empty() {
             anyhow::bail!("split '{}' has no frames", split.name);
+        }
+        if let Some(guess) = crate::kitti::dialect::guess(&dataset, &split.ids) {
+            anyhow::bail!("--gt {}: {}", self.gt.display(), guess.message(self.profile));
         }
         // The outputs, checked before any file is read (`evaluate_split`,
         // the Python package's `evaluate`, comes through here too).

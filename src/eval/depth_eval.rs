@@ -19,7 +19,8 @@ use crate::eval::overlap::{image_overlap, Normalise};
 use crate::eval::pairing::{centre_pairs, iou_pairs, MIN_PAIR_IOU};
 use crate::eval::{Detection, GroundTruth};
 use crate::geometry::Camera;
-use crate::kitti::difficulty::{difficulty_of, monodle_keeps_values, HeightRule};
+use crate::kitti::difficulty::{difficulty_of_in, monodle_keeps_values, HeightRule};
+use crate::kitti::profile::{DifficultyRule, KITTI_DIFFICULTY};
 use crate::kitti::ObjectClass;
 use crate::problem::{Problem, Severity};
 
@@ -60,14 +61,16 @@ pub enum CountedObjects {
 }
 
 impl CountedObjects {
-    /// Whether `g` counts.
-    pub fn keeps(self, g: &GroundTruth) -> bool {
+    /// Whether `g` counts; `levels`: the profile's difficulty levels (for
+    /// [`CountedObjects::Devkit`]; MonoDLE's rule is KITTI's).
+    pub fn keeps(self, g: &GroundTruth, levels: &DifficultyRule) -> bool {
         match self {
             CountedObjects::Monodle => {
                 monodle_keeps_values(g.truncation, g.occlusion, &g.bbox, g.box3d.z)
             }
             CountedObjects::Devkit => {
-                difficulty_of(g.truncation, g.occlusion, &g.bbox, HeightRule::Devkit).is_some()
+                difficulty_of_in(levels, g.truncation, g.occlusion, &g.bbox, HeightRule::Devkit)
+                    .is_some()
             }
             CountedObjects::All => true,
         }
@@ -92,6 +95,8 @@ pub struct DepthEvalConfig {
     pub ranges: Vec<ZRange>,
     pub matching: DepthMatching,
     pub objects: CountedObjects,
+    /// The difficulty levels of `--objects devkit` (the profile's).
+    pub levels: DifficultyRule,
 }
 
 impl Default for DepthEvalConfig {
@@ -103,6 +108,7 @@ impl Default for DepthEvalConfig {
                 .to_vec(),
             matching: DepthMatching::default(),
             objects: CountedObjects::default(),
+            levels: KITTI_DIFFICULTY,
         }
     }
 }
@@ -142,13 +148,14 @@ impl DepthEvalConfig {
             ranges: checked,
             matching,
             objects,
+            levels: KITTI_DIFFICULTY,
         })
     }
 
     /// Whether ground-truth object `g` is counted: one of the classes, and
     /// kept by the objects rule.
     pub fn counts(&self, g: &GroundTruth) -> bool {
-        self.classes.contains(&g.class) && self.objects.keeps(g)
+        self.classes.contains(&g.class) && self.objects.keeps(g, &self.levels)
     }
 }
 

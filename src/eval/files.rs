@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use crate::eval::{detections_of, Detection, GroundTruth};
-use crate::kitti::calib::parse_calib;
+use crate::kitti::calib::parse_calib_as;
 use crate::kitti::dataset::Split;
-use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::label::{parse_labels_as, ScoreField};
 use crate::kitti::profile::DatasetProfile;
 use crate::kitti::results::result_line_errors;
 use crate::kitti::{Dataset, Label, LabelFile, ObjectClass};
@@ -19,9 +19,9 @@ use crate::problem::{Problem, Severity};
 /// Where named splits are looked up for a label folder: an `ImageSets`
 /// folder beside it or one level higher (`training/label_2` ->
 /// `ImageSets` next to `training`).
-pub fn imagesets_for(gt: &Path) -> Option<PathBuf> {
+pub fn imagesets_for(gt: &Path, profile: &DatasetProfile) -> Option<PathBuf> {
     let parent = gt.parent()?;
-    let sets = &DatasetProfile::kitti().layout.imagesets_dir;
+    let sets = &profile.layout.imagesets_dir;
     let mut candidates = vec![parent.join(sets)];
     if let Some(grand) = parent.parent() {
         candidates.push(grand.join(sets));
@@ -50,9 +50,13 @@ pub struct LoadedResults {
     pub not_evaluated: Vec<(ObjectClass, usize)>,
 }
 
-fn read_labels(path: &Path, score: ScoreField) -> Result<Option<LabelFile>, String> {
+fn read_labels(
+    path: &Path,
+    score: ScoreField,
+    profile: &DatasetProfile,
+) -> Result<Option<LabelFile>, String> {
     match std::fs::read(path) {
-        Ok(bytes) => Ok(Some(parse_labels(bytes, score))),
+        Ok(bytes) => Ok(Some(parse_labels_as(bytes, score, profile))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(format!("cannot read: {e}")),
     }
@@ -64,14 +68,16 @@ fn error(path: &Path, id: &str, check: &'static str, msg: impl Into<String>) -> 
     p
 }
 
-pub fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
+/// One frame's ground truth from the label folder `gt_dir`, read under
+/// `profile`'s label rules.
+pub fn load_truth(gt_dir: &Path, id: &str, profile: &DatasetProfile) -> LoadedTruth {
     let mut out = LoadedTruth {
         ground_truth: Vec::new(),
         lines: Vec::new(),
         problems: Vec::new(),
     };
-    let gt_path = gt_dir.join(format!("{id}.txt"));
-    match read_labels(&gt_path, ScoreField::Optional) {
+    let gt_path = gt_dir.join(format!("{id}.{}", profile.layout.text_ext));
+    match read_labels(&gt_path, ScoreField::Optional, profile) {
         Ok(Some(f)) => {
             // Class names compared ignoring case, as the devkit compares
             // ground truth (strcasecmp) and as result files are read.
@@ -107,9 +113,14 @@ pub fn load_truth(gt_dir: &Path, id: &str) -> LoadedTruth {
 /// One frame's result file; `evaluated`: the classes evaluated, whose
 /// lines the line rules check (other classes' lines are read and ignored,
 /// as the devkit ignores them).
-pub fn load_results(pred_dir: &Path, id: &str, evaluated: &[ObjectClass]) -> LoadedResults {
+pub fn load_results(
+    pred_dir: &Path,
+    id: &str,
+    evaluated: &[ObjectClass],
+    profile: &DatasetProfile,
+) -> LoadedResults {
     let pred_path = pred_dir.join(format!("{id}.txt"));
-    match read_labels(&pred_path, ScoreField::Required) {
+    match read_labels(&pred_path, ScoreField::Required, profile) {
         Ok(Some(f)) => results_of(&f, &pred_path, id, evaluated),
         Ok(None) => LoadedResults {
             missing: true,
@@ -259,9 +270,12 @@ pub fn results_outside_split(pred_dir: &Path, split: &Split) -> anyhow::Result<V
 /// The dataset a label folder belongs to, for its splits and calibrations:
 /// `calib/` beside the label folder unless `calib_dir` says otherwise, and
 /// named splits found by [`imagesets_for`]. Evaluation never reads images.
-pub fn label_dataset(gt: &Path, calib_dir: Option<&Path>) -> Dataset {
+pub fn label_dataset(
+    gt: &Path,
+    calib_dir: Option<&Path>,
+    profile: &'static DatasetProfile,
+) -> Dataset {
     let data_dir = gt.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let profile = DatasetProfile::kitti();
     Dataset {
         profile,
         label_dir: gt.to_path_buf(),
@@ -269,7 +283,7 @@ pub fn label_dataset(gt: &Path, calib_dir: Option<&Path>) -> Dataset {
             .map(Path::to_path_buf)
             .unwrap_or_else(|| data_dir.join(&profile.layout.calib_dir)),
         image_dir: data_dir.join(&profile.layout.image_dir),
-        imagesets_dir: imagesets_for(gt),
+        imagesets_dir: imagesets_for(gt, profile),
         data_dir,
         pngs: Default::default(),
     }
@@ -288,7 +302,7 @@ pub fn load_p2(ds: &Dataset, id: &str) -> Result<[f64; 12], Vec<Problem>> {
             format!("cannot read: {e}"),
         )]
     })?;
-    let (calib, problems) = parse_calib(&bytes);
+    let (calib, problems) = parse_calib_as(&bytes, ds.profile.calibration);
     match calib.and_then(|c| c.p[2]) {
         Some(p2) => Ok(p2),
         None => {

@@ -71,6 +71,10 @@ pub struct GroundTruth {
 impl GroundTruth {
     /// `None` for a line whose type is not a KITTI class.
     pub fn from_label(l: &Label) -> Option<GroundTruth> {
+        if l.two_d_only {
+            // No 3D box to match: 2D-only rows are for 2D uses.
+            return None;
+        }
         Some(GroundTruth {
             class: l.class?,
             bbox: l.bbox,
@@ -144,6 +148,10 @@ pub struct ClassSpec {
     /// the loose one papers also report ([`ClassSpec::with_ious`] for a
     /// sweep).
     pub ious: Vec<f64>,
+    /// The profile's difficulty levels (KITTI's: the devkit's limits).
+    pub levels: crate::kitti::profile::DifficultyRule,
+    /// The profile's class of regions to ignore (KITTI's DontCare).
+    pub dont_care: Option<ObjectClass>,
 }
 
 impl ClassSpec {
@@ -168,6 +176,8 @@ impl ClassSpec {
                 class,
                 neighbour: e.neighbour,
                 ious: e.ious.to_vec(),
+                levels: profile.difficulty,
+                dont_care: profile.dont_care,
             })
     }
 
@@ -487,13 +497,17 @@ fn prepare(frame: &Frame, specs: &[ClassSpec]) -> Prepared {
         .filter(|&j| {
             let d = &frame.detections[j];
             d.class.is_some_and(|c| specs.iter().any(|s| s.class == c))
-                || MAX_MIN_HEIGHT.detection_too_small(&d.bbox)
+                || specs
+                    .iter()
+                    .any(|s| MAX_MIN_HEIGHT.detection_too_small_in(&s.levels, &d.bbox))
         })
         .collect();
+    // Every spec of one evaluation comes from one profile.
+    let dont_care = specs.first().and_then(|s| s.dont_care);
     let dontcare: Vec<&GroundTruth> = frame
         .ground_truth
         .iter()
-        .filter(|g| g.class == ObjectClass::DONT_CARE)
+        .filter(|g| Some(g.class) == dont_care)
         .collect();
     let det_solids: Vec<Solid> = det
         .iter()
@@ -577,8 +591,10 @@ impl Slice {
     ) -> Slice {
         let outside = |z: f64| depth.is_some_and(|r| !r.contains(z));
         let rules_exclude = |g: &GroundTruth| match rules {
-            DifficultyRules::Kitti => d.excludes_ground_truth(g.truncation, g.occlusion, &g.bbox),
-            DifficultyRules::Height => g.bbox.height() <= d.min_height(),
+            DifficultyRules::Kitti => {
+                d.excludes_ground_truth_in(&spec.levels, g.truncation, g.occlusion, &g.bbox)
+            }
+            DifficultyRules::Height => g.bbox.height() <= d.min_height_in(&spec.levels),
             DifficultyRules::None => false,
         };
         let drop_detection = |z: f64| depth.is_some_and(|r| r.filter_detections && !r.contains(z));
@@ -612,7 +628,7 @@ impl Slice {
                 }
                 let too_small = match rules {
                     DifficultyRules::Kitti | DifficultyRules::Height => {
-                        d.detection_too_small(&det.bbox)
+                        d.detection_too_small_in(&spec.levels, &det.bbox)
                     }
                     DifficultyRules::None => false,
                 };

@@ -94,7 +94,7 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
         .split
         .ids
         .par_iter()
-        .map(|id| load_truth(&config.gt, id))
+        .map(|id| load_truth(&config.gt, id, config.profile))
         .collect();
     let mut problems: Vec<Problem> = truth.iter().flat_map(|t| t.problems.clone()).collect();
     let (mut evaluations, oracles, missing) = match preds {
@@ -219,7 +219,7 @@ pub fn load_run(
         .split
         .ids
         .par_iter()
-        .map(|id| load_results(dir, id, &evaluated))
+        .map(|id| load_results(dir, id, &evaluated, setup.dataset.profile))
         .collect();
     let (run, mut problems) = assemble_run(dir, loaded, setup, truth);
     problems.extend(results_outside_split(dir, &setup.split)?);

@@ -10,6 +10,7 @@ pub mod binning;
 pub mod box3d;
 pub mod clip2d;
 pub mod depth;
+pub mod ground;
 pub mod iou;
 pub mod projection;
 pub mod wireframe;

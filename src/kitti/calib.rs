@@ -2,6 +2,7 @@
 
 use crate::geometry::projection::{Camera, Divisor};
 use crate::kitti::label::parse_finite;
+use crate::kitti::profile::CalibrationForm;
 use crate::problem::LineProblem;
 
 /// The keys of an object-detection calib and their value counts.
@@ -56,6 +57,14 @@ impl Calib {
 pub const MAX_P2_ENTRY: f64 = 1e6;
 
 pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
+    parse_calib_as(bytes, CalibrationForm::KittiObject)
+}
+
+/// [`parse_calib`] for a profile's calibration form: under
+/// [`CalibrationForm::P2Only`] a missing optional key is no warning and
+/// a key outside KITTI's is kept in the file and ignored.
+pub fn parse_calib_as(bytes: &[u8], form: CalibrationForm) -> (Option<Calib>, Vec<LineProblem>) {
+    let p2_only = form == CalibrationForm::P2Only;
     let mut problems = Vec::new();
     let mut calib = Calib::default();
     let mut seen: Vec<&'static str> = Vec::new();
@@ -112,6 +121,9 @@ pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
         };
         let key = key.trim();
         let Some(&(name, count)) = KNOWN_KEYS.iter().find(|(k, _)| *k == key) else {
+            if p2_only {
+                continue;
+            }
             let msg = if key.starts_with("P_rect_")
                 || key.starts_with("calib_time")
                 || key.starts_with("S_rect_")
@@ -176,7 +188,7 @@ pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
                     Some(key),
                     format!("required key {key} is missing"),
                 ));
-            } else {
+            } else if !p2_only {
                 problems.push(LineProblem::warning(
                     "calib_key",
                     None,
@@ -187,7 +199,9 @@ pub fn parse_calib(bytes: &[u8]) -> (Option<Calib>, Vec<LineProblem>) {
         }
     }
     if let Some(p) = calib.p[2] {
-        if !(p[0] > 0.0 && p[5] > 0.0) || p[8] != 0.0 || p[9] != 0.0 || p[10] != 1.0 {
+        // SeaBird's KITTI-360 calibs (P2-only) flip the y axis in P2: fv < 0.
+        let fv_ok = if p2_only { p[5] != 0.0 } else { p[5] > 0.0 };
+        if !(p[0] > 0.0 && fv_ok) || p[8] != 0.0 || p[9] != 0.0 || p[10] != 1.0 {
             problems.push(LineProblem::error(
                 "calib_values",
                 None,

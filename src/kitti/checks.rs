@@ -119,7 +119,19 @@ pub fn check_object(
     if label.is_dontcare() {
         return out;
     }
-    if !(0.0..=1.0).contains(&label.truncated) {
+    if label.truncation_state {
+        if ![0.0, 1.0, 2.0].contains(&label.truncated) {
+            out.push(LineProblem::error(
+                "range",
+                l,
+                Some("truncated"),
+                format!(
+                    "{} is not a truncation state 0, 1 or 2 (the profile writes states, not fractions)",
+                    num(label.truncated)
+                ),
+            ));
+        }
+    } else if !(0.0..=1.0).contains(&label.truncated) {
         out.push(LineProblem::error(
             "range",
             l,
@@ -140,6 +152,11 @@ pub fn check_object(
                 label.occluded
             ),
         ));
+    }
+    if label.two_d_only {
+        // Its profile allows rows with a 2D box only: there is no 3D box
+        // to check.
+        return out;
     }
     for (name, v) in [("alpha", label.alpha), ("rotation_y", label.ry)] {
         if v.abs() > pi {

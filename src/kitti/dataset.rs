@@ -61,8 +61,16 @@ impl Dataset {
                 ],
             )
         } else {
+            let hint = crate::kitti::dialect::layout_guess(root, profile)
+                .map(|p| {
+                    format!(
+                        "; its folders are those of profile {}: try --dataset {}",
+                        p.name, p.name
+                    )
+                })
+                .unwrap_or_default();
             anyhow::bail!(
-                "{}: not a KITTI object dataset (expected {}/ and {}/, or {}/ holding them)",
+                "{}: not a KITTI object dataset (expected {}/ and {}/, or {}/ holding them){hint}",
                 root.display(),
                 l.label_dir,
                 l.calib_dir,
@@ -78,6 +86,32 @@ impl Dataset {
             calib_dir: data_dir.join(&l.calib_dir),
             imagesets_dir: imagesets_candidates.into_iter().find(|p| p.is_dir()),
             data_dir,
+        })
+    }
+
+    /// Opens `root` under `profile` and resolves its split (`--split`),
+    /// refusing a root whose label files follow another profile with one
+    /// message that names it ([`crate::kitti::dialect`]): what every
+    /// command that reads a root does first.
+    pub fn open_split(
+        root: &Path,
+        profile: &'static DatasetProfile,
+        split: Option<&str>,
+    ) -> anyhow::Result<(Dataset, Split)> {
+        let ds = Dataset::open_as(root, profile)?;
+        let split = ds.split(split)?;
+        if let Some(guess) = crate::kitti::dialect::guess(&ds, &split.ids) {
+            anyhow::bail!("{}: {}", ds.label_dir.display(), guess.message(profile));
+        }
+        Ok((ds, split))
+    }
+
+    /// The frame's ground-plane file, under a profile with one.
+    pub fn ground_path(&self, id: &str) -> Option<PathBuf> {
+        self.profile.ground_dir.as_ref().map(|g| {
+            self.data_dir
+                .join(g)
+                .join(format!("{id}.{}", self.profile.layout.text_ext))
         })
     }
 
@@ -235,16 +269,25 @@ pub struct Split {
 /// Where a frame's image size was taken from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum ImageSizeSource {
+    /// The frame's PNG header.
     Png,
+    /// The frame's JPEG header (a profile whose images are `.jpg`).
+    Jpeg,
     Table,
     Flag,
     Default,
 }
 
 impl ImageSizeSource {
+    /// The size was read from the frame's own image file.
+    pub fn is_image_file(&self) -> bool {
+        matches!(self, ImageSizeSource::Png | ImageSizeSource::Jpeg)
+    }
+
     pub fn as_str(&self) -> &'static str {
         match self {
             ImageSizeSource::Png => "png",
+            ImageSizeSource::Jpeg => "jpeg",
             ImageSizeSource::Table => "table",
             ImageSizeSource::Flag => "flag",
             ImageSizeSource::Default => "default",
@@ -284,18 +327,37 @@ impl ImageSizes {
         id: &str,
     ) -> Result<((u32, u32), ImageSizeSource), String> {
         if dataset.pngs.contains(id) {
-            return read_png_size(&dataset.image_path(id)).map(|s| (s, ImageSizeSource::Png));
+            let path = dataset.image_path(id);
+            return if dataset.profile.layout.image_ext == "png" {
+                read_png_size(&path).map(|s| (s, ImageSizeSource::Png))
+            } else {
+                super::png::read_image_size(&path).map(|(s, png)| {
+                    let source = if png {
+                        ImageSizeSource::Png
+                    } else {
+                        ImageSizeSource::Jpeg
+                    };
+                    (s, source)
+                })
+            };
         }
-        Ok(self.fallback(id))
+        Ok(self.fallback_or(id, dataset.profile.default_image_size))
     }
 
+    /// The size of a frame without an image, KITTI's default last.
     pub fn fallback(&self, id: &str) -> ((u32, u32), ImageSizeSource) {
+        self.fallback_or(id, DEFAULT_IMAGE_SIZE)
+    }
+
+    /// The size of a frame without an image, `default` (the profile's)
+    /// last.
+    pub fn fallback_or(&self, id: &str, default: (u32, u32)) -> ((u32, u32), ImageSizeSource) {
         if let Some(&s) = self.table.get(id) {
             (s, ImageSizeSource::Table)
         } else if let Some(s) = self.flag {
             (s, ImageSizeSource::Flag)
         } else {
-            (DEFAULT_IMAGE_SIZE, ImageSizeSource::Default)
+            (default, ImageSizeSource::Default)
         }
     }
 }

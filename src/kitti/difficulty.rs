@@ -5,6 +5,7 @@
 
 use super::Label;
 use crate::geometry::Rect;
+use crate::kitti::profile::{DifficultyRule, KITTI_DIFFICULTY};
 
 /// Easy, moderate, hard, in the devkit's order (its JSON and text outputs
 /// list them in this order too). The levels are nested: an easy object
@@ -31,28 +32,25 @@ impl Difficulty {
         }
     }
 
-    /// Smallest 2D box height in pixels (40 / 25 / 25).
+    /// Smallest 2D box height in pixels under KITTI's levels (40 / 25 /
+    /// 25).
     pub fn min_height(self) -> f64 {
-        crate::kitti::profile::DatasetProfile::kitti()
-            .difficulty
-            .levels[self.index()]
-        .0
+        self.min_height_in(&KITTI_DIFFICULTY)
     }
 
-    /// Largest occlusion state (0 / 1 / 2).
-    pub fn max_occlusion(self) -> i32 {
-        crate::kitti::profile::DatasetProfile::kitti()
-            .difficulty
-            .levels[self.index()]
-        .1
+    /// Smallest 2D box height in pixels under `rule`.
+    pub fn min_height_in(self, rule: &DifficultyRule) -> f64 {
+        rule.levels[self.index()].0
     }
 
-    /// Largest truncation (0.15 / 0.3 / 0.5).
-    pub fn max_truncation(self) -> f64 {
-        crate::kitti::profile::DatasetProfile::kitti()
-            .difficulty
-            .levels[self.index()]
-        .2
+    /// Largest occlusion state (KITTI: 0 / 1 / 2).
+    pub fn max_occlusion_in(self, rule: &DifficultyRule) -> i32 {
+        rule.levels[self.index()].1
+    }
+
+    /// Largest truncation (KITTI: 0.15 / 0.3 / 0.5).
+    pub fn max_truncation_in(self, rule: &DifficultyRule) -> f64 {
+        rule.levels[self.index()].2
     }
 
     /// Whether a ground-truth object of the evaluated class is too hard for
@@ -61,16 +59,32 @@ impl Difficulty {
     /// height `y2 - y1` is *at most* the minimum, so a 40.00 px box is not
     /// easy ([`HeightRule::Devkit`]).
     pub fn excludes_ground_truth(self, truncation: f64, occlusion: i32, bbox: &Rect) -> bool {
-        occlusion > self.max_occlusion()
-            || truncation > self.max_truncation()
-            || bbox.height() <= self.min_height()
+        self.excludes_ground_truth_in(&KITTI_DIFFICULTY, truncation, occlusion, bbox)
+    }
+
+    /// [`Difficulty::excludes_ground_truth`] under `rule`'s limits.
+    pub fn excludes_ground_truth_in(
+        self,
+        rule: &DifficultyRule,
+        truncation: f64,
+        occlusion: i32,
+        bbox: &Rect,
+    ) -> bool {
+        occlusion > self.max_occlusion_in(rule)
+            || truncation > self.max_truncation_in(rule)
+            || bbox.height() <= self.min_height_in(rule)
     }
 
     /// Whether a detection is too small to be judged at this level, whatever
     /// its class. The devkit truncates `|y1 - y2|` to whole pixels before
     /// comparing, so a 39.9 px detection counts as 39 px.
     pub fn detection_too_small(self, bbox: &Rect) -> bool {
-        (bbox.y1 - bbox.y2).abs().trunc() < self.min_height()
+        self.detection_too_small_in(&KITTI_DIFFICULTY, bbox)
+    }
+
+    /// [`Difficulty::detection_too_small`] under `rule`'s heights.
+    pub fn detection_too_small_in(self, rule: &DifficultyRule, bbox: &Rect) -> bool {
+        (bbox.y1 - bbox.y2).abs().trunc() < self.min_height_in(rule)
     }
 }
 
@@ -98,21 +112,37 @@ pub fn difficulty_of(
     bbox: &Rect,
     rule: HeightRule,
 ) -> Option<Difficulty> {
+    difficulty_of_in(&KITTI_DIFFICULTY, truncation, occlusion, bbox, rule)
+}
+
+/// [`difficulty_of`] under `levels`' limits (a profile's).
+pub fn difficulty_of_in(
+    levels: &DifficultyRule,
+    truncation: f64,
+    occlusion: i32,
+    bbox: &Rect,
+    rule: HeightRule,
+) -> Option<Difficulty> {
     let height = bbox.y2 - bbox.y1;
     let tall_enough = |min_h: f64| match rule {
         HeightRule::Devkit => height > min_h,
         HeightRule::PlusOne => height + 1.0 >= min_h,
     };
     Difficulty::ALL.into_iter().find(|d| {
-        tall_enough(d.min_height())
-            && occlusion <= d.max_occlusion()
-            && truncation <= d.max_truncation()
+        tall_enough(d.min_height_in(levels))
+            && occlusion <= d.max_occlusion_in(levels)
+            && truncation <= d.max_truncation_in(levels)
     })
 }
 
-/// The level of a label's annotated box.
+/// The level of a label's annotated box under KITTI's levels.
 pub fn difficulty(label: &Label, rule: HeightRule) -> Option<Difficulty> {
     difficulty_of(label.truncated, label.occluded, &label.bbox, rule)
+}
+
+/// The level of a label's annotated box under `levels` (a profile's).
+pub fn difficulty_in(levels: &DifficultyRule, label: &Label, rule: HeightRule) -> Option<Difficulty> {
+    difficulty_of_in(levels, label.truncated, label.occluded, &label.bbox, rule)
 }
 
 /// Truncation levels bounded by the devkit's limits: `0`, `(0, 0.15]`,

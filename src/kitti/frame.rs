@@ -1,9 +1,9 @@
 //! Reading one frame (label, calib, image size) with every problem located,
 //! shared by the subcommands, the trainer and the Python package. One frame's failure never stops the others.
 
-use crate::kitti::calib::parse_calib;
+use crate::kitti::calib::parse_calib_as;
 use crate::kitti::checks::object_errors;
-use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::label::{parse_labels_as, ScoreField};
 use crate::kitti::{Calib, Dataset, ImageSizeSource, ImageSizes, LabelFile, Split};
 use crate::problem::{Problem, Severity};
 
@@ -93,7 +93,7 @@ pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
     let label_path = ds.label_path(id);
     let labels = match crate::io::read_small(&label_path) {
         Ok(bytes) => {
-            let f = parse_labels(bytes, ScoreField::Optional);
+            let f = parse_labels_as(bytes, ScoreField::Optional, ds.profile);
             problems.extend(
                 f.problems
                     .iter()
@@ -116,7 +116,7 @@ pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
     let calib_path = ds.calib_path(id);
     let calib = match crate::io::read_small(&calib_path) {
         Ok(bytes) => {
-            let (c, ps) = parse_calib(&bytes);
+            let (c, ps) = parse_calib_as(&bytes, ds.profile.calibration);
             problems.extend(ps.into_iter().map(|p| p.in_file(&calib_path, Some(id))));
             c
         }

@@ -6,6 +6,7 @@
 //! (other tokens, spacing, line endings, DontCare lines) byte-identical.
 
 use crate::geometry::{Box3d, Rect};
+use crate::kitti::profile::{DatasetProfile, LabelRules, UnknownClasses};
 use crate::problem::LineProblem;
 
 /// An object class: one name of a dataset's class vocabulary. The
@@ -162,6 +163,25 @@ impl ObjectClass {
     }
 }
 
+/// The parser of every `--classes` value: a KITTI class in any case
+/// (`car`, `Person_sitting`), or any other class name as written, which a
+/// profile's vocabulary may hold (the command checks it against the
+/// profile). DontCare is not a value.
+pub fn parse_class_option(name: &str) -> Result<ObjectClass, String> {
+    if let Some(c) = ObjectClass::OBJECTS
+        .iter()
+        .find(|c| c.name().eq_ignore_ascii_case(name))
+    {
+        return Ok(*c);
+    }
+    if name.eq_ignore_ascii_case(ObjectClass::DONT_CARE.name()) {
+        return Err("DontCare marks regions, not a class of objects".into());
+    }
+    ObjectClass::from_name(name)
+        .map(Ok)
+        .unwrap_or_else(|| ObjectClass::intern(name))
+}
+
 /// The one parser of every `--classes` flag: the KITTI spelling of an
 /// object class, case-insensitive (`car`, `Person_sitting`). DontCare is
 /// not a value.
@@ -216,6 +236,15 @@ pub struct Label {
     pub z: f64,
     pub ry: f64,
     pub score: Option<f64>,
+    /// Lidar points inside the box, where the profile's 16th field holds
+    /// them (DEVIANT's Waymo export) rather than a score.
+    pub lidar_points: Option<f64>,
+    /// A row with a 2D box only (its profile allows them): no 3D box to
+    /// project, encode or evaluate in 3D.
+    pub two_d_only: bool,
+    /// `truncated` is an integer state 0..=2 (its profile says so), not a
+    /// fraction.
+    pub truncation_state: bool,
 }
 
 impl Label {
@@ -266,6 +295,79 @@ pub struct LabelFile {
     pub bytes: Vec<u8>,
     pub lines: Vec<LabelLine>,
     pub problems: Vec<LineProblem>,
+    /// What the profile's rules read differently from the bytes.
+    pub notes: ReadNotes,
+}
+
+/// What a profile's label rules changed while reading a file: each is
+/// counted so the commands can say it once.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadNotes {
+    /// Lines whose alpha was the profile's "not annotated" mark, read as
+    /// `rotation_y - atan2(x, z)`.
+    pub alpha_recomputed: usize,
+    /// Lines whose rotation_y or alpha was wrapped into `[-pi, pi]`.
+    pub ry_wrapped: usize,
+    /// Lines read as 2D-only objects.
+    pub two_d_only: usize,
+    /// Lines of classes outside the vocabulary, by name as written (the
+    /// profile counts them instead of calling them errors).
+    pub unknown_classes: std::collections::BTreeMap<String, usize>,
+}
+
+impl ReadNotes {
+    /// Adds another file's counts.
+    pub fn add(&mut self, other: &ReadNotes) {
+        self.alpha_recomputed += other.alpha_recomputed;
+        self.ry_wrapped += other.ry_wrapped;
+        self.two_d_only += other.two_d_only;
+        for (name, n) in &other.unknown_classes {
+            *self.unknown_classes.entry(name.clone()).or_default() += n;
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        *self == ReadNotes::default()
+    }
+
+    /// What the profile's label rules read differently from the files, said
+    /// once for the root (the profile's name says why).
+    pub fn describe(&self, profile: &DatasetProfile) -> Vec<String> {
+        let n = self;
+        let mut out = Vec::new();
+        let p = &profile.name;
+        if n.alpha_recomputed > 0 {
+            out.push(format!(
+                "profile {p}: alpha {} (not annotated) read as rotation_y - atan2(x, z) on {} lines",
+                crate::limits::num(profile.labels.alpha_unknown.unwrap_or(f64::NAN)),
+                n.alpha_recomputed
+            ));
+        }
+        if n.ry_wrapped > 0 {
+            out.push(format!(
+                "profile {p}: rotation_y or alpha beyond [-pi, pi] wrapped into it on {} lines",
+                n.ry_wrapped
+            ));
+        }
+        if n.two_d_only > 0 {
+            out.push(format!(
+                "profile {p}: {} rows with a 2D box only (no 3D box): kept for 2D, left out of 3D",
+                n.two_d_only
+            ));
+        }
+        if !n.unknown_classes.is_empty() {
+            let names: Vec<String> = n
+                .unknown_classes
+                .iter()
+                .map(|(name, count)| format!("{name} {count}"))
+                .collect();
+            out.push(format!(
+                "profile {p}: classes outside its vocabulary, read and not used: {}",
+                names.join(", ")
+            ));
+        }
+        out
+    }
 }
 
 impl LabelFile {
@@ -335,10 +437,19 @@ pub enum ScoreField {
     Required,
 }
 
-/// Parses a label or result file. Never fails: lines that cannot be read
-/// become [`LineContent::Invalid`] with a problem naming line and field.
+/// Parses a label or result file as KITTI writes them
+/// ([`parse_labels_as`] with KITTI's profile).
 pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
+    parse_labels_as(bytes, score, DatasetProfile::kitti())
+}
+
+/// Parses a label or result file under a profile's label rules (class
+/// names, the 16th field, the alpha mark, rotation_y wrapping, 2D-only
+/// rows). Never fails: lines that cannot be read become
+/// [`LineContent::Invalid`] with a problem naming line and field.
+pub fn parse_labels_as(bytes: Vec<u8>, score: ScoreField, profile: &DatasetProfile) -> LabelFile {
     let mut lines = Vec::new();
+    let mut notes = ReadNotes::default();
     let mut problems = Vec::new();
     if bytes.contains(&0) {
         // PowerShell's `>` writes UTF-16 with a byte-order mark: text to the
@@ -360,6 +471,7 @@ pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
             bytes,
             lines,
             problems,
+            notes,
         };
     }
     if bytes.starts_with(UTF8_BOM) {
@@ -386,7 +498,15 @@ pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
         if end > start && bytes[end - 1] == b'\r' {
             end -= 1;
         }
-        let content = parse_line(&bytes, start, end, number, score, &mut problems);
+        let content = parse_line(
+            &bytes,
+            (start, end),
+            number,
+            score,
+            profile,
+            &mut problems,
+            &mut notes,
+        );
         lines.push(LabelLine {
             number,
             start,
@@ -399,16 +519,18 @@ pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
         bytes,
         lines,
         problems,
+        notes,
     }
 }
 
 fn parse_line(
     bytes: &[u8],
-    start: usize,
-    end: usize,
+    (start, end): (usize, usize),
     number: usize,
     score: ScoreField,
+    profile: &DatasetProfile,
     problems: &mut Vec<LineProblem>,
+    notes: &mut ReadNotes,
 ) -> LineContent {
     let line = Some(number);
     let text = match std::str::from_utf8(&bytes[start..end]) {
@@ -463,21 +585,43 @@ fn parse_line(
         return LineContent::Invalid;
     }
     let class_name = tok(0).to_string();
-    let class = ObjectClass::from_name(&class_name);
+    let class = if profile.is_kitti() {
+        ObjectClass::from_name(&class_name)
+    } else {
+        profile.class_of_written(&class_name)
+    };
     if class.is_none() {
-        problems.push(LineProblem::error(
-            "class",
-            line,
-            Some("type"),
-            format!(
-                "unknown class '{class_name}' (KITTI classes: {})",
-                ObjectClass::KITTI
-                    .iter()
-                    .map(|c| c.name())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        ));
+        match profile.labels.unknown_classes {
+            UnknownClasses::Error if profile.is_kitti() => problems.push(LineProblem::error(
+                "class",
+                line,
+                Some("type"),
+                format!(
+                    "unknown class '{class_name}' (KITTI classes: {})",
+                    ObjectClass::KITTI
+                        .iter()
+                        .map(|c| c.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            )),
+            UnknownClasses::Error => problems.push(LineProblem::error(
+                "class",
+                line,
+                Some("type"),
+                format!(
+                    "unknown class '{class_name}' (classes of profile {}: {})",
+                    profile.name,
+                    profile.class_names().join(", ")
+                ),
+            )),
+            UnknownClasses::Counted => {
+                *notes
+                    .unknown_classes
+                    .entry(class_name.clone())
+                    .or_default() += 1
+            }
+        }
     }
     let mut values = [0.0f64; 16];
     let mut ok = true;
@@ -508,7 +652,9 @@ fn parse_line(
         ));
         return LineContent::Invalid;
     }
-    let label = Label {
+    let lidar_field = score == ScoreField::Optional
+        && profile.labels.extra_field == crate::kitti::profile::ExtraField::LidarPoints;
+    let mut label = Label {
         class_name,
         class,
         truncated: values[1],
@@ -522,9 +668,48 @@ fn parse_line(
         y: values[12],
         z: values[13],
         ry: values[14],
-        score: (n == 16).then_some(values[15]),
+        score: (n == 16 && !lidar_field).then_some(values[15]),
+        lidar_points: (n == 16 && lidar_field).then_some(values[15]),
+        two_d_only: false,
+        truncation_state: false,
     };
+    apply_label_rules(&mut label, &profile.labels, profile.dont_care, notes);
     LineContent::Object { label, spans }
+}
+
+/// A profile's reading of a parsed line: the 2D-only rows, the wrapped
+/// rotation_y and the recomputed alpha. KITTI's rules change nothing.
+fn apply_label_rules(
+    label: &mut Label,
+    rules: &LabelRules,
+    dont_care: Option<ObjectClass>,
+    notes: &mut ReadNotes,
+) {
+    if dont_care.is_some() && label.class == dont_care {
+        return;
+    }
+    label.truncation_state = rules.truncation_states;
+    if rules.two_d_only && label.h <= 0.0 && label.w <= 0.0 && label.l <= 0.0 {
+        label.two_d_only = true;
+        notes.two_d_only += 1;
+        return;
+    }
+    if rules.wrap_angles {
+        let pi = std::f64::consts::PI;
+        let mut wrapped = false;
+        for a in [&mut label.ry, &mut label.alpha] {
+            // The alpha mark of "not annotated" is no angle to wrap.
+            if a.abs() > pi && rules.alpha_unknown != Some(*a) {
+                *a = crate::geometry::angles::wrap_angle(*a);
+                wrapped = true;
+            }
+        }
+        notes.ry_wrapped += usize::from(wrapped);
+    }
+    if rules.alpha_unknown == Some(label.alpha) {
+        label.alpha = crate::geometry::angles::alpha_from_ry(label.ry, label.x, label.z);
+        notes.alpha_recomputed += 1;
+    }
 }
 
 /// Formats a box coordinate with two decimals, as KITTI writes them; never

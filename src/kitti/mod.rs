@@ -5,11 +5,13 @@
 pub mod calib;
 pub mod checks;
 pub mod dataset;
+pub mod dialect;
 pub mod difficulty;
 pub mod frame;
 pub mod label;
 pub mod png;
 pub mod profile;
+pub mod profile_file;
 pub mod repair;
 pub mod results;
 

@@ -6,8 +6,11 @@
 //! names) with each class's mean size and colour, which classes are
 //! evaluated and at which IoU thresholds, the difficulty rule and the
 //! calibration form. Commands, the trainer and the Python package take
-//! these from a profile; [`DatasetProfile::kitti`] is KITTI's, the default
-//! and the only one built in today.
+//! these from a profile; [`DatasetProfile::kitti`] is KITTI's and the
+//! default. Other datasets exported in the KITTI format are built in as
+//! profile files (`src/kitti/profiles/*.toml`, the same format a user
+//! writes: [`DatasetProfile::resolve`], docs/datasets.md), each a set of
+//! changes to KITTI's.
 //!
 //! Sources of KITTI's values: the devkit's `evaluate_object.cpp` (classes,
 //! IoU thresholds 0.7 / 0.5 / 0.5, the neighbour classes Van and
@@ -49,13 +52,19 @@ pub enum FrameIdRule {
 pub enum CalibrationForm {
     /// KITTI object calibs: `P0`..`P3` (3x4), `R0_rect` (3x3),
     /// `Tr_velo_to_cam` and `Tr_imu_to_velo` (3x4); the camera is P2.
+    /// Only P2 is required; a key outside these is an error.
     KittiObject,
+    /// The camera's `P2` is all the files need hold (Rope3D writes only
+    /// it); keys outside KITTI's are kept and ignored, not errors.
+    P2Only,
 }
 
 /// One class of the vocabulary and what goes with it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClassConvention {
     pub class: ObjectClass,
+    /// The KITTI class `normalize` writes it as (itself for KITTI's).
+    pub kitti: ObjectClass,
     /// Mean size `[h, w, l]` in metres, the base of the size residuals.
     pub mean_size: [f64; 3],
     /// Colour (RGB) where a drawing tells classes apart.
@@ -92,21 +101,105 @@ impl DifficultyRule {
     }
 }
 
+/// A class name as a dataset's files write it and the vocabulary's class
+/// it is read as (nuScenes' `car` is read as `Car`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WrittenName {
+    pub written: String,
+    pub class: ObjectClass,
+}
+
+/// What a 16th field of a ground-truth line holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExtraField {
+    /// A score (KITTI tolerates one; the nuScenes export writes one).
+    Score,
+    /// The number of lidar points inside the box (DEVIANT's Waymo
+    /// converter), kept as [`crate::kitti::Label::lidar_points`].
+    LidarPoints,
+}
+
+/// What a label line whose class is outside the vocabulary is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnknownClasses {
+    /// An error of that line (KITTI: the devkit's nine names are all).
+    Error,
+    /// An object no command uses, counted by name and reported once
+    /// (`validate`, `normalize`), never an error: exports carry classes
+    /// the detector is not trained on.
+    Counted,
+}
+
+/// How a dataset writes its label lines where it departs from KITTI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabelRules {
+    /// Class names are matched ignoring ASCII case.
+    pub ignore_case: bool,
+    pub unknown_classes: UnknownClasses,
+    pub extra_field: ExtraField,
+    /// The alpha a dataset writes for "not annotated" (the exports' -10):
+    /// read as `rotation_y - atan2(x, z)` instead, and counted.
+    pub alpha_unknown: Option<f64>,
+    /// rotation_y and alpha beyond `[-pi, pi]` are wrapped into it (and
+    /// counted), not errors (Rope3D writes them in `[-pi/2, 3pi/2)`).
+    pub wrap_angles: bool,
+    /// `truncated` is an integer state 0, 1 or 2, as occlusion is
+    /// (Rope3D), not KITTI's fraction in `[0, 1]`.
+    pub truncation_states: bool,
+    /// A line with no 3D box (dimensions all zero or negative) is a 2D-only
+    /// object: kept for what needs only the 2D box, left out of the rest,
+    /// not an error.
+    pub two_d_only: bool,
+}
+
+/// KITTI's label rules: every departure is an error.
+pub const KITTI_LABEL_RULES: LabelRules = LabelRules {
+    ignore_case: false,
+    unknown_classes: UnknownClasses::Error,
+    extra_field: ExtraField::Score,
+    alpha_unknown: None,
+    wrap_angles: false,
+    truncation_states: false,
+    two_d_only: false,
+};
+
 /// A dataset's conventions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DatasetProfile {
     pub name: String,
+    /// The file the profile was read from (`--dataset FILE`), absolute;
+    /// `None` for a built-in one.
+    pub source: Option<std::path::PathBuf>,
+    /// One line on where the profile comes from (its converter).
+    pub description: String,
     pub layout: Layout,
     pub frame_ids: FrameIdRule,
     /// The class vocabulary, in order.
     pub classes: Vec<ClassConvention>,
+    /// Names the files write for the vocabulary's classes, beyond the
+    /// classes' own names.
+    pub written_names: Vec<WrittenName>,
+    pub labels: LabelRules,
     /// The class that marks regions to ignore, not objects (KITTI's
     /// DontCare).
     pub dont_care: Option<ObjectClass>,
     /// The evaluated classes, in report order.
     pub evaluated: Vec<EvaluatedClass>,
+    /// The heatmap channels `targets` encodes by default, in channel
+    /// order (KITTI: MonoDLE's Pedestrian, Car, Cyclist).
+    pub heatmap_classes: Vec<ObjectClass>,
     pub difficulty: DifficultyRule,
     pub calibration: CalibrationForm,
+    /// The size of a frame whose image cannot be read and that no size
+    /// table or `--image-size` names.
+    pub default_image_size: (u32, u32),
+    /// The folder (beside `label_2/`) of per-frame ground planes, one
+    /// `a b c d` line each (`denorm/`, roadside cameras): boxes stand on
+    /// that plane, not on the camera's x-z plane.
+    pub ground_dir: Option<String>,
+    /// The distance ranges (metres, `(lo, hi]` in depth z, as `--depth-ranges`) the benchmark reports
+    /// besides the overall figures: `eval`'s default `--depth-ranges`.
+    pub distance_ranges: Vec<(f64, f64)>,
 }
 
 /// KITTI's difficulty limits, from the devkit's `MIN_HEIGHT = {40, 25,
@@ -123,6 +216,7 @@ pub const KITTI_EVALUATED_NAMES: &str = "Car,Pedestrian,Cyclist";
 static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
     let c = |class: ObjectClass, mean_size: [f64; 3], colour: [u8; 3]| ClassConvention {
         class,
+        kitti: class,
         mean_size,
         colour,
     };
@@ -132,6 +226,9 @@ static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
     let misc = [1.92320313, 1.54298177, 3.64300781];
     DatasetProfile {
         name: "kitti".into(),
+        source: None,
+        description: "the KITTI 3D object benchmark (the devkit's readme and evaluate_object.cpp)"
+            .into(),
         layout: Layout {
             training_dir: "training".into(),
             imagesets_dir: "ImageSets".into(),
@@ -181,6 +278,8 @@ static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
             c(ObjectClass::MISC, misc, [0x7f, 0x7f, 0x7f]),
             c(ObjectClass::DONT_CARE, misc, [0xbc, 0xbd, 0x22]),
         ],
+        written_names: Vec::new(),
+        labels: KITTI_LABEL_RULES,
         dont_care: Some(ObjectClass::DONT_CARE),
         evaluated: vec![
             EvaluatedClass {
@@ -199,8 +298,16 @@ static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
                 ious: [0.5, 0.25],
             },
         ],
+        heatmap_classes: vec![
+            ObjectClass::PEDESTRIAN,
+            ObjectClass::CAR,
+            ObjectClass::CYCLIST,
+        ],
         difficulty: KITTI_DIFFICULTY,
         calibration: CalibrationForm::KittiObject,
+        default_image_size: crate::kitti::dataset::DEFAULT_IMAGE_SIZE,
+        ground_dir: None,
+        distance_ranges: Vec::new(),
     }
 });
 
@@ -225,6 +332,34 @@ impl DatasetProfile {
         self.classes.iter().find(|c| c.class == class)
     }
 
+    /// The class a label line's type is read as under the profile's rules:
+    /// a vocabulary name or a written name, ignoring case where the
+    /// profile says so.
+    pub fn class_of_written(&self, name: &str) -> Option<ObjectClass> {
+        let same = |a: &str| {
+            if self.labels.ignore_case {
+                a.eq_ignore_ascii_case(name)
+            } else {
+                a == name
+            }
+        };
+        self.classes
+            .iter()
+            .map(|c| c.class)
+            .find(|c| same(c.name()))
+            .or_else(|| {
+                self.written_names
+                    .iter()
+                    .find(|w| same(&w.written))
+                    .map(|w| w.class)
+            })
+    }
+
+    /// The vocabulary's names, for messages.
+    pub fn class_names(&self) -> Vec<&'static str> {
+        self.classes.iter().map(|c| c.class.name()).collect()
+    }
+
     /// The vocabulary's class of a name as written, case-sensitive.
     pub fn class_named(&self, name: &str) -> Option<ObjectClass> {
         self.classes
@@ -240,6 +375,44 @@ impl DatasetProfile {
             .iter()
             .map(|c| c.class)
             .find(|c| c.name().eq_ignore_ascii_case(name))
+            .or_else(|| {
+                self.written_names
+                    .iter()
+                    .find(|w| w.written.eq_ignore_ascii_case(name))
+                    .map(|w| w.class)
+            })
+    }
+
+    /// The classes that are objects (the vocabulary without the
+    /// don't-care class), in order: the values of `--classes`.
+    pub fn object_classes(&self) -> Vec<ObjectClass> {
+        self.classes
+            .iter()
+            .map(|c| c.class)
+            .filter(|c| Some(*c) != self.dont_care)
+            .collect()
+    }
+
+    /// The evaluated class's conventions.
+    pub fn evaluated_class(&self, class: ObjectClass) -> Option<&EvaluatedClass> {
+        self.evaluated.iter().find(|e| e.class == class)
+    }
+
+    /// Whether this is KITTI's own profile (outputs whose form only KITTI
+    /// defines, such as `submit`'s archive, need it).
+    pub fn is_kitti(&self) -> bool {
+        self.name == "kitti" && self.source.is_none()
+    }
+
+    /// How a run's record names the profile, so it can be read again: a
+    /// built-in name, the file's path, `None` for KITTI's (records of
+    /// KITTI runs stay as they were).
+    pub fn spec(&self) -> Option<String> {
+        match &self.source {
+            Some(path) => Some(path.display().to_string()),
+            None if self.is_kitti() => None,
+            None => Some(self.name.clone()),
+        }
     }
 
     /// Mean size `[h, w, l]` of a class; `None` outside the vocabulary.

@@ -67,6 +67,8 @@ pub struct StatsOptions {
     pub depth_bin_m: f64,
     /// Bin width of tables 4 and 5, metres.
     pub coarse_bin_m: f64,
+    /// The difficulty levels of the objects' `difficulty` (the profile's).
+    pub levels: crate::kitti::profile::DifficultyRule,
 }
 
 impl Default for StatsOptions {
@@ -78,6 +80,7 @@ impl Default for StatsOptions {
             spread_height: SpreadHeight::default(),
             depth_bin_m: 5.0,
             coarse_bin_m: 10.0,
+            levels: crate::kitti::profile::KITTI_DIFFICULTY,
         }
     }
 }

@@ -10,7 +10,7 @@ use crate::geometry::projection::{project_box, ProjectionStatus};
 use crate::geometry::{dz_max, Rect};
 use crate::kitti::checks::object_errors;
 use crate::kitti::difficulty::{
-    difficulty, difficulty_name, monodle_keeps, truncation_level, Difficulty, HeightRule,
+    difficulty_in, difficulty_name, monodle_keeps, truncation_level, Difficulty, HeightRule,
     TRUNCATION_LEVELS,
 };
 use crate::kitti::{Calib, LabelFile, ObjectClass};
@@ -95,7 +95,7 @@ pub fn frame_records(
             class: label.class_name.clone(),
             truncated: label.truncated,
             occluded: label.occluded,
-            difficulty: difficulty(label, HeightRule::Devkit),
+            difficulty: difficulty_in(&opts.levels, label, HeightRule::Devkit),
             monodle_kept: monodle_keeps(label),
             annotated: bbox,
             big_h: b.h,

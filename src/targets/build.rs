@@ -52,8 +52,7 @@ pub fn write_targets(job: &TargetsJob) -> anyhow::Result<Outcome> {
         ));
     }
     let cfg = job.encoder()?;
-    let ds = Dataset::open(&job.root)?;
-    let split = ds.split(Some(&job.split))?;
+    let (ds, split) = Dataset::open_split(&job.root, cfg.profile, Some(&job.split))?;
     let inputs = dataset_inputs(&ds, &split, job.image_sizes.as_deref());
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     check_output("--out", &job.out, OutputKind::Dir, &inputs)?;
@@ -332,6 +331,7 @@ fn manifest_of(
             center: cfg.center,
             classes: class_names.clone(),
             clip: cfg.clip,
+            dataset: cfg.profile.spec(),
             depth_range: [cfg.depth_range.0, cfg.depth_range.1],
             difficulty_height: "y2 - y1 + 1".into(),
             image_size: job.image_size.map(|s| [s.0, s.1]),

@@ -10,7 +10,7 @@ use crate::geometry::depth::{box_geometry, GeometricCase};
 use crate::geometry::projection::{project_box, Camera, ClipMode, DEFAULT_NEAR_PLANE};
 use crate::geometry::Rect;
 use crate::kitti::checks::object_errors;
-use crate::kitti::difficulty::{difficulty, Difficulty, HeightRule, MONODLE_DEPTH_RANGE};
+use crate::kitti::difficulty::{difficulty_in, Difficulty, HeightRule, MONODLE_DEPTH_RANGE};
 pub use crate::kitti::repair::BoxSource;
 use crate::kitti::{Calib, Label, ObjectClass};
 
@@ -101,12 +101,24 @@ impl MeanSizes {
     /// (MonoDLE's), GUPNet's (the same but Car's length), or zeros. A class
     /// outside the vocabulary gets the profile's Misc size.
     pub fn of(&self, class: ObjectClass) -> [f64; 3] {
-        let profile = crate::kitti::profile::DatasetProfile::kitti();
+        self.of_in(crate::kitti::profile::DatasetProfile::kitti(), class)
+    }
+
+    /// [`MeanSizes::of`] from `profile`'s table: `monodle` is the
+    /// profile's own means (KITTI's are MonoDLE's), `gupnet` changes only
+    /// KITTI's Car length.
+    pub fn of_in(
+        &self,
+        profile: &crate::kitti::profile::DatasetProfile,
+        class: ObjectClass,
+    ) -> [f64; 3] {
         let table = |c: ObjectClass| profile.mean_size(c);
         match (class, self) {
             (_, MeanSizes::None) => [0.0; 3],
             // GUPNet's Car length; MonoDLE's 3.526 m is a typo of it.
-            (ObjectClass::CAR, MeanSizes::Gupnet) => [1.52563191462, 1.62856739989, 3.88311640418],
+            (ObjectClass::CAR, MeanSizes::Gupnet) if profile.is_kitti() => {
+                [1.52563191462, 1.62856739989, 3.88311640418]
+            }
             (c, _) => table(c)
                 .or_else(|| table(ObjectClass::MISC))
                 .unwrap_or([0.0; 3]),
@@ -151,6 +163,8 @@ pub struct TargetConfig {
     pub clip: ClipMode,
     pub near: f64,
     pub cell_rounding: CellRounding,
+    /// The dataset's conventions (mean sizes, difficulty levels).
+    pub profile: &'static crate::kitti::profile::DatasetProfile,
 }
 
 /// How a heatmap centre in output cells becomes its cell (the offset
@@ -217,11 +231,22 @@ impl Default for TargetConfig {
             clip: ClipMode::Hull,
             near: DEFAULT_NEAR_PLANE,
             cell_rounding: CellRounding::Floor,
+            profile: crate::kitti::profile::DatasetProfile::kitti(),
         }
     }
 }
 
 impl TargetConfig {
+    /// The default configuration under `profile`: its heatmap classes,
+    /// mean sizes and difficulty levels.
+    pub fn of_profile(profile: &'static crate::kitti::profile::DatasetProfile) -> TargetConfig {
+        TargetConfig {
+            classes: profile.heatmap_classes.clone(),
+            profile,
+            ..TargetConfig::default()
+        }
+    }
+
     pub fn output_size(&self) -> (usize, usize) {
         (
             (self.input.0 / self.stride) as usize,
@@ -237,6 +262,9 @@ pub enum SkipReason {
     /// An error of `validate` (a value out of range, a box inside out, an
     /// object wholly behind the camera): the label cannot be trusted.
     InvalidLabel,
+    /// A row with a 2D box only (its profile allows them): nothing to
+    /// regress in 3D.
+    TwoDOnly,
     /// Not one of `--classes` (nor merged).
     Class,
     /// Drawn on a merged heatmap channel, no regression targets.
@@ -255,6 +283,7 @@ impl SkipReason {
         match self {
             SkipReason::DontCare => "dontcare",
             SkipReason::InvalidLabel => "invalid_label",
+            SkipReason::TwoDOnly => "2d_only",
             SkipReason::Class => "class",
             SkipReason::MergedHeatmapOnly => "merged_heatmap_only",
             SkipReason::UnknownDifficulty => "unknown_difficulty",
@@ -398,7 +427,7 @@ pub fn encode_sample(
         let merged = label
             .class
             .and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1));
-        let diff = difficulty(label, HeightRule::PlusOne);
+        let diff = difficulty_in(&cfg.profile.difficulty, label, HeightRule::PlusOne);
         let projected = if label.box3d().has_volume() {
             let pb = project_box(&label.box3d(), cam, image.0, image.1, cfg.clip, cfg.near);
             pb.rect.map(|r| (r, pb.status.as_str()))
@@ -435,7 +464,7 @@ pub fn encode_sample(
         );
         let mean = label
             .class
-            .map(|c| cfg.mean_sizes.of(c))
+            .map(|c| cfg.mean_sizes.of_in(cfg.profile, c))
             .unwrap_or([0.0; 3]);
         let size_3d = [label.h, label.w, label.l];
         let (alpha, rotation_y) = if augment.flip {
@@ -449,6 +478,8 @@ pub fn encode_sample(
             cell.0 >= 0 && cell.1 >= 0 && (cell.0 as usize) < out_w && (cell.1 as usize) < out_h;
         let skip = if label.is_dontcare() {
             Some(SkipReason::DontCare)
+        } else if label.two_d_only {
+            Some(SkipReason::TwoDOnly)
         } else if !object_errors(label, line, image).is_empty() {
             Some(SkipReason::InvalidLabel)
         } else if class_id.is_none() && merged.is_none() {

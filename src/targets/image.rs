@@ -13,10 +13,15 @@ use super::encode::ImageTransform;
 pub const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 pub const STD: [f32; 3] = [0.229, 0.224, 0.225];
 
-/// Reads a PNG as 8-bit RGB: (width, height, row-major RGB bytes).
+/// Reads a PNG or JPEG as 8-bit RGB: (width, height, row-major RGB
+/// bytes). The decoder follows the file's first bytes, not its name.
 pub fn read_rgb(path: &Path) -> anyhow::Result<(u32, u32, Vec<u8>)> {
     use anyhow::Context as _;
-    let img = image::open(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let img = image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(anyhow::Error::from)
+        .and_then(|r| r.decode().map_err(anyhow::Error::from))
+        .with_context(|| format!("{}: cannot read", path.display()))?;
     // into_rgb8 hands over an RGB PNG's buffer without a copy.
     let rgb = img.into_rgb8();
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))

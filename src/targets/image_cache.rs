@@ -130,13 +130,13 @@ fn layout(sizes: &[(u32, u32)], manifest_len: u64) -> (Vec<u64>, u64, u64) {
 /// reader makes. `progress`: frames written so far.
 pub fn cache_split(
     root: &Path,
+    profile: &'static crate::kitti::profile::DatasetProfile,
     split: Option<&str>,
     out: &Path,
     force: bool,
     progress: &(dyn Fn(usize) + Sync),
 ) -> anyhow::Result<WriteSummary> {
-    let ds = crate::kitti::Dataset::open(root)?;
-    let split = ds.split(split)?;
+    let (ds, split) = crate::kitti::Dataset::open_split(root, profile, split)?;
     crate::io::refuse_overlap("--out", out, &[&ds.image_dir])?;
     if out.is_dir() {
         bail!("--out {} is a folder; give a file name", out.display());
@@ -149,9 +149,10 @@ pub fn cache_split(
     }
     if let Some(missing) = split.ids.iter().find(|id| !ds.pngs.contains(*id)) {
         bail!(
-            "{}: no image for frame {missing} of split '{}' (every frame of a cached split needs its PNG)",
+            "{}: no image for frame {missing} of split '{}' (every frame of a cached split needs its {})",
             ds.image_path(missing).display(),
-            split.name
+            split.name,
+            if ds.profile.layout.image_ext == "png" { "PNG" } else { "image" }
         );
     }
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -197,7 +198,8 @@ pub fn write_cache(
         .map(|(id, path)| {
             let stamp = SourceStamp::of(path)
                 .with_context(|| format!("{}: cannot read", path.display()))?;
-            let (w, h) = crate::kitti::png::read_png_size(path)
+            let (w, h) = crate::kitti::png::read_image_size(path)
+                .map(|(size, _)| size)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             if w > MAX_SIDE || h > MAX_SIDE {
                 bail!(

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::encode::{BoxSource, CellRounding, CenterMode, MeanSizes, TargetConfig};
 use crate::geometry::augment::{AugmentSampler, DepthConvention};
 use crate::geometry::projection::ClipMode;
+use crate::kitti::profile::DatasetProfile;
 use crate::kitti::ObjectClass;
 
 /// The schema name written into every manifest.
@@ -82,6 +83,10 @@ pub struct TargetOptions {
     pub center: CenterMode,
     pub classes: Vec<String>,
     pub clip: ClipMode,
+    /// `--dataset`, when not KITTI's (a built-in name or the profile
+    /// file as given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<String>,
     pub depth_range: [f64; 2],
     /// The height rule of the difficulty levels.
     pub difficulty_height: String,
@@ -126,17 +131,24 @@ impl TargetOptions {
     /// reader (kitti-train's on-the-fly augmentation) re-encodes exactly as
     /// the run did; `Err` names an option it cannot read back.
     pub fn config(&self) -> Result<TargetConfig, String> {
+        let profile = self.profile()?;
         let classes = self
             .classes
             .iter()
             .map(|c| {
-                ObjectClass::from_name(c).ok_or_else(|| format!("options.classes: '{c}' unknown"))
+                profile
+                    .class_named(c)
+                    .ok_or_else(|| format!("options.classes: '{c}' unknown"))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let car = classes.iter().position(|c| *c == ObjectClass::CAR);
         let merged = match (self.merge_classes, car) {
             (false, _) => vec![],
-            (true, Some(ch)) => vec![(ObjectClass::VAN, ch), (ObjectClass::TRUCK, ch)],
+            (true, Some(ch)) => [ObjectClass::VAN, ObjectClass::TRUCK]
+                .into_iter()
+                .filter(|c| profile.class(*c).is_some())
+                .map(|c| (c, ch))
+                .collect(),
             (true, None) => {
                 return Err("options.merge_classes without Car among the classes".into())
             }
@@ -157,7 +169,18 @@ impl TargetOptions {
             cell_rounding: CellRounding::from_name(&self.cell_rounding).ok_or_else(|| {
                 format!("options.cell_rounding: '{}' unknown", self.cell_rounding)
             })?,
+            profile,
         })
+    }
+
+    /// The profile the run was written under (`options.dataset`, KITTI's
+    /// when absent).
+    pub fn profile(&self) -> Result<&'static DatasetProfile, String> {
+        match &self.dataset {
+            None => Ok(DatasetProfile::kitti()),
+            Some(spec) => DatasetProfile::resolve(spec)
+                .map_err(|e| format!("options.dataset: {e}")),
+        }
     }
 }
 

@@ -11,6 +11,7 @@ use crate::geometry::augment::DepthConvention;
 use crate::geometry::projection::{ClipMode, DEFAULT_NEAR_PLANE};
 use crate::kitti::difficulty::MONODLE_DEPTH_RANGE;
 use crate::kitti::repair::BoxSource;
+use crate::kitti::profile::DatasetProfile;
 use crate::kitti::ObjectClass;
 use crate::limits::{at_most, MAX_AUGMENT_COPIES, MAX_OBJECT_SLOTS, MAX_RESOLUTION};
 use crate::targets::encode::{CellRounding, CenterMode, MeanSizes, TargetConfig};
@@ -36,6 +37,9 @@ pub struct TargetSettings {
     pub clip: ClipMode,
     /// Near plane in metres.
     pub near: f64,
+    /// The dataset's conventions (`--dataset`): the classes `classes`
+    /// may name, mean sizes, difficulty levels.
+    pub profile: &'static DatasetProfile,
 }
 
 impl Default for TargetSettings {
@@ -59,6 +63,7 @@ impl Default for TargetSettings {
             keep_unknown_difficulty: false,
             clip: ClipMode::Hull,
             near: DEFAULT_NEAR_PLANE,
+            profile: DatasetProfile::kitti(),
         }
     }
 }
@@ -80,10 +85,22 @@ impl TargetSettings {
         if self.classes.is_empty() {
             anyhow::bail!("--classes is empty");
         }
+        let profile = self.profile;
+        if let Some(c) = self.classes.iter().find(|c| profile.class(**c).is_none()) {
+            anyhow::bail!(
+                "--classes: '{c}' is not a class of profile {} ({})",
+                profile.name,
+                profile.class_names().join(", ")
+            );
+        }
         let car = self.classes.iter().position(|c| *c == ObjectClass::CAR);
         let merged = match (self.merge_classes, car) {
             (false, _) => vec![],
-            (true, Some(ch)) => vec![(ObjectClass::VAN, ch), (ObjectClass::TRUCK, ch)],
+            (true, Some(ch)) => [ObjectClass::VAN, ObjectClass::TRUCK]
+                .into_iter()
+                .filter(|c| profile.class(*c).is_some())
+                .map(|c| (c, ch))
+                .collect(),
             (true, None) => anyhow::bail!("--merge-classes needs Car among --classes"),
         };
         Ok(TargetConfig {
@@ -100,6 +117,7 @@ impl TargetSettings {
             clip: self.clip,
             near: self.near,
             cell_rounding: self.cell_rounding,
+            profile,
         })
     }
 }

@@ -365,11 +365,11 @@ fn usage_errors_exit_2() {
     let out = tempfile::tempdir().unwrap();
     let o = stats(Path::new(FIXTURE), out.path(), &["--classes", "Car,Bus"]);
     assert_eq!(o.status.code(), Some(2));
-    // The one class parser of every --classes: clap names the value and
-    // lists the KITTI classes.
+    // Any class name parses; the profile's vocabulary decides, and the
+    // message lists it.
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("invalid value 'Bus'") && err.contains("Person_sitting"),
+        err.contains("'Bus' is not a class of profile kitti") && err.contains("Person_sitting"),
         "{err}"
     );
     // Case does not matter.

@@ -103,12 +103,16 @@ impl TargetSet {
         let stride = options.stride;
         let max_objects = options.max_objects;
         let mean = options.mean_size;
+        let profile = options
+            .profile()
+            .map_err(|e| anyhow!("{}: {e}", mpath.display()))?;
         let mean_sizes = manifest
             .classes
             .iter()
             .map(|c| {
-                kitti_prep::kitti::ObjectClass::from_name(c)
-                    .map(|k| mean.of(k).map(|v| v as f32))
+                profile
+                    .class_named(c)
+                    .map(|k| mean.of_in(profile, k).map(|v| v as f32))
                     .ok_or_else(|| anyhow!("{}: class '{c}' unknown", mpath.display()))
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -374,7 +378,9 @@ impl Augmenter {
             .options
             .config()
             .map_err(|e| anyhow!("{}/manifest.json: {e}", set.dir.display()))?;
-        let ds = Dataset::open(root).with_context(|| {
+        // The frames are read under the profile the targets were written
+        // with.
+        let ds = Dataset::open_as(root, cfg.profile).with_context(|| {
             format!("--augment reads labels and calibs from {}", root.display())
         })?;
         let table = (0..set.len())

@@ -35,7 +35,7 @@ use clap::Args;
 use image::RgbImage;
 use rayon::prelude::*;
 
-use super::args::{parse_augment_spec, AugmentSpec, ImageSizeArgs};
+use super::args::{parse_augment_spec, AugmentSpec, DatasetArgs, ImageSizeArgs};
 use super::Outcome;
 use crate::errln;
 use crate::geometry::augment::DepthConvention;
@@ -127,6 +127,9 @@ pub struct ShowArgs {
     /// mirror).
     #[arg(long, value_enum, default_value_t = DepthConvention::Geometric, requires = "augment")]
     pub depth_convention: DepthConvention,
+
+    #[command(flatten)]
+    pub dataset: DatasetArgs,
 
     #[command(flatten)]
     pub sizes: ImageSizeArgs,
@@ -262,12 +265,18 @@ pub fn read_frame(
     else {
         return Err(errors);
     };
-    let verdict = results.as_ref().map(|r| Verdict::of(&labels, r));
-    let (image, canvas) = if source == ImageSizeSource::Png {
+    let verdict = results.as_ref().map(|r| Verdict::of(&labels, r, ds.profile));
+    let (image, canvas) = if source.is_image_file() {
         let path = ds.image_path(id);
         let bytes = std::fs::read(&path).map_err(|e| vec![format!("{}: {e}", path.display())])?;
-        let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-            .map_err(|e| vec![format!("{}: cannot decode the PNG: {e}", path.display())])?;
+        // The kind the size was read from (by content, not by name).
+        let (format, kind) = if source == ImageSizeSource::Jpeg {
+            (image::ImageFormat::Jpeg, "JPEG")
+        } else {
+            (image::ImageFormat::Png, "PNG")
+        };
+        let img = image::load_from_memory_with_format(&bytes, format)
+            .map_err(|e| vec![format!("{}: cannot decode the {kind}: {e}", path.display())])?;
         (img.to_rgb8(), None)
     } else {
         // The size comes from --image-size or a table: a typo there must
@@ -335,7 +344,7 @@ fn canvas_note(ds: &Dataset, canvases: &[(&str, (u32, u32), ImageSizeSource)]) -
 }
 
 pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
-    let ds = Dataset::open(&args.root)?;
+    let ds = Dataset::open_as(&args.root, args.dataset.profile()?)?;
     let mut ids: Vec<String> = args.frames.clone();
     let mut split_file = None;
     if let Some(spec) = &args.split {
@@ -349,6 +358,9 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     // A frame listed twice is drawn once.
     let mut seen = std::collections::HashSet::new();
     ids.retain(|id| seen.insert(id.clone()));
+    if let Some(guess) = crate::kitti::dialect::guess(&ds, &ids) {
+        anyhow::bail!("{}: {}", ds.label_dir.display(), guess.message(ds.profile));
+    }
     for (flag, dir) in [("--labels", &args.labels), ("--pred", &args.pred)] {
         if let Some(dir) = dir {
             if !dir.is_dir() {
@@ -376,7 +388,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     let opts = ShowOptions {
         layers: args.boxes.clone(),
         bev: args.bev,
-        targets: TargetConfig::default(),
+        targets: TargetConfig::of_profile(ds.profile),
         sample: args.augment.map(|spec| SampleSpec {
             augment: spec.augment(TargetConfig::default().input),
             convention: args.depth_convention,

@@ -7,6 +7,7 @@
 
 use std::collections::HashMap;
 
+use crate::kitti::profile::DatasetProfile;
 use crate::eval::matches::{object_matches, MatchThreshold, Role, Status};
 use crate::eval::{detections_of, ClassSpec, Frame, GroundTruth, Options, OverlapKind};
 use crate::kitti::LabelFile;
@@ -25,7 +26,7 @@ pub struct Verdict {
 impl Verdict {
     /// The devkit's assignment of `results` to `labels` for the three
     /// evaluated classes, every detection active.
-    pub fn of(labels: &LabelFile, results: &LabelFile) -> Verdict {
+    pub fn of(labels: &LabelFile, results: &LabelFile, profile: &DatasetProfile) -> Verdict {
         let mut gt_lines = Vec::new();
         let mut ground_truth = Vec::new();
         for (n, l) in labels.objects() {
@@ -39,10 +40,10 @@ impl Verdict {
             ground_truth,
             detections,
         };
-        let specs: Vec<ClassSpec> = crate::kitti::profile::DatasetProfile::kitti()
+        let specs: Vec<ClassSpec> = profile
             .evaluated_classes()
             .iter()
-            .filter_map(|&c| ClassSpec::of(c))
+            .filter_map(|&c| ClassSpec::of_profile(profile, c))
             .collect();
         let sets = object_matches(
             std::slice::from_ref(&frame),
@@ -93,7 +94,7 @@ mod tests {
                 .to_vec(),
             ScoreField::Required,
         );
-        let v = Verdict::of(&labels, &results);
+        let v = Verdict::of(&labels, &results, crate::kitti::profile::DatasetProfile::kitti());
         // Line 2 (lower-case `car`, as the devkit reads it) finds the car of
         // line 1; line 1 scores higher and overlaps nothing; the Van is not
         // an evaluated class; the car of label line 2 is missed.

@@ -276,7 +276,7 @@ fn eval_command_car_moderate(labels: &Path, results: &Path) -> [f64; 3] {
         panic!("not the eval command")
     };
     let report = kitti_prep::eval::run::evaluate_split(
-        &args.config(),
+        &args.config().unwrap(),
         kitti_prep::eval::run::Predictions::Dir(results),
     )
     .unwrap();
