@@ -40,6 +40,7 @@ pub enum Command {
     #[cfg(not(all(feature = "tables", feature = "plots")))]
     Serve(crate::commands::disabled::DisabledArgs),
     CacheImages(crate::commands::cache_images::CacheImagesArgs),
+    Normalize(crate::commands::normalize::NormalizeArgs),
 }
 
 /// Runs a subcommand. An `Err` is an error that stopped the command
@@ -74,6 +75,7 @@ pub fn run(command: Command) -> anyhow::Result<Outcome> {
             "kitti-prep serve",
         )),
         Command::CacheImages(args) => crate::commands::cache_images::run(&args),
+        Command::Normalize(args) => crate::commands::normalize::run(&args),
     }
 }
 

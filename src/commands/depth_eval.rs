@@ -185,12 +185,8 @@ impl TryFrom<&DepthEvalArgs> for DepthEvalConfig {
                 profile.class_names().join(", ")
             );
         }
-        let mut config = DepthEvalConfig::new(
-            &classes,
-            &ranges,
-            args.matching.into(),
-            args.objects.into(),
-        )?;
+        let mut config =
+            DepthEvalConfig::new(&classes, &ranges, args.matching.into(), args.objects.into())?;
         config.levels = profile.difficulty;
         Ok(config)
     }

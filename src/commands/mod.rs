@@ -12,6 +12,7 @@ pub mod depth_eval;
 pub mod disabled;
 pub mod eval;
 pub mod fix_boxes;
+pub mod normalize;
 pub mod result_dir;
 #[cfg(all(feature = "tables", feature = "plots"))]
 pub mod serve;

@@ -380,7 +380,8 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
         }
         evaluations.push(evaluate(&frames, &specs, Options::default()));
     }
-    let stats = stats_tables(&records, ds.profile).unwrap_or_else(|e| json!({"error": e.to_string()}));
+    let stats =
+        stats_tables(&records, ds.profile).unwrap_or_else(|e| json!({"error": e.to_string()}));
     Ok(State {
         ds,
         split_name: split.name,

@@ -217,7 +217,10 @@ mod tests {
     /// The flags' defaults are the library's.
     #[test]
     fn the_default_flags_are_the_default_job() {
-        assert_eq!(parsed(&[]).job().unwrap(), TargetsJob::new(".", "train", "."));
+        assert_eq!(
+            parsed(&[]).job().unwrap(),
+            TargetsJob::new(".", "train", ".")
+        );
     }
 
     #[test]

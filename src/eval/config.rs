@@ -200,7 +200,11 @@ pub fn class_specs(
     let mut out: Vec<ClassSpec> = Vec::new();
     for &class in classes {
         let Some(spec) = ClassSpec::of_profile(profile, class) else {
-            let names: Vec<&str> = profile.evaluated_classes().iter().map(|c| c.name()).collect();
+            let names: Vec<&str> = profile
+                .evaluated_classes()
+                .iter()
+                .map(|c| c.name())
+                .collect();
             anyhow::bail!(
                 "--classes: '{}' is not an evaluated class ({}){}",
                 class.name(),
@@ -311,7 +315,11 @@ impl EvalConfig {
             anyhow::bail!("split '{}' has no frames", split.name);
         }
         if let Some(guess) = crate::kitti::dialect::guess(&dataset, &split.ids) {
-            anyhow::bail!("--gt {}: {}", self.gt.display(), guess.message(self.profile));
+            anyhow::bail!(
+                "--gt {}: {}",
+                self.gt.display(),
+                guess.message(self.profile)
+            );
         }
         // The outputs, checked before any file is read (`evaluate_split`,
         // the Python package's `evaluate`, comes through here too).

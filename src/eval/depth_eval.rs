@@ -68,10 +68,14 @@ impl CountedObjects {
             CountedObjects::Monodle => {
                 monodle_keeps_values(g.truncation, g.occlusion, &g.bbox, g.box3d.z)
             }
-            CountedObjects::Devkit => {
-                difficulty_of_in(levels, g.truncation, g.occlusion, &g.bbox, HeightRule::Devkit)
-                    .is_some()
-            }
+            CountedObjects::Devkit => difficulty_of_in(
+                levels,
+                g.truncation,
+                g.occlusion,
+                &g.bbox,
+                HeightRule::Devkit,
+            )
+            .is_some(),
             CountedObjects::All => true,
         }
     }

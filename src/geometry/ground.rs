@@ -174,8 +174,8 @@ mod tests {
     #[test]
     fn the_box_stands_on_the_plane_and_its_edges_follow_the_normal() {
         // The Rope3D demo frame's plane (show_tools/data_demo/denorm).
-        let g = GroundPlane::from_denorm([-0.01091203, -0.9771157, -0.2124285, 7.0043797493])
-            .unwrap();
+        let g =
+            GroundPlane::from_denorm([-0.01091203, -0.9771157, -0.2124285, 7.0043797493]).unwrap();
         let b = car();
         let c = g.box_corners(&b);
         let bottom = Vector3::new(b.x, b.y, b.z);

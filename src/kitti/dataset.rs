@@ -99,6 +99,19 @@ impl Dataset {
         split: Option<&str>,
     ) -> anyhow::Result<(Dataset, Split)> {
         let ds = Dataset::open_as(root, profile)?;
+        if !ds.label_dir.is_dir() {
+            // Another profile's folders (Waymo's label/): one hint, not a
+            // missing file per frame.
+            if let Some(p) = crate::kitti::dialect::layout_guess(&ds.data_dir, profile) {
+                anyhow::bail!(
+                    "{}: no {}/ folder; the folders are those of profile {}: try --dataset {}",
+                    ds.data_dir.display(),
+                    profile.layout.label_dir,
+                    p.name,
+                    p.name
+                );
+            }
+        }
         let split = ds.split(split)?;
         if let Some(guess) = crate::kitti::dialect::guess(&ds, &split.ids) {
             anyhow::bail!("{}: {}", ds.label_dir.display(), guess.message(profile));

@@ -23,11 +23,15 @@ pub const SAMPLE_FILES: usize = 32;
 /// a typo is the user's error to see line by line, not a dialect.
 const MIN_ERROR_LINES: usize = 3;
 
-/// A profile the files read cleanly under, and why they do not read
+/// The profiles the files read cleanly under, and why they do not read
 /// under the one given.
 #[derive(Debug, Clone)]
 pub struct DialectGuess {
+    /// The best, first of those that read the sample equally well.
     pub profile: &'static DatasetProfile,
+    /// The others that read it as well (Rope3D's and DAIR-V2X's dialects
+    /// differ in what a sample may not show).
+    pub also: Vec<&'static DatasetProfile>,
     /// What the sample shows, for the message ("16 fields and lower-case
     /// class names").
     pub signs: Vec<String>,
@@ -39,8 +43,13 @@ pub struct DialectGuess {
 impl DialectGuess {
     /// The one message: what the files show and the flag to give.
     pub fn message(&self, given: &DatasetProfile) -> String {
+        let others: String = self
+            .also
+            .iter()
+            .map(|p| format!(" (or --dataset {})", p.name))
+            .collect();
         format!(
-            "the label files do not follow profile {} ({} of {} sampled lines are errors under it){}: they look like {}'s: try --dataset {}",
+            "the label files do not follow profile {} ({} of {} sampled lines are errors under it){}: they look like {}'s: try --dataset {}{others}",
             given.name,
             self.error_lines,
             self.lines,
@@ -111,7 +120,8 @@ fn signs(files: &[Vec<u8>]) -> Vec<String> {
             sixteen += usize::from(t.len() == 16);
             lower += usize::from(t[0].chars().next().is_some_and(|c| c.is_ascii_lowercase()));
             alpha_mark += usize::from(v(3) == -10.0);
-            wide_angle += usize::from(v(14).abs() > PI_SLACK || (v(3).abs() > PI_SLACK && v(3) != -10.0));
+            wide_angle +=
+                usize::from(v(14).abs() > PI_SLACK || (v(3).abs() > PI_SLACK && v(3) != -10.0));
             no_3d += usize::from(v(8) <= 0.0 && v(9) <= 0.0 && v(10) <= 0.0);
             states += usize::from(v(1) == 2.0);
         }
@@ -152,17 +162,26 @@ pub fn guess_from(files: &[Vec<u8>], given: &DatasetProfile) -> Option<DialectGu
             .fold((0, 0), |(e, n), (e2, n2)| (e + e2, n + n2))
     };
     let (errors, lines) = count(given);
-    if errors < MIN_ERROR_LINES || errors * 2 < lines {
+    if errors < MIN_ERROR_LINES || errors * 4 < lines {
         return None;
     }
-    let best = DatasetProfile::built_ins()
+    let scored: Vec<(usize, &'static DatasetProfile)> = DatasetProfile::built_ins()
         .into_iter()
         .filter(|p| p.name != given.name)
         .map(|p| (count(p).0, p))
-        .min_by_key(|(e, _)| *e)?;
+        .collect();
+    let least = scored.iter().map(|(e, _)| *e).min()?;
     // "Cleanly": at most a tenth of the given profile's errors.
-    (best.0 * 10 <= errors).then(|| DialectGuess {
-        profile: best.1,
+    if least * 10 > errors {
+        return None;
+    }
+    let mut best = scored
+        .into_iter()
+        .filter(|(e, _)| *e == least)
+        .map(|(_, p)| p);
+    Some(DialectGuess {
+        profile: best.next()?,
+        also: best.collect(),
         signs: signs(files),
         lines,
         error_lines: errors,
@@ -172,12 +191,17 @@ pub fn guess_from(files: &[Vec<u8>], given: &DatasetProfile) -> Option<DialectGu
 /// The built-in profile whose folders a root has, when `given`'s are
 /// missing (`label/` and `image/` of the Waymo export): for the message
 /// of a root that does not open.
-pub fn layout_guess(root: &std::path::Path, given: &DatasetProfile) -> Option<&'static DatasetProfile> {
+pub fn layout_guess(
+    root: &std::path::Path,
+    given: &DatasetProfile,
+) -> Option<&'static DatasetProfile> {
     DatasetProfile::built_ins().into_iter().find(|p| {
         p.layout != given.layout
             && [root.to_path_buf(), root.join(&p.layout.training_dir)]
                 .iter()
-                .any(|d| d.join(&p.layout.label_dir).is_dir() && d.join(&p.layout.calib_dir).is_dir())
+                .any(|d| {
+                    d.join(&p.layout.label_dir).is_dir() && d.join(&p.layout.calib_dir).is_dir()
+                })
     })
 }
 

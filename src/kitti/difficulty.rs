@@ -141,7 +141,11 @@ pub fn difficulty(label: &Label, rule: HeightRule) -> Option<Difficulty> {
 }
 
 /// The level of a label's annotated box under `levels` (a profile's).
-pub fn difficulty_in(levels: &DifficultyRule, label: &Label, rule: HeightRule) -> Option<Difficulty> {
+pub fn difficulty_in(
+    levels: &DifficultyRule,
+    label: &Label,
+    rule: HeightRule,
+) -> Option<Difficulty> {
     difficulty_of_in(levels, label.truncated, label.occluded, &label.bbox, rule)
 }
 

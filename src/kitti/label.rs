@@ -585,11 +585,9 @@ fn parse_line(
         return LineContent::Invalid;
     }
     let class_name = tok(0).to_string();
-    let class = if profile.is_kitti() {
-        ObjectClass::from_name(&class_name)
-    } else {
-        profile.class_of_written(&class_name)
-    };
+    // The profile's vocabulary, not every name interned in the process
+    // (another profile's Bus is no KITTI class).
+    let class = profile.class_of_written(&class_name);
     if class.is_none() {
         match profile.labels.unknown_classes {
             UnknownClasses::Error if profile.is_kitti() => problems.push(LineProblem::error(
@@ -616,10 +614,7 @@ fn parse_line(
                 ),
             )),
             UnknownClasses::Counted => {
-                *notes
-                    .unknown_classes
-                    .entry(class_name.clone())
-                    .or_default() += 1
+                *notes.unknown_classes.entry(class_name.clone()).or_default() += 1
             }
         }
     }
@@ -689,6 +684,9 @@ fn apply_label_rules(
         return;
     }
     label.truncation_state = rules.truncation_states;
+    if rules.length_before_width {
+        std::mem::swap(&mut label.w, &mut label.l);
+    }
     if rules.two_d_only && label.h <= 0.0 && label.w <= 0.0 && label.l <= 0.0 {
         label.two_d_only = true;
         notes.two_d_only += 1;

@@ -9,6 +9,7 @@ pub mod dialect;
 pub mod difficulty;
 pub mod frame;
 pub mod label;
+pub mod normalize;
 pub mod png;
 pub mod profile;
 pub mod profile_file;

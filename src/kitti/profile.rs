@@ -146,6 +146,9 @@ pub struct LabelRules {
     /// `truncated` is an integer state 0, 1 or 2, as occlusion is
     /// (Rope3D), not KITTI's fraction in `[0, 1]`.
     pub truncation_states: bool,
+    /// Fields 9 and 10 hold length then width (DAIR-V2X's
+    /// label_json2kitti.py writes `h l w`), not KITTI's `w l`.
+    pub length_before_width: bool,
     /// A line with no 3D box (dimensions all zero or negative) is a 2D-only
     /// object: kept for what needs only the 2D box, left out of the rest,
     /// not an error.
@@ -160,6 +163,7 @@ pub const KITTI_LABEL_RULES: LabelRules = LabelRules {
     alpha_unknown: None,
     wrap_angles: false,
     truncation_states: false,
+    length_before_width: false,
     two_d_only: false,
 };
 

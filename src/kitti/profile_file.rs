@@ -26,7 +26,9 @@ const BUILT_IN_FILES: [(&str, &str); 5] = [
 ];
 
 /// The names `--dataset` knows without a file.
-pub const BUILT_IN_NAMES: [&str; 6] = ["kitti", "nuscenes", "waymo", "kitti360", "rope3d", "dair-v2x"];
+pub const BUILT_IN_NAMES: [&str; 6] = [
+    "kitti", "nuscenes", "waymo", "kitti360", "rope3d", "dair-v2x",
+];
 
 /// The largest profile file read: a vocabulary of a few hundred classes
 /// is a few tens of kilobytes.
@@ -171,6 +173,7 @@ struct LabelRulesFile {
     alpha_unknown: Option<f64>,
     wrap_angles: Option<bool>,
     truncation_states: Option<bool>,
+    length_before_width: Option<bool>,
     two_d_only: Option<bool>,
 }
 
@@ -284,7 +287,11 @@ impl ProfileFile {
                 }
                 Ok(())
             };
-            set(&mut p.layout.training_dir, "layout.training_dir", l.training_dir)?;
+            set(
+                &mut p.layout.training_dir,
+                "layout.training_dir",
+                l.training_dir,
+            )?;
             set(
                 &mut p.layout.imagesets_dir,
                 "layout.imagesets_dir",
@@ -334,6 +341,9 @@ impl ProfileFile {
             if let Some(v) = r.truncation_states {
                 rules.truncation_states = v;
             }
+            if let Some(v) = r.length_before_width {
+                rules.length_before_width = v;
+            }
             if let Some(v) = r.two_d_only {
                 rules.two_d_only = v;
             }
@@ -347,7 +357,10 @@ impl ProfileFile {
             for (i, c) in classes.into_iter().enumerate() {
                 let key = format!("classes[{i}]");
                 let class = ObjectClass::intern(&c.name).map_err(|e| format!("{key}.name: {e}"))?;
-                if vocabulary.iter().any(|v: &ClassConvention| v.class == class) {
+                if vocabulary
+                    .iter()
+                    .any(|v: &ClassConvention| v.class == class)
+                {
                     return Err(format!("{key}.name: '{}' is named twice", c.name));
                 }
                 let kitti = match c.kitti.as_deref() {
@@ -392,7 +405,8 @@ impl ProfileFile {
             if p.dont_care.is_some_and(|d| p.class(d).is_none()) {
                 p.dont_care = None;
             }
-            p.evaluated.retain(|e| p.classes.iter().any(|c| c.class == e.class));
+            p.evaluated
+                .retain(|e| p.classes.iter().any(|c| c.class == e.class));
         }
         let in_vocabulary = |key: &str, name: &str, p: &DatasetProfile| {
             p.class_named(name).ok_or_else(|| {
@@ -455,7 +469,10 @@ impl ProfileFile {
             let mut levels = [(0.0, 0, 0.0); 3];
             for (i, level) in levels.iter_mut().enumerate() {
                 let (h, o, t) = (d.min_height[i], d.max_occlusion[i], d.max_truncation[i]);
-                if !(h.is_finite() && h >= 0.0) || !(0..=3).contains(&o) || !(0.0..=2.0).contains(&t) {
+                if !(h.is_finite() && h >= 0.0)
+                    || !(0..=3).contains(&o)
+                    || !(0.0..=2.0).contains(&t)
+                {
                     return Err(format!(
                         "difficulty: level {i} ({h}, {o}, {t}) needs a height >= 0, an occlusion 0..=3 and a truncation in [0, 2] (a fraction, or a state 0..=2)"
                     ));

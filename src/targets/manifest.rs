@@ -178,8 +178,9 @@ impl TargetOptions {
     pub fn profile(&self) -> Result<&'static DatasetProfile, String> {
         match &self.dataset {
             None => Ok(DatasetProfile::kitti()),
-            Some(spec) => DatasetProfile::resolve(spec)
-                .map_err(|e| format!("options.dataset: {e}")),
+            Some(spec) => {
+                DatasetProfile::resolve(spec).map_err(|e| format!("options.dataset: {e}"))
+            }
         }
     }
 }

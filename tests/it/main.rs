@@ -8,6 +8,7 @@ mod common;
 mod augment;
 mod bad_inputs;
 mod cli;
+mod datasets;
 mod depth_eval;
 mod docs;
 mod eval;

@@ -42,7 +42,7 @@ use crate::geometry::augment::DepthConvention;
 use crate::io::{check_output, write_atomic, write_stdout, OutputKind};
 use crate::kitti::dataset::check_frame_id;
 use crate::kitti::frame::load_frame;
-use crate::kitti::label::{parse_labels, ScoreField};
+use crate::kitti::label::{parse_labels_as, ScoreField};
 use crate::kitti::{Dataset, ImageSizeSource};
 use crate::problem::Severity;
 use crate::targets::encode::{SampleSpec, TargetConfig};
@@ -202,7 +202,7 @@ pub fn read_frame(
         let path = dir.join(format!("{id}.txt"));
         match crate::io::read_small(&path) {
             Ok(bytes) => {
-                let f = parse_labels(bytes, ScoreField::Optional);
+                let f = parse_labels_as(bytes, ScoreField::Optional, ds.profile);
                 for p in &f.problems {
                     let p = p.clone().in_file(&path, Some(id));
                     if p.severity == Severity::Error {
@@ -241,7 +241,7 @@ pub fn read_frame(
         // eval's line rules (one function for both): a line eval rejects
         // (a bad field count, an empty 2D box, a non-positive size) is
         // reported and not drawn; the rest of the file is.
-        let mut f = parse_labels(bytes, ScoreField::Required);
+        let mut f = parse_labels_as(bytes, ScoreField::Required, ds.profile);
         let read = crate::eval::files::result_lines(&f, &ds.profile.evaluated_classes());
         for line in &mut f.lines {
             if read.rejected.contains(&line.number) {
@@ -265,7 +265,9 @@ pub fn read_frame(
     else {
         return Err(errors);
     };
-    let verdict = results.as_ref().map(|r| Verdict::of(&labels, r, ds.profile));
+    let verdict = results
+        .as_ref()
+        .map(|r| Verdict::of(&labels, r, ds.profile));
     let (image, canvas) = if source.is_image_file() {
         let path = ds.image_path(id);
         let bytes = std::fs::read(&path).map_err(|e| vec![format!("{}: {e}", path.display())])?;

@@ -7,9 +7,9 @@
 
 use std::collections::HashMap;
 
-use crate::kitti::profile::DatasetProfile;
 use crate::eval::matches::{object_matches, MatchThreshold, Role, Status};
 use crate::eval::{detections_of, ClassSpec, Frame, GroundTruth, Options, OverlapKind};
+use crate::kitti::profile::DatasetProfile;
 use crate::kitti::LabelFile;
 
 /// The assignment of one frame, by label line.
@@ -94,7 +94,11 @@ mod tests {
                 .to_vec(),
             ScoreField::Required,
         );
-        let v = Verdict::of(&labels, &results, crate::kitti::profile::DatasetProfile::kitti());
+        let v = Verdict::of(
+            &labels,
+            &results,
+            crate::kitti::profile::DatasetProfile::kitti(),
+        );
         // Line 2 (lower-case `car`, as the devkit reads it) finds the car of
         // line 1; line 1 scores higher and overlaps nothing; the Van is not
         // an evaluated class; the car of label line 2 is missed.
