@@ -281,7 +281,7 @@ pub fn run(args: &DepthEvalArgs) -> anyhow::Result<Outcome> {
             args.gt.display()
         );
     }
-    if let Some(guess) = crate::kitti::dialect::guess(&ds, &split.ids) {
+    if let Some(guess) = ds.dialect_guess(&split.ids) {
         anyhow::bail!("--gt {}: {}", args.gt.display(), guess.message(ds.profile));
     }
     let mut inputs: Vec<&Path> = vec![args.gt.as_path()];

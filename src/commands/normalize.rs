@@ -54,13 +54,12 @@ pub struct NormalizeArgs {
     pub sizes: ImageSizeArgs,
 }
 
-/// One frame written into `out`, or the problems that kept it out.
-fn write_frame(
-    ds: &Dataset,
-    id: &str,
-    sizes: &ImageSizes,
-    out: &Path,
-) -> Result<(Changes, Vec<f64>), Vec<String>> {
+/// What one frame gave: its changes and the level-reader corner errors of
+/// its roadside boxes, or the problems that kept it out.
+type FrameResult = Result<(Changes, Vec<f64>), Vec<String>>;
+
+/// One frame written into `out`.
+fn write_frame(ds: &Dataset, id: &str, sizes: &ImageSizes, out: &Path) -> FrameResult {
     let frame = load_frame(ds, id, sizes);
     let errors: Vec<String> = frame
         .problems
@@ -149,7 +148,7 @@ pub fn run(args: &NormalizeArgs) -> anyhow::Result<Outcome> {
         std::fs::create_dir_all(out.join(d))
             .with_context(|| format!("{}: cannot create", out.join(d).display()))?;
     }
-    let results: Vec<(String, Result<(Changes, Vec<f64>), Vec<String>>)> = split
+    let results: Vec<(String, FrameResult)> = split
         .ids
         .par_iter()
         .map(|id| (id.clone(), write_frame(&ds, id, &sizes, &out)))

@@ -314,7 +314,7 @@ impl EvalConfig {
         if split.ids.is_empty() {
             anyhow::bail!("split '{}' has no frames", split.name);
         }
-        if let Some(guess) = crate::kitti::dialect::guess(&dataset, &split.ids) {
+        if let Some(guess) = dataset.dialect_guess(&split.ids) {
             anyhow::bail!(
                 "--gt {}: {}",
                 self.gt.display(),

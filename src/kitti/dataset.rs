@@ -9,9 +9,7 @@ use anyhow::Context as _;
 use super::png::read_png_size;
 use crate::kitti::profile::DatasetProfile;
 
-/// The size used for a frame with no PNG, no table row and no
-/// `--image-size`: the most common KITTI size (recording day 2011_09_26).
-pub const DEFAULT_IMAGE_SIZE: (u32, u32) = (1242, 375);
+pub use crate::kitti::profile::DEFAULT_IMAGE_SIZE;
 
 /// The folders of one KITTI split directory (`training/` or `testing/`),
 /// laid out as its profile says.
@@ -113,10 +111,21 @@ impl Dataset {
             }
         }
         let split = ds.split(split)?;
-        if let Some(guess) = crate::kitti::dialect::guess(&ds, &split.ids) {
+        if let Some(guess) = ds.dialect_guess(&split.ids) {
             anyhow::bail!("{}: {}", ds.label_dir.display(), guess.message(profile));
         }
         Ok((ds, split))
+    }
+
+    /// The profile the first label files of `ids` look like, when the
+    /// dataset's own reads them badly ([`crate::kitti::dialect`]).
+    pub fn dialect_guess(&self, ids: &[String]) -> Option<crate::kitti::dialect::DialectGuess> {
+        let files: Vec<Vec<u8>> = ids
+            .iter()
+            .take(crate::kitti::dialect::SAMPLE_FILES)
+            .filter_map(|id| crate::io::read_small(&self.label_path(id)).ok())
+            .collect();
+        crate::kitti::dialect::guess_from(&files, self.profile)
     }
 
     /// The frame's ground-plane file, under a profile with one.

@@ -10,7 +10,6 @@
 use crate::kitti::checks::{check_object, ObjectChecks};
 use crate::kitti::label::{parse_labels_as, LineContent, ScoreField};
 use crate::kitti::profile::DatasetProfile;
-use crate::kitti::Dataset;
 use crate::problem::Severity;
 
 /// |angle| beyond this is outside `[-pi, pi]` (KITTI writes two decimals).
@@ -141,19 +140,10 @@ fn signs(files: &[Vec<u8>]) -> Vec<String> {
     out
 }
 
-/// The profile the sampled files of `ids` look like, when the dataset's
-/// own profile reads them badly and a built-in one reads them cleanly;
-/// `None` otherwise (also when nothing could be read).
-pub fn guess(ds: &Dataset, ids: &[String]) -> Option<DialectGuess> {
-    let files: Vec<Vec<u8>> = ids
-        .iter()
-        .take(SAMPLE_FILES)
-        .filter_map(|id| crate::io::read_small(&ds.label_path(id)).ok())
-        .collect();
-    guess_from(&files, ds.profile)
-}
-
-/// [`guess`] on label files' bytes.
+/// The profile label files (their bytes) look like, when `given` reads
+/// them badly and a built-in one reads them cleanly; `None` otherwise
+/// (also when nothing could be read). [`crate::kitti::Dataset::dialect_guess`]
+/// samples a split's files.
 pub fn guess_from(files: &[Vec<u8>], given: &DatasetProfile) -> Option<DialectGuess> {
     let count = |p: &DatasetProfile| {
         files

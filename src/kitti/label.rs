@@ -6,7 +6,6 @@
 //! (other tokens, spacing, line endings, DontCare lines) byte-identical.
 
 use crate::geometry::{Box3d, Rect};
-use crate::kitti::profile::{DatasetProfile, LabelRules, UnknownClasses};
 use crate::problem::LineProblem;
 
 /// An object class: one name of a dataset's class vocabulary. The
@@ -195,6 +194,108 @@ impl clap::ValueEnum for ObjectClass {
     }
 }
 
+/// What a 16th field of a ground-truth line holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExtraField {
+    /// A score (KITTI tolerates one; the nuScenes export writes one).
+    Score,
+    /// The number of lidar points inside the box (DEVIANT's Waymo
+    /// converter), kept as [`crate::kitti::Label::lidar_points`].
+    LidarPoints,
+}
+
+/// What a label line whose class is outside the vocabulary is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnknownClasses {
+    /// An error of that line (KITTI: the devkit's nine names are all).
+    Error,
+    /// An object no command uses, counted by name and reported once
+    /// (`validate`, `normalize`), never an error: exports carry classes
+    /// the detector is not trained on.
+    Counted,
+}
+
+/// How a dataset writes its label lines where it departs from KITTI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabelRules {
+    /// Class names are matched ignoring ASCII case.
+    pub ignore_case: bool,
+    pub unknown_classes: UnknownClasses,
+    pub extra_field: ExtraField,
+    /// The alpha a dataset writes for "not annotated" (the exports' -10):
+    /// read as `rotation_y - atan2(x, z)` instead, and counted.
+    pub alpha_unknown: Option<f64>,
+    /// rotation_y and alpha beyond `[-pi, pi]` are wrapped into it (and
+    /// counted), not errors (Rope3D writes them in `[-pi/2, 3pi/2)`).
+    pub wrap_angles: bool,
+    /// `truncated` is an integer state 0, 1 or 2, as occlusion is
+    /// (Rope3D), not KITTI's fraction in `[0, 1]`.
+    pub truncation_states: bool,
+    /// Fields 9 and 10 hold length then width (DAIR-V2X's
+    /// label_json2kitti.py writes `h l w`), not KITTI's `w l`.
+    pub length_before_width: bool,
+    /// A line with no 3D box (dimensions all zero or negative) is a 2D-only
+    /// object: kept for what needs only the 2D box, left out of the rest,
+    /// not an error.
+    pub two_d_only: bool,
+}
+
+/// KITTI's label rules: every departure is an error.
+pub const KITTI_LABEL_RULES: LabelRules = LabelRules {
+    ignore_case: false,
+    unknown_classes: UnknownClasses::Error,
+    extra_field: ExtraField::Score,
+    alpha_unknown: None,
+    wrap_angles: false,
+    truncation_states: false,
+    length_before_width: false,
+    two_d_only: false,
+};
+
+/// What the label reader takes of a dataset's conventions
+/// ([`crate::kitti::profile::DatasetProfile`] is one; [`KittiDialect`] is
+/// KITTI's, for callers without a profile).
+pub trait LabelDialect {
+    fn dialect_name(&self) -> &str;
+    /// KITTI's own (its messages and rules are the devkit's).
+    fn is_kitti_dialect(&self) -> bool;
+    /// The class a line's type is read as.
+    fn class_of_written(&self, name: &str) -> Option<ObjectClass>;
+    /// The class names, for messages.
+    fn vocabulary(&self) -> Vec<&'static str>;
+    /// The class of regions, not objects (KITTI's DontCare).
+    fn dont_care_class(&self) -> Option<ObjectClass>;
+    fn label_rules(&self) -> &LabelRules;
+}
+
+/// KITTI's label dialect: its nine names as written, its rules.
+#[derive(Debug, Clone, Copy)]
+pub struct KittiDialect;
+
+impl LabelDialect for KittiDialect {
+    fn dialect_name(&self) -> &str {
+        "kitti"
+    }
+    fn is_kitti_dialect(&self) -> bool {
+        true
+    }
+    fn class_of_written(&self, name: &str) -> Option<ObjectClass> {
+        ObjectClass::KITTI
+            .iter()
+            .find(|c| c.name() == name)
+            .copied()
+    }
+    fn vocabulary(&self) -> Vec<&'static str> {
+        ObjectClass::KITTI.iter().map(|c| c.name()).collect()
+    }
+    fn dont_care_class(&self) -> Option<ObjectClass> {
+        Some(ObjectClass::DONT_CARE)
+    }
+    fn label_rules(&self) -> &LabelRules {
+        &KITTI_LABEL_RULES
+    }
+}
+
 /// Field names in file order, as the devkit's readme names them.
 pub const FIELD_NAMES: [&str; 16] = [
     "type",
@@ -276,6 +377,9 @@ pub struct LabelLine {
     pub content: LineContent,
 }
 
+// One value per line, read once: boxing the label would cost an
+// allocation per object for no saving (a blank line is rare).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum LineContent {
     /// Empty or whitespace only.
@@ -332,14 +436,14 @@ impl ReadNotes {
 
     /// What the profile's label rules read differently from the files, said
     /// once for the root (the profile's name says why).
-    pub fn describe(&self, profile: &DatasetProfile) -> Vec<String> {
+    pub fn describe(&self, dialect: &dyn LabelDialect) -> Vec<String> {
         let n = self;
         let mut out = Vec::new();
-        let p = &profile.name;
+        let p = dialect.dialect_name();
         if n.alpha_recomputed > 0 {
             out.push(format!(
                 "profile {p}: alpha {} (not annotated) read as rotation_y - atan2(x, z) on {} lines",
-                crate::limits::num(profile.labels.alpha_unknown.unwrap_or(f64::NAN)),
+                crate::limits::num(dialect.label_rules().alpha_unknown.unwrap_or(f64::NAN)),
                 n.alpha_recomputed
             ));
         }
@@ -440,14 +544,14 @@ pub enum ScoreField {
 /// Parses a label or result file as KITTI writes them
 /// ([`parse_labels_as`] with KITTI's profile).
 pub fn parse_labels(bytes: Vec<u8>, score: ScoreField) -> LabelFile {
-    parse_labels_as(bytes, score, DatasetProfile::kitti())
+    parse_labels_as(bytes, score, &KittiDialect)
 }
 
 /// Parses a label or result file under a profile's label rules (class
 /// names, the 16th field, the alpha mark, rotation_y wrapping, 2D-only
 /// rows). Never fails: lines that cannot be read become
 /// [`LineContent::Invalid`] with a problem naming line and field.
-pub fn parse_labels_as(bytes: Vec<u8>, score: ScoreField, profile: &DatasetProfile) -> LabelFile {
+pub fn parse_labels_as(bytes: Vec<u8>, score: ScoreField, profile: &dyn LabelDialect) -> LabelFile {
     let mut lines = Vec::new();
     let mut notes = ReadNotes::default();
     let mut problems = Vec::new();
@@ -528,7 +632,7 @@ fn parse_line(
     (start, end): (usize, usize),
     number: usize,
     score: ScoreField,
-    profile: &DatasetProfile,
+    profile: &dyn LabelDialect,
     problems: &mut Vec<LineProblem>,
     notes: &mut ReadNotes,
 ) -> LineContent {
@@ -589,28 +693,30 @@ fn parse_line(
     // (another profile's Bus is no KITTI class).
     let class = profile.class_of_written(&class_name);
     if class.is_none() {
-        match profile.labels.unknown_classes {
-            UnknownClasses::Error if profile.is_kitti() => problems.push(LineProblem::error(
-                "class",
-                line,
-                Some("type"),
-                format!(
-                    "unknown class '{class_name}' (KITTI classes: {})",
-                    ObjectClass::KITTI
-                        .iter()
-                        .map(|c| c.name())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            )),
+        match profile.label_rules().unknown_classes {
+            UnknownClasses::Error if profile.is_kitti_dialect() => {
+                problems.push(LineProblem::error(
+                    "class",
+                    line,
+                    Some("type"),
+                    format!(
+                        "unknown class '{class_name}' (KITTI classes: {})",
+                        ObjectClass::KITTI
+                            .iter()
+                            .map(|c| c.name())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ))
+            }
             UnknownClasses::Error => problems.push(LineProblem::error(
                 "class",
                 line,
                 Some("type"),
                 format!(
                     "unknown class '{class_name}' (classes of profile {}: {})",
-                    profile.name,
-                    profile.class_names().join(", ")
+                    profile.dialect_name(),
+                    profile.vocabulary().join(", ")
                 ),
             )),
             UnknownClasses::Counted => {
@@ -648,7 +754,7 @@ fn parse_line(
         return LineContent::Invalid;
     }
     let lidar_field = score == ScoreField::Optional
-        && profile.labels.extra_field == crate::kitti::profile::ExtraField::LidarPoints;
+        && profile.label_rules().extra_field == ExtraField::LidarPoints;
     let mut label = Label {
         class_name,
         class,
@@ -668,7 +774,12 @@ fn parse_line(
         two_d_only: false,
         truncation_state: false,
     };
-    apply_label_rules(&mut label, &profile.labels, profile.dont_care, notes);
+    apply_label_rules(
+        &mut label,
+        profile.label_rules(),
+        profile.dont_care_class(),
+        notes,
+    );
     LineContent::Object { label, spans }
 }
 

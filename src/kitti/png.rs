@@ -41,6 +41,37 @@ pub fn read_png_size(path: &std::path::Path) -> Result<(u32, u32), String> {
     png_size(&buf[..n])
 }
 
+/// Whether a file extension names a JPEG (profiles whose images are
+/// `.jpg`, as Rope3D's and DAIR-V2X's).
+pub fn is_jpeg_ext(ext: &str) -> bool {
+    ext.eq_ignore_ascii_case("jpg") || ext.eq_ignore_ascii_case("jpeg")
+}
+
+/// Reads the size of an image whose kind is not known from its name:
+/// the decoder is chosen from the first bytes, not the extension (the
+/// Rope3D toolkit's demo image is PNG data named `.jpg`). `true` with a
+/// PNG.
+pub fn read_image_size(path: &std::path::Path) -> Result<((u32, u32), bool), String> {
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| e.to_string())?
+        .with_guessed_format()
+        .map_err(|e| e.to_string())?;
+    let format = reader.format();
+    if format == Some(image::ImageFormat::Png) {
+        return read_png_size(path).map(|s| (s, true));
+    }
+    if format != Some(image::ImageFormat::Jpeg) {
+        return Err("neither a PNG nor a JPEG file".into());
+    }
+    let (w, h) = reader
+        .into_dimensions()
+        .map_err(|e| format!("not a readable JPEG file: {e}"))?;
+    if w == 0 || h == 0 {
+        return Err(format!("JPEG header gives an invalid size {w}x{h}"));
+    }
+    Ok(((w, h), false))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,35 +104,4 @@ mod tests {
         bad[12..16].copy_from_slice(b"IDAT");
         assert!(png_size(&bad).unwrap_err().contains("IHDR"));
     }
-}
-
-/// Whether a file extension names a JPEG (profiles whose images are
-/// `.jpg`, as Rope3D's and DAIR-V2X's).
-pub fn is_jpeg_ext(ext: &str) -> bool {
-    ext.eq_ignore_ascii_case("jpg") || ext.eq_ignore_ascii_case("jpeg")
-}
-
-/// Reads the size of an image whose kind is not known from its name:
-/// the decoder is chosen from the first bytes, not the extension (the
-/// Rope3D toolkit's demo image is PNG data named `.jpg`). `true` with a
-/// PNG.
-pub fn read_image_size(path: &std::path::Path) -> Result<((u32, u32), bool), String> {
-    let reader = image::ImageReader::open(path)
-        .map_err(|e| e.to_string())?
-        .with_guessed_format()
-        .map_err(|e| e.to_string())?;
-    let format = reader.format();
-    if format == Some(image::ImageFormat::Png) {
-        return read_png_size(path).map(|s| (s, true));
-    }
-    if format != Some(image::ImageFormat::Jpeg) {
-        return Err("neither a PNG nor a JPEG file".into());
-    }
-    let (w, h) = reader
-        .into_dimensions()
-        .map_err(|e| format!("not a readable JPEG file: {e}"))?;
-    if w == 0 || h == 0 {
-        return Err(format!("JPEG header gives an invalid size {w}x{h}"));
-    }
-    Ok(((w, h), false))
 }

@@ -109,63 +109,7 @@ pub struct WrittenName {
     pub class: ObjectClass,
 }
 
-/// What a 16th field of a ground-truth line holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ExtraField {
-    /// A score (KITTI tolerates one; the nuScenes export writes one).
-    Score,
-    /// The number of lidar points inside the box (DEVIANT's Waymo
-    /// converter), kept as [`crate::kitti::Label::lidar_points`].
-    LidarPoints,
-}
-
-/// What a label line whose class is outside the vocabulary is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum UnknownClasses {
-    /// An error of that line (KITTI: the devkit's nine names are all).
-    Error,
-    /// An object no command uses, counted by name and reported once
-    /// (`validate`, `normalize`), never an error: exports carry classes
-    /// the detector is not trained on.
-    Counted,
-}
-
-/// How a dataset writes its label lines where it departs from KITTI.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LabelRules {
-    /// Class names are matched ignoring ASCII case.
-    pub ignore_case: bool,
-    pub unknown_classes: UnknownClasses,
-    pub extra_field: ExtraField,
-    /// The alpha a dataset writes for "not annotated" (the exports' -10):
-    /// read as `rotation_y - atan2(x, z)` instead, and counted.
-    pub alpha_unknown: Option<f64>,
-    /// rotation_y and alpha beyond `[-pi, pi]` are wrapped into it (and
-    /// counted), not errors (Rope3D writes them in `[-pi/2, 3pi/2)`).
-    pub wrap_angles: bool,
-    /// `truncated` is an integer state 0, 1 or 2, as occlusion is
-    /// (Rope3D), not KITTI's fraction in `[0, 1]`.
-    pub truncation_states: bool,
-    /// Fields 9 and 10 hold length then width (DAIR-V2X's
-    /// label_json2kitti.py writes `h l w`), not KITTI's `w l`.
-    pub length_before_width: bool,
-    /// A line with no 3D box (dimensions all zero or negative) is a 2D-only
-    /// object: kept for what needs only the 2D box, left out of the rest,
-    /// not an error.
-    pub two_d_only: bool,
-}
-
-/// KITTI's label rules: every departure is an error.
-pub const KITTI_LABEL_RULES: LabelRules = LabelRules {
-    ignore_case: false,
-    unknown_classes: UnknownClasses::Error,
-    extra_field: ExtraField::Score,
-    alpha_unknown: None,
-    wrap_angles: false,
-    truncation_states: false,
-    length_before_width: false,
-    two_d_only: false,
-};
+pub use crate::kitti::label::{ExtraField, LabelRules, UnknownClasses, KITTI_LABEL_RULES};
 
 /// A dataset's conventions.
 #[derive(Debug, Clone, PartialEq)]
@@ -205,6 +149,11 @@ pub struct DatasetProfile {
     /// besides the overall figures: `eval`'s default `--depth-ranges`.
     pub distance_ranges: Vec<(f64, f64)>,
 }
+
+/// The size used for a frame with no image, no table row and no
+/// `--image-size` under KITTI's profile: the most common KITTI size
+/// (recording day 2011_09_26).
+pub const DEFAULT_IMAGE_SIZE: (u32, u32) = (1242, 375);
 
 /// KITTI's difficulty limits, from the devkit's `MIN_HEIGHT = {40, 25,
 /// 25}`, `MAX_OCCLUSION = {0, 1, 2}`, `MAX_TRUNCATION = {0.15, 0.3, 0.5}`.
@@ -309,7 +258,7 @@ static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
         ],
         difficulty: KITTI_DIFFICULTY,
         calibration: CalibrationForm::KittiObject,
-        default_image_size: crate::kitti::dataset::DEFAULT_IMAGE_SIZE,
+        default_image_size: DEFAULT_IMAGE_SIZE,
         ground_dir: None,
         distance_ranges: Vec::new(),
     }
@@ -477,5 +426,26 @@ mod tests {
         assert!(ObjectClass::intern("two words").is_err());
         assert!(ObjectClass::intern("").is_err());
         assert!(DatasetProfile::kitti().class(bus).is_none());
+    }
+}
+
+impl crate::kitti::label::LabelDialect for DatasetProfile {
+    fn dialect_name(&self) -> &str {
+        &self.name
+    }
+    fn is_kitti_dialect(&self) -> bool {
+        self.is_kitti()
+    }
+    fn class_of_written(&self, name: &str) -> Option<ObjectClass> {
+        DatasetProfile::class_of_written(self, name)
+    }
+    fn vocabulary(&self) -> Vec<&'static str> {
+        self.class_names()
+    }
+    fn dont_care_class(&self) -> Option<ObjectClass> {
+        self.dont_care
+    }
+    fn label_rules(&self) -> &LabelRules {
+        &self.labels
     }
 }

@@ -469,9 +469,7 @@ impl ProfileFile {
             let mut levels = [(0.0, 0, 0.0); 3];
             for (i, level) in levels.iter_mut().enumerate() {
                 let (h, o, t) = (d.min_height[i], d.max_occlusion[i], d.max_truncation[i]);
-                if !(h.is_finite() && h >= 0.0)
-                    || !(0..=3).contains(&o)
-                    || !(0.0..=2.0).contains(&t)
+                if !(h.is_finite() && h >= 0.0 && (0..=3).contains(&o) && (0.0..=2.0).contains(&t))
                 {
                     return Err(format!(
                         "difficulty: level {i} ({h}, {o}, {t}) needs a height >= 0, an occlusion 0..=3 and a truncation in [0, 2] (a fraction, or a state 0..=2)"

@@ -360,7 +360,7 @@ pub fn run(args: &ShowArgs) -> anyhow::Result<Outcome> {
     // A frame listed twice is drawn once.
     let mut seen = std::collections::HashSet::new();
     ids.retain(|id| seen.insert(id.clone()));
-    if let Some(guess) = crate::kitti::dialect::guess(&ds, &ids) {
+    if let Some(guess) = ds.dialect_guess(&ids) {
         anyhow::bail!("{}: {}", ds.label_dir.display(), guess.message(ds.profile));
     }
     for (flag, dir) in [("--labels", &args.labels), ("--pred", &args.pred)] {

@@ -1,0 +1,49 @@
+"""dataset= through the package: the profile's fixture roots read as the
+CLI reads them."""
+
+from pathlib import Path
+
+import pytest
+
+import kitti_prep
+
+REPO = Path(__file__).resolve().parents[2]
+NUSC = REPO / "fixtures/datasets/nuscenes/mini_train"
+WAYMO = REPO / "fixtures/datasets/waymo/validation"
+
+
+def test_a_dataset_under_a_profile_reads_its_classes_and_sizes():
+    ds = kitti_prep.Dataset(WAYMO, REPO / "fixtures/datasets/waymo/ImageSets/val.txt",
+                            dataset="waymo", load_images=False)
+    assert len(ds) == 4
+    # The profile's heatmap classes, read from its vocabulary.
+    assert ds.classes == ("Pedestrian", "Car", "Cyclist")
+    image, targets, info = ds[0]
+    assert image is None
+    # The PNG's own size, not the profile's default 1920x1280.
+    assert tuple(info["img_size"].tolist()) == (1242, 375)
+    assert info["frame"] == "000000"
+    assert info["num_objects"] >= 1
+
+
+def test_a_root_under_the_wrong_profile_names_the_right_one(tmp_path):
+    split = tmp_path / "all.txt"
+    split.write_text("".join(f.stem + "\n" for f in sorted((NUSC / "label_2").iterdir())))
+    with pytest.raises(ValueError, match="try --dataset nuscenes"):
+        kitti_prep.Dataset(NUSC, split, load_images=False)
+    ds = kitti_prep.Dataset(NUSC, split, dataset="nuscenes", load_images=False)
+    assert len(ds) == 4
+
+
+def test_evaluate_under_a_profile_scores_what_the_cli_scores(tmp_path):
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    for f in (NUSC / "label_2").iterdir():
+        rows = [" ".join(l.split()[:15]) + " 0.9" for l in f.read_text().splitlines() if l.strip()]
+        (pred / f.name).write_text("".join(r + "\n" for r in rows))
+    r = kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscenes", recall_points="exact")
+    assert r["Car"]["2d"]["0.7"]["ap40"] == [100.0, 100.0, 100.0]
+    # The profile's distance ranges come with it.
+    assert "by_range" in r
+    with pytest.raises(ValueError, match="no such profile"):
+        kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscene")
