@@ -233,6 +233,7 @@ fn read_frames(
             let results = args.pred.as_deref().map(|dir| {
                 let mut loaded = load_results(dir, id, classes, ds.profile);
                 problems.append(&mut loaded.problems);
+                loaded.detections = truth.level_detections(std::mem::take(&mut loaded.detections));
                 loaded
             });
             let camera = if centre {

@@ -12,7 +12,7 @@ use crate::errln;
 use crate::geometry::ground::parse_denorm;
 use crate::geometry::projection::Divisor;
 use crate::io::{check_output, OutputKind, StagingDir};
-use crate::kitti::frame::{dataset_inputs, load_frame};
+use crate::kitti::frame::{dataset_inputs, load_frame_as, Levelling};
 use crate::kitti::normalize::{
     level_reader_error, normalize_calib, normalize_labels, y_axis_up, Changes,
 };
@@ -60,7 +60,8 @@ type FrameResult = Result<(Changes, Vec<f64>), Vec<String>>;
 
 /// One frame written into `out`.
 fn write_frame(ds: &Dataset, id: &str, sizes: &ImageSizes, out: &Path) -> FrameResult {
-    let frame = load_frame(ds, id, sizes);
+    // As written: the boxes go out in the files' camera frame.
+    let frame = load_frame_as(ds, id, sizes, Levelling::AsWritten);
     let errors: Vec<String> = frame
         .problems
         .iter()

@@ -300,8 +300,9 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
         let mut det_rows: Vec<Vec<usize>> = Vec::with_capacity(ids.len());
         for (f, (l, t)) in loaded.into_iter().zip(&truth).enumerate() {
             problems.extend(l.problems);
-            let mut rows_here = Vec::with_capacity(l.detections.len());
-            for (d, &line) in l.detections.iter().zip(&l.lines) {
+            let detections = t.level_detections(l.detections);
+            let mut rows_here = Vec::with_capacity(detections.len());
+            for (d, &line) in detections.iter().zip(&l.lines) {
                 rows_here.push(table.rows.len());
                 table.rows.push(ObjectRow {
                     source,
@@ -325,7 +326,7 @@ pub fn load(args: &ServeArgs) -> anyhow::Result<State> {
             det_rows.push(rows_here);
             frames.push(Frame {
                 ground_truth: t.ground_truth.clone(),
-                detections: l.detections,
+                detections,
             });
         }
         problems.extend(results_outside_split(dir, &split)?);

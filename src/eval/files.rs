@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use crate::eval::{detections_of, Detection, GroundTruth};
+use crate::geometry::ground::GroundPlane;
 use crate::kitti::calib::parse_calib_as;
 use crate::kitti::dataset::Split;
 use crate::kitti::label::{parse_labels_as, ScoreField};
@@ -31,9 +32,27 @@ pub fn imagesets_for(gt: &Path, profile: &DatasetProfile) -> Option<PathBuf> {
 
 /// One frame's ground truth as read: the objects with their line numbers.
 pub struct LoadedTruth {
+    /// Under a profile with ground planes, in the frame's levelled camera
+    /// frame (`geometry::ground`), as its detections are compared.
     pub ground_truth: Vec<GroundTruth>,
     pub lines: Vec<usize>,
     pub problems: Vec<Problem>,
+    /// The frame's ground plane, under a profile with them.
+    pub plane: Option<GroundPlane>,
+}
+
+impl LoadedTruth {
+    /// The frame's detections as its ground truth is compared: in its
+    /// levelled camera frame where it has a tilted ground plane, so that
+    /// the BEV and 3D overlaps are taken on that plane.
+    pub fn level_detections(&self, mut detections: Vec<Detection>) -> Vec<Detection> {
+        if let Some(plane) = self.plane.filter(|p| !p.is_level()) {
+            for d in &mut detections {
+                d.box3d = plane.level_box(&d.box3d);
+            }
+        }
+        detections
+    }
 }
 
 /// One frame's detections from one result folder, with line numbers.
@@ -75,7 +94,18 @@ pub fn load_truth(gt_dir: &Path, id: &str, profile: &DatasetProfile) -> LoadedTr
         ground_truth: Vec::new(),
         lines: Vec::new(),
         problems: Vec::new(),
+        plane: None,
     };
+    if let Some(dir) = &profile.ground_dir {
+        let data_dir = gt_dir.parent().unwrap_or(Path::new("."));
+        let path = data_dir
+            .join(dir)
+            .join(format!("{id}.{}", profile.layout.text_ext));
+        match crate::kitti::frame::read_ground(&path) {
+            Ok(p) => out.plane = Some(p),
+            Err(msg) => out.problems.push(error(&path, id, "ground_plane", msg)),
+        }
+    }
     let gt_path = gt_dir.join(format!("{id}.{}", profile.layout.text_ext));
     match read_labels(&gt_path, ScoreField::Optional, profile) {
         Ok(Some(f)) => {
@@ -94,6 +124,12 @@ pub fn load_truth(gt_dir: &Path, id: &str, profile: &DatasetProfile) -> LoadedTr
                 let g = GroundTruth::from_label(&Label {
                     class: Some(class),
                     ..l.clone()
+                })
+                .map(|mut g| {
+                    if let Some(plane) = out.plane.filter(|p| !p.is_level()) {
+                        g.box3d = plane.level_box(&g.box3d);
+                    }
+                    g
                 });
                 out.ground_truth.extend(g);
                 out.lines.push(n);

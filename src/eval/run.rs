@@ -273,7 +273,7 @@ fn assemble_run(
         }
         frames.push(Frame {
             ground_truth: t.ground_truth.clone(),
-            detections: l.detections,
+            detections: t.level_detections(l.detections),
         });
         det_lines.push(l.lines);
     }

@@ -204,7 +204,19 @@ pub fn box_geometry(b: &Box3d, cam: &Camera, p2_offset: [f64; 3], box_h: f64) ->
         dz_max: dz,
         tan_beta: t,
         box_h,
-        depths: FormulaDepths::compute(fv, box_h, b.h, dz, t).shifted(-p2_offset[2]),
+        // The formulas need an upright camera, `P = K [I | t]` with fv > 0:
+        // a levelled roadside camera (P's third row not (0, 0, 1)) or a
+        // y-up one has no geometric depth (docs/targets.md).
+        depths: if cam.is_upright() {
+            FormulaDepths::compute(fv, box_h, b.h, dz, t).shifted(-p2_offset[2])
+        } else {
+            FormulaDepths {
+                full: None,
+                v1: None,
+                v2: None,
+                exact: None,
+            }
+        },
         case: GeometricCase::of_label(b, p2_offset),
     }
 }

@@ -109,6 +109,40 @@ impl GroundPlane {
         local.map(|p| c + r * p)
     }
 
+    /// The box in the levelled frame: its bottom centre `R_L^T C` and yaw
+    /// [`GroundPlane::levelled_yaw`]; KITTI's corners of it, taken back by
+    /// `R_L`, are [`GroundPlane::box_corners`].
+    pub fn level_box(&self, b: &Box3d) -> Box3d {
+        let c = self.levelling().transpose() * Vector3::new(b.x, b.y, b.z);
+        Box3d {
+            x: c.x,
+            y: c.y,
+            z: c.z,
+            ry: self.levelled_yaw(b.ry),
+            ..*b
+        }
+    }
+
+    /// A camera's 3x4 matrix (row-major) for points of the levelled frame:
+    /// `P · [R_L 0; 0 1]`, which projects a levelled point where `P`
+    /// projects the camera-frame point.
+    pub fn level_projection(&self, p: &[f64; 12]) -> [f64; 12] {
+        let r = self.levelling();
+        let mut out = *p;
+        for row in 0..3 {
+            for col in 0..3 {
+                out[row * 4 + col] = (0..3).map(|k| p[row * 4 + k] * r[(k, col)]).sum();
+            }
+        }
+        out
+    }
+
+    /// Whether the plane is the level camera's (its normal within 1e-9 of
+    /// `(0, -1, 0)`): nothing to level.
+    pub fn is_level(&self) -> bool {
+        (self.normal[0].abs() + (self.normal[1] + 1.0).abs() + self.normal[2].abs()) < 1e-9
+    }
+
     /// Signed height of a camera-frame point above the plane.
     pub fn height_of(&self, p: &Vector3<f64>) -> f64 {
         Vector3::from(self.normal).dot(p) + self.d
@@ -195,6 +229,73 @@ mod tests {
         let heading = Vector3::new(b.ry.cos(), 0.0, -b.ry.sin());
         let on_ground = (heading - up * heading.dot(&up)).normalize();
         assert!(close(&(c[0] - c[3]).normalize(), &on_ground));
+    }
+
+    #[test]
+    fn the_levelled_box_and_camera_project_where_the_ground_box_does() {
+        let g =
+            GroundPlane::from_denorm([-0.01091203, -0.9771157, -0.2124285, 7.0043797493]).unwrap();
+        let p = [
+            2763.18, 0.0, 970.57, 0.0, 0.0, 2946.6, 550.71, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ];
+        let b = car();
+        let levelled = g.level_box(&b);
+        let lp = g.level_projection(&p);
+        let project = |m: &[f64; 12], c: &Vector3<f64>| {
+            let w = m[8] * c.x + m[9] * c.y + m[10] * c.z + m[11];
+            [
+                (m[0] * c.x + m[1] * c.y + m[2] * c.z + m[3]) / w,
+                (m[4] * c.x + m[5] * c.y + m[6] * c.z + m[7]) / w,
+            ]
+        };
+        let on_ground = g.box_corners(&b);
+        let kitti = crate::geometry::box_corners(&levelled);
+        for (a, l) in on_ground.iter().zip(&kitti) {
+            let (pa, pl) = (project(&p, a), project(&lp, l));
+            assert!((pa[0] - pl[0]).abs() < 1e-9 && (pa[1] - pl[1]).abs() < 1e-9);
+        }
+        // In the levelled frame the box stands level: its bottom corners
+        // share the bottom centre's y.
+        for k in 0..4 {
+            assert!((kitti[k].y - levelled.y).abs() < 1e-9);
+        }
+        assert!(!g.is_level() && GroundPlane::level(1.65).is_level());
+    }
+
+    /// What the paper's Eq. 1 (depth = f H / h) measures under a camera
+    /// pitched down by theta: a box standing on the ground, its vertical
+    /// edges along the ground normal, projects a height of about
+    /// `f H cos(theta) / z` near the principal point, so `f H / h` is the
+    /// camera depth divided by `cos(theta)` (docs/targets.md).
+    #[test]
+    fn eq1_under_a_pitched_camera_reads_the_depth_over_cos_theta() {
+        for theta_deg in [0.0f64, 5.0, 12.0, 20.0] {
+            let t = theta_deg.to_radians();
+            // Normal up in a camera pitched down by theta: (0, -cos, -sin).
+            let g = GroundPlane::from_denorm([0.0, -t.cos(), -t.sin(), 7.0]).unwrap();
+            let f = 2000.0;
+            let (h_box, z) = (0.5, 60.0);
+            // A thin post standing on the ground straight ahead: its bottom
+            // on the optical axis at depth z.
+            let post = Box3d {
+                h: h_box,
+                w: 0.01,
+                l: 0.01,
+                x: 0.0,
+                y: 0.0,
+                z,
+                ry: 0.0,
+            };
+            let c = g.box_corners(&post);
+            let v = |p: &Vector3<f64>| f * p.y / p.z;
+            let h_px = (v(&c[0]) - v(&c[4])).abs();
+            let eq1 = f * h_box / h_px;
+            let expected = z / t.cos();
+            assert!(
+                (eq1 - expected).abs() / expected < 0.01,
+                "{theta_deg} deg: f H / h = {eq1}, z / cos = {expected}"
+            );
+        }
     }
 
     #[test]

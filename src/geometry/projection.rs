@@ -44,6 +44,15 @@ impl Camera {
         Camera::new(Matrix3x4::from_row_slice(values), divisor)
     }
 
+    /// Whether the camera is `K [I | t]` with `fv > 0` (KITTI's form): the
+    /// form the geometric depth formulas and `fu`/`fv`/`cu`/`cv` assume.
+    pub fn is_upright(&self) -> bool {
+        self.p[(2, 0)] == 0.0
+            && self.p[(2, 1)] == 0.0
+            && self.p[(1, 0)] == 0.0
+            && self.p[(1, 1)] > 0.0
+    }
+
     pub fn fu(&self) -> f64 {
         self.p[(0, 0)]
     }

@@ -1,6 +1,7 @@
 //! Reading one frame (label, calib, image size) with every problem located,
 //! shared by the subcommands, the trainer and the Python package. One frame's failure never stops the others.
 
+use crate::geometry::ground::{parse_denorm, GroundPlane};
 use crate::kitti::calib::parse_calib_as;
 use crate::kitti::checks::object_errors;
 use crate::kitti::label::{parse_labels_as, ScoreField};
@@ -87,8 +88,30 @@ pub fn dataset_inputs(
     inputs
 }
 
-/// Reads and parses the label, calib and image size of frame `id`.
+/// Reads and parses the label, calib and image size of frame `id`; under a
+/// profile with ground planes, in the frame's levelled camera frame
+/// ([`level_frame`]).
 pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
+    load_frame_as(ds, id, sizes, Levelling::Levelled)
+}
+
+/// Whether [`load_frame_as`] takes a roadside frame into its levelled
+/// camera frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Levelling {
+    /// What every command reads (the boxes stand on the plane).
+    Levelled,
+    /// The files' own camera frame (`normalize` writes it back as read).
+    AsWritten,
+}
+
+/// [`load_frame`], levelled or as written.
+pub fn load_frame_as(
+    ds: &Dataset,
+    id: &str,
+    sizes: &ImageSizes,
+    levelling: Levelling,
+) -> LoadedFrame {
     let mut problems = Vec::new();
     let label_path = ds.label_path(id);
     let labels = match crate::io::read_small(&label_path) {
@@ -131,6 +154,22 @@ pub fn load_frame(ds: &Dataset, id: &str, sizes: &ImageSizes) -> LoadedFrame {
             None
         }
     };
+    // Roadside profiles: the frame taken into its ground plane's levelled
+    // camera frame, where every box stands level (geometry::ground).
+    let mut labels = labels;
+    let mut calib = calib;
+    if let Some(path) = ds.ground_path(id) {
+        match read_ground(&path) {
+            Ok(plane) => {
+                if let (Some(l), Some(c), Levelling::Levelled) =
+                    (labels.as_mut(), calib.as_mut(), levelling)
+                {
+                    level_frame(l, c, &plane);
+                }
+            }
+            Err(msg) => problems.push(located(Severity::Error, "ground_plane", &path, id, msg)),
+        }
+    }
     let size = match sizes.size_of(ds, id) {
         Ok(s) => Some(s),
         Err(msg) => {
@@ -167,4 +206,36 @@ fn located(
     let mut p = Problem::new(severity, check, Some(path), msg);
     p.frame = Some(id.to_string());
     p
+}
+
+/// A frame's ground plane (`denorm`), or what is wrong with it.
+pub fn read_ground(path: &std::path::Path) -> Result<GroundPlane, String> {
+    let bytes = crate::io::read_small(path).map_err(|e| io_message("ground-plane file", &e))?;
+    let text =
+        String::from_utf8(bytes).map_err(|_| "ground-plane file is not UTF-8 text".to_string())?;
+    parse_denorm(&text)
+}
+
+/// Takes a frame into the levelled camera frame of `plane`: each object's
+/// bottom centre and yaw ([`GroundPlane::level_box`]) and every camera
+/// matrix ([`GroundPlane::level_projection`]), so that the corners of the
+/// KITTI boxes project where the boxes standing on the plane do. The 2D
+/// boxes, alpha and the other matrices are image or sensor facts and stay.
+/// A level plane changes nothing.
+pub fn level_frame(labels: &mut LabelFile, calib: &mut Calib, plane: &GroundPlane) {
+    if plane.is_level() {
+        return;
+    }
+    for line in &mut labels.lines {
+        if let crate::kitti::label::LineContent::Object { label, .. } = &mut line.content {
+            if label.two_d_only || label.is_dontcare() {
+                continue;
+            }
+            let b = plane.level_box(&label.box3d());
+            (label.x, label.y, label.z, label.ry) = (b.x, b.y, b.z, b.ry);
+        }
+    }
+    for p in calib.p.iter_mut().flatten() {
+        *p = plane.level_projection(p);
+    }
 }

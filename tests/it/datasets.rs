@@ -522,9 +522,12 @@ fn rope3d_demo_corners_match_the_toolkit() {
         &std::fs::read(repo().join("fixtures/datasets/rope3d/toolkit_corners.json")).unwrap(),
     )
     .unwrap();
+    // The toolkit's plane is the file's (our reading of it is checked in
+    // geometry::ground's tests).
     let plane: GroundPlane =
         parse_denorm(&std::fs::read_to_string(root.join(format!("denorm/{demo}.txt"))).unwrap())
             .unwrap();
+    assert!(!plane.is_level());
     let profile = DatasetProfile::built_in("rope3d").unwrap();
     let ds = Dataset::open_as(&root, profile).unwrap();
     let frame = load_frame(&ds, demo, &ImageSizes::default());
@@ -535,13 +538,15 @@ fn rope3d_demo_corners_match_the_toolkit() {
     for o in toolkit["objects"].as_array().unwrap() {
         let line = o["line"].as_u64().unwrap() as usize;
         let (_, l) = labels.objects().find(|(n, _)| *n == line).unwrap();
-        // The toolkit takes ry as written (unwrapped); ours is wrapped,
-        // the same heading.
-        let corners = plane.box_corners(&l.box3d());
+        // The frame is read levelled: the KITTI corners of its levelled
+        // box, projected with its levelled P2, are where the toolkit puts
+        // the corners of the box standing on the plane. (The toolkit takes
+        // ry as written, unwrapped; ours is wrapped: the same heading.)
+        let corners = kitti_prep::geometry::box_corners(&l.box3d());
         for (k, c) in corners.iter().enumerate() {
-            let w = p2[8] * c.x + p2[9] * c.y + p2[10] * c.z;
-            let u = (p2[0] * c.x + p2[1] * c.y + p2[2] * c.z) / w;
-            let v = (p2[4] * c.x + p2[5] * c.y + p2[6] * c.z) / w;
+            let w = p2[8] * c.x + p2[9] * c.y + p2[10] * c.z + p2[11];
+            let u = (p2[0] * c.x + p2[1] * c.y + p2[2] * c.z + p2[3]) / w;
+            let v = (p2[4] * c.x + p2[5] * c.y + p2[6] * c.z + p2[7]) / w;
             let fl = &o["ground_float_uv"][k];
             let (fu, fv) = (fl[0].as_f64().unwrap(), fl[1].as_f64().unwrap());
             assert!(
@@ -634,4 +639,66 @@ fn normalize_refuses_an_output_inside_its_input() {
     ]));
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(r.stderr.contains("--out"), "{}", r.stderr);
+}
+
+/// The IoU of each 3D object's annotated box with its projected 3D box on
+/// the Rope3D demo frame, read under `profile`.
+fn demo_ious(profile: &'static DatasetProfile) -> Vec<f64> {
+    use kitti_prep::geometry::iou::iou_2d;
+    use kitti_prep::geometry::projection::{project_box, ClipMode, Divisor};
+    let root = repo().join("fixtures/datasets/rope3d/training");
+    let demo = "148711_yz2n151d20211124air_420_1637216135_1637217683_60_obstacle";
+    let ds = Dataset::open_as(&root, profile).unwrap();
+    let frame = load_frame(&ds, demo, &ImageSizes::default());
+    let p = frame.parts().unwrap();
+    let cam = p.calib.camera(Divisor::Homogeneous).unwrap();
+    let mut ious: Vec<f64> = p
+        .labels
+        .objects()
+        .filter(|(_, l)| !l.two_d_only && l.box3d().has_volume())
+        .filter_map(|(_, l)| {
+            let r = project_box(&l.box3d(), &cam, p.size.0, p.size.1, ClipMode::Hull, 0.1).rect?;
+            Some(iou_2d(&r, &l.bbox))
+        })
+        .collect();
+    ious.sort_by(f64::total_cmp);
+    ious
+}
+
+#[test]
+fn rope3d_boxes_stand_on_the_ground_plane_in_every_command() {
+    // The annotated 2D boxes of the demo frame are the projections of its
+    // boxes standing on its ground plane: projected as the frame is read
+    // (levelled), they match closely; a level-camera reading of the same
+    // files (the plane ignored) misses.
+    let on_ground = demo_ious(DatasetProfile::built_in("rope3d").unwrap());
+    let text = "name = \"rope3d-level\"\nbase = \"rope3d\"\nground_dir = \"\"\n";
+    let level: &'static DatasetProfile = Box::leak(Box::new(
+        kitti_prep::kitti::profile_file::parse_profile(
+            text,
+            kitti_prep::kitti::profile_file::Format::Toml,
+        )
+        .unwrap(),
+    ));
+    let level = demo_ious(level);
+    let median = |v: &[f64]| v[v.len() / 2];
+    assert_eq!(on_ground.len(), level.len());
+    assert!(median(&on_ground) > 0.98, "{on_ground:?}");
+    assert!(on_ground[0] > 0.8, "{on_ground:?}");
+    assert!(median(&level) < 0.93, "{level:?}");
+    assert!(level[0] < 0.6, "{level:?}");
+    // validate agrees: no misalignment warning on the plane, many without.
+    let root = repo().join("fixtures/datasets/rope3d");
+    let r = run(os(&[
+        &"validate",
+        &root,
+        &"--dataset",
+        &"rope3d",
+        &"--format",
+        &"json",
+    ]));
+    let misaligned = r.json()["by_check"]["misaligned"]["warnings"]
+        .as_u64()
+        .unwrap_or(0);
+    assert_eq!(misaligned, 0, "{}", r.stdout);
 }
