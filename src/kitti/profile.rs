@@ -111,6 +111,24 @@ pub struct WrittenName {
 
 pub use crate::kitti::label::{ExtraField, LabelRules, UnknownClasses, KITTI_LABEL_RULES};
 
+/// The fewest lidar points an object needs for regression targets.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LidarPointsRule {
+    pub default: f64,
+    pub by_class: Vec<(ObjectClass, f64)>,
+}
+
+impl LidarPointsRule {
+    /// Whether an object of `class` with `points` lidar points is too
+    /// sparse for regression (`points <= min`, DEVIANT's test).
+    pub fn too_few(&self, class: Option<ObjectClass>, points: f64) -> bool {
+        let min = class
+            .and_then(|c| self.by_class.iter().find(|(k, _)| *k == c))
+            .map_or(self.default, |(_, m)| *m);
+        points <= min
+    }
+}
+
 /// A dataset's conventions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DatasetProfile {
@@ -141,6 +159,11 @@ pub struct DatasetProfile {
     /// The size of a frame whose image cannot be read and that no size
     /// table or `--image-size` names.
     pub default_image_size: (u32, u32),
+    /// Objects with at most this many lidar points (the 16th field of a
+    /// `lidar-points` profile) get heatmap targets only, no regression
+    /// slot, as DEVIANT's Waymo loader trains them: per class, then the
+    /// default. `None`: no such rule.
+    pub min_lidar_points: Option<LidarPointsRule>,
     /// The folder (beside `label_2/`) of per-frame ground planes, one
     /// `a b c d` line each (`denorm/`, roadside cameras): boxes stand on
     /// that plane, not on the camera's x-z plane.
@@ -259,6 +282,7 @@ static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
         difficulty: KITTI_DIFFICULTY,
         calibration: CalibrationForm::KittiObject,
         default_image_size: DEFAULT_IMAGE_SIZE,
+        min_lidar_points: None,
         ground_dir: None,
         distance_ranges: Vec::new(),
     }

@@ -13,7 +13,7 @@ use serde::Deserialize;
 use crate::kitti::label::ObjectClass;
 use crate::kitti::profile::{
     CalibrationForm, ClassConvention, DatasetProfile, DifficultyRule, EvaluatedClass, ExtraField,
-    UnknownClasses, WrittenName,
+    LidarPointsRule, UnknownClasses, WrittenName,
 };
 
 /// The built-in profiles' files, by name, in the order `--help` lists them.
@@ -149,7 +149,16 @@ struct ProfileFile {
     /// The folder of per-frame ground planes (`denorm`), for roadside
     /// cameras.
     ground_dir: Option<String>,
+    min_lidar_points: Option<LidarPointsFile>,
     distance_ranges: Option<Vec<[f64; 2]>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LidarPointsFile {
+    default: f64,
+    #[serde(default)]
+    by_class: std::collections::BTreeMap<String, f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -493,6 +502,25 @@ impl ProfileFile {
                 ));
             }
             p.default_image_size = (w, h);
+        }
+        if let Some(m) = self.min_lidar_points {
+            let check = |key: &str, v: f64| {
+                if v.is_finite() && v >= 0.0 {
+                    Ok(v)
+                } else {
+                    Err(format!("{key}: {v} is not a count of points"))
+                }
+            };
+            let mut by_class = Vec::new();
+            for (name, v) in m.by_class {
+                let key = format!("min_lidar_points.by_class.{name}");
+                let class = in_vocabulary(&key, &name, &p)?;
+                by_class.push((class, check(&key, v)?));
+            }
+            p.min_lidar_points = Some(LidarPointsRule {
+                default: check("min_lidar_points.default", m.default)?,
+                by_class,
+            });
         }
         if let Some(g) = self.ground_dir {
             p.ground_dir = if g.is_empty() {

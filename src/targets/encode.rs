@@ -275,6 +275,9 @@ pub enum SkipReason {
     NoBox,
     /// The heatmap centre falls outside the output map.
     CenterOutside,
+    /// Drawn on its heatmap, no regression targets: at most the profile's
+    /// `min_lidar_points` (DEVIANT's Waymo rule).
+    FewLidarPoints,
     MaxObjects,
 }
 
@@ -290,6 +293,7 @@ impl SkipReason {
             SkipReason::DepthRange => "depth_range",
             SkipReason::NoBox => "no_box",
             SkipReason::CenterOutside => "center_outside",
+            SkipReason::FewLidarPoints => "few_lidar_points",
             SkipReason::MaxObjects => "max_objects",
         }
     }
@@ -494,6 +498,16 @@ pub fn encode_sample(
             Some(SkipReason::CenterOutside)
         } else if class_id.is_none() {
             Some(SkipReason::MergedHeatmapOnly)
+        } else if let (Some(rule), Some(points)) =
+            (cfg.profile.min_lidar_points.as_ref(), label.lidar_points)
+        {
+            if rule.too_few(label.class, points) {
+                Some(SkipReason::FewLidarPoints)
+            } else if next_slot >= cfg.max_objects {
+                Some(SkipReason::MaxObjects)
+            } else {
+                None
+            }
         } else if next_slot >= cfg.max_objects {
             Some(SkipReason::MaxObjects)
         } else {
@@ -548,7 +562,7 @@ pub fn heatmap_channel(
     cfg: &TargetConfig,
 ) -> Option<usize> {
     match t.skip {
-        None => t.class_id,
+        None | Some(SkipReason::FewLidarPoints) => t.class_id,
         Some(SkipReason::MergedHeatmapOnly) => {
             class.and_then(|c| cfg.merged.iter().find(|m| m.0 == c).map(|m| m.1))
         }

@@ -134,6 +134,17 @@ fn every_command_runs_under_every_profile() {
             manifest["classes"].as_array().unwrap().len(),
             profile.heatmap_classes.len()
         );
+        let objects = std::fs::read_to_string(t.join("targets/split/objects.csv")).unwrap();
+        if name == "waymo" {
+            // DEVIANT's rule: the far cars of the fixture (60 lidar points,
+            // at most 100) keep their heatmap peak, no regression slot.
+            assert!(objects.contains("few_lidar_points"), "{objects}");
+        } else {
+            assert!(!objects.contains("few_lidar_points"), "{name}");
+        }
+        if name == "rope3d" {
+            assert!(objects.contains("2d_only"), "{objects}");
+        }
         run(with(&[
             &"targets",
             &root,
