@@ -256,8 +256,8 @@ mod tests {
         }
         // In the levelled frame the box stands level: its bottom corners
         // share the bottom centre's y.
-        for k in 0..4 {
-            assert!((kitti[k].y - levelled.y).abs() < 1e-9);
+        for corner in &kitti[..4] {
+            assert!((corner.y - levelled.y).abs() < 1e-9);
         }
         assert!(!g.is_level() && GroundPlane::level(1.65).is_level());
     }

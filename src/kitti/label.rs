@@ -142,26 +142,6 @@ impl std::fmt::Display for ObjectClass {
     }
 }
 
-impl ObjectClass {
-    /// A class named as a `--classes` value is (a KITTI spelling, ASCII
-    /// case ignored; DontCare is not one), for callers without clap (the
-    /// Python package); `Err` names the option `what` and lists the
-    /// choices, as the command line does.
-    pub fn from_option(what: &str, name: &str) -> Result<ObjectClass, String> {
-        ObjectClass::OBJECTS
-            .iter()
-            .find(|c| c.name().eq_ignore_ascii_case(name))
-            .copied()
-            .ok_or_else(|| {
-                let names: Vec<&str> = ObjectClass::OBJECTS.iter().map(|c| c.name()).collect();
-                format!(
-                    "{what}: invalid value '{name}' (possible values: {})",
-                    names.join(", ")
-                )
-            })
-    }
-}
-
 /// The parser of every `--classes` value: a KITTI class in any case
 /// (`car`, `Person_sitting`), or any other class name as written, which a
 /// profile's vocabulary may hold (the command checks it against the
@@ -179,19 +159,6 @@ pub fn parse_class_option(name: &str) -> Result<ObjectClass, String> {
     ObjectClass::from_name(name)
         .map(Ok)
         .unwrap_or_else(|| ObjectClass::intern(name))
-}
-
-/// The one parser of every `--classes` flag: the KITTI spelling of an
-/// object class, case-insensitive (`car`, `Person_sitting`). DontCare is
-/// not a value.
-impl clap::ValueEnum for ObjectClass {
-    fn value_variants<'a>() -> &'a [Self] {
-        &ObjectClass::OBJECTS
-    }
-
-    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
-        Some(clap::builder::PossibleValue::new(self.name()))
-    }
 }
 
 /// What a 16th field of a ground-truth line holds.

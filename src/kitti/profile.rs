@@ -398,6 +398,27 @@ impl DatasetProfile {
     }
 }
 
+impl crate::kitti::label::LabelDialect for DatasetProfile {
+    fn dialect_name(&self) -> &str {
+        &self.name
+    }
+    fn is_kitti_dialect(&self) -> bool {
+        self.is_kitti()
+    }
+    fn class_of_written(&self, name: &str) -> Option<ObjectClass> {
+        DatasetProfile::class_of_written(self, name)
+    }
+    fn vocabulary(&self) -> Vec<&'static str> {
+        self.class_names()
+    }
+    fn dont_care_class(&self) -> Option<ObjectClass> {
+        self.dont_care
+    }
+    fn label_rules(&self) -> &LabelRules {
+        &self.labels
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -450,26 +471,5 @@ mod tests {
         assert!(ObjectClass::intern("two words").is_err());
         assert!(ObjectClass::intern("").is_err());
         assert!(DatasetProfile::kitti().class(bus).is_none());
-    }
-}
-
-impl crate::kitti::label::LabelDialect for DatasetProfile {
-    fn dialect_name(&self) -> &str {
-        &self.name
-    }
-    fn is_kitti_dialect(&self) -> bool {
-        self.is_kitti()
-    }
-    fn class_of_written(&self, name: &str) -> Option<ObjectClass> {
-        DatasetProfile::class_of_written(self, name)
-    }
-    fn vocabulary(&self) -> Vec<&'static str> {
-        self.class_names()
-    }
-    fn dont_care_class(&self) -> Option<ObjectClass> {
-        self.dont_care
-    }
-    fn label_rules(&self) -> &LabelRules {
-        &self.labels
     }
 }

@@ -17,7 +17,7 @@ use kitti_prep::kitti::{Dataset, ImageSizes, Label};
 use crate::common::{fixtures, repo, run};
 
 /// Each built-in profile but KITTI's, with its fixture root.
-fn roots() -> Vec<(&'static str, PathBuf)> {
+pub fn roots() -> Vec<(&'static str, PathBuf)> {
     let d = repo().join("fixtures/datasets");
     vec![
         ("nuscenes", d.join("nuscenes/mini_train")),

@@ -393,3 +393,36 @@ fn shared_val_counts_equal_eval_matches_and_pictures_equal_show() {
     assert_eq!(status, 200);
     assert!(got == want, "augmented picture differs from show's");
 }
+
+#[test]
+fn every_dataset_profile_is_served() {
+    for (name, root) in crate::datasets::roots() {
+        let profile = kitti_prep::kitti::profile::DatasetProfile::resolve(name).unwrap();
+        let ds = kitti_prep::kitti::Dataset::open_as(&root, profile).unwrap();
+        let ids = ds.frame_ids_on_disk();
+        let split = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(split.path(), ids.join("\n") + "\n").unwrap();
+        let s = Server::start(&[
+            root.to_str().unwrap(),
+            "--dataset",
+            name,
+            "--split",
+            split.path().to_str().unwrap(),
+        ]);
+        assert!(
+            s.first_line.contains(&format!("{} frames", ids.len())),
+            "{name}: {}",
+            s.first_line
+        );
+        let (status, objects) = s.json("/api/objects?size=1000");
+        assert_eq!(status, 200, "{name}");
+        assert!(
+            objects.to_string().contains("\"rows\""),
+            "{name}: {objects}"
+        );
+        let (status, png) = s.get(&format!("/img/frame/{}.png?bev=1", ids[0]));
+        assert_eq!(status, 200, "{name}: {}", String::from_utf8_lossy(&png));
+        assert!(png.starts_with(b"\x89PNG"), "{name}");
+        assert_eq!(s.interrupt(), 0, "{name}");
+    }
+}
