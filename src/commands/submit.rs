@@ -22,6 +22,10 @@ pub const TEST_FRAMES: usize = 7518;
 /// Check detector results for the KITTI object benchmark and pack them into
 /// a zip for upload.
 ///
+/// Always KITTI's server format, so no --dataset: results of another
+/// dataset's classes go to that benchmark's own server (normalize a root
+/// to KITTI first for KITTI's).
+///
 /// Errors (exit 1, nothing written): the files are not exactly one
 /// NNNNNN.txt per test frame (000000..007517, or the ids of --split), with
 /// the missing and extra ones named; a subfolder; a line the devkit would
