@@ -348,6 +348,8 @@ def evaluate(
             (adds ``"by_range"``), ``depth_filter="gt"|"both"``,
             ``iou=[0.3, 0.5, 0.7]``, ``difficulty="kitti"|"height"|"none"``,
             ``oracle=["depth", "dims"]`` (adds ``"oracle"``), ``calib=DIR``,
+            ``metric=["kitti", "nuscenes"]`` (one key per metric, as
+            ``eval --metric``; default the profile's),
             ``out=DIR`` (also writes the precision-recall curves' CSV files).
 
     Raises:

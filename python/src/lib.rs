@@ -18,7 +18,7 @@ use pyo3::exceptions::{PyFileNotFoundError, PyIndexError, PyOSError, PyTypeError
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use kitti_prep::eval::config::EvalConfig;
+use kitti_prep::eval::config::{EvalConfig, MetricKind};
 use kitti_prep::eval::oracle::OracleField;
 use kitti_prep::eval::report::write_curves;
 use kitti_prep::eval::run::{evaluate_split, Predictions};
@@ -537,6 +537,13 @@ fn eval_config(gt: PathBuf, options: &mut Options) -> PyResult<EvalConfig> {
             .iter()
             .map(|n| OracleField::from_name("oracle", n).map_err(PyValueError::new_err))
             .collect::<PyResult<_>>()?;
+    }
+    if let Some(names) = options.strings("metric")? {
+        c.metrics = names
+            .iter()
+            .map(|n| MetricKind::from_name("metric", n).map_err(PyValueError::new_err))
+            .collect::<PyResult<_>>()?;
+        c.metrics.dedup();
     }
     c.calib = options.path("calib")?;
     c.out = options.path("out")?;

@@ -42,8 +42,25 @@ def test_evaluate_under_a_profile_scores_what_the_cli_scores(tmp_path):
         rows = [" ".join(l.split()[:15]) + " 0.9" for l in f.read_text().splitlines() if l.strip()]
         (pred / f.name).write_text("".join(r + "\n" for r in rows))
     r = kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscenes", recall_points="exact")
-    assert r["Car"]["2d"]["0.7"]["ap40"] == [100.0, 100.0, 100.0]
+    assert r["kitti"]["Car"]["2d"]["0.7"]["ap40"] == [100.0, 100.0, 100.0]
     # The profile's distance ranges come with it.
-    assert "by_range" in r
+    assert "by_range" in r["kitti"]
     with pytest.raises(ValueError, match="no such profile"):
         kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscene")
+
+
+def test_evaluate_gives_the_nuscenes_metric_beside_kitti(tmp_path):
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    for f in (NUSC / "label_2").iterdir():
+        rows = [" ".join(l.split()[:15]) + " 0.9" for l in f.read_text().splitlines() if l.strip()]
+        (pred / f.name).write_text("".join(r + "\n" for r in rows))
+    # The nuscenes profile's default: both metrics, one key each.
+    r = kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscenes")
+    assert set(r) == {"kitti", "nuscenes"}
+    assert r["nuscenes"]["label_aps"]["car"]["2.0"] == pytest.approx(1.0)
+    only = kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscenes", metric=["nuscenes"])
+    assert set(only) == {"nuscenes"}
+    assert only["nuscenes"]["nd_score"] == pytest.approx(r["nuscenes"]["nd_score"])
+    with pytest.raises(ValueError, match="possible values: kitti, nuscenes"):
+        kitti_prep.evaluate(NUSC / "label_2", pred, metric=["waymo"])

@@ -11,6 +11,7 @@ use clap::Args;
 use rayon::prelude::*;
 
 use super::args::{DatasetArgs, ReportFormat};
+use crate::eval::config::MetricKind;
 use super::Outcome;
 use crate::errln;
 use crate::eval::bootstrap::{bootstrap, Resampler};
@@ -79,6 +80,14 @@ pub struct EvalArgs {
 
     #[command(flatten)]
     pub dataset: DatasetArgs,
+
+    /// The benchmarks' figures, comma-separated, computed on the same
+    /// matches of files read once: `kitti` (AP|R40, AP|R11) and
+    /// `nuscenes` (mAP, TP errors, NDS as nuscenes-devkit computes them;
+    /// docs/eval.md). JSON with more than `kitti` has one key per metric.
+    /// Default: the profile's (kitti: kitti; nuscenes: kitti,nuscenes).
+    #[arg(long, value_enum, value_name = "METRICS", value_delimiter = ',')]
+    pub metric: Option<Vec<MetricKind>>,
 
     /// Report format on stdout: the devkit-style summary, or one JSON object
     /// `{"<class>": {"<metric>": {"<iou>": {"ap40": [e, m, h], "ap11": [e, m,
@@ -239,6 +248,18 @@ impl EvalArgs {
             out: self.out.clone(),
             matches: self.matches.clone(),
             profile,
+            metrics: match &self.metric {
+                Some(m) => {
+                    let mut once = Vec::new();
+                    for k in m {
+                        if !once.contains(k) {
+                            once.push(*k);
+                        }
+                    }
+                    once
+                }
+                None => crate::eval::config::default_metrics(profile),
+            },
         })
     }
 }
@@ -335,9 +356,51 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         sections: &setup.sections,
         boot: boot.as_ref(),
     };
+    let nuscenes = if config.metrics.contains(&MetricKind::Nuscenes) {
+        let m = runs
+            .iter()
+            .map(|r| crate::eval::nuscenes::evaluate(&r.frames, &crate::eval::nuscenes::detection_name))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(anyhow::Error::msg)?;
+        Some(m)
+    } else {
+        None
+    };
+    let kitti = config.metrics.contains(&MetricKind::Kitti);
     let text = match args.format {
-        ReportFormat::Json => serde_json::to_string_pretty(&doc.json())? + "\n",
-        ReportFormat::Text => doc.text(&split.name, setup.sweep),
+        ReportFormat::Json if config.metrics == [MetricKind::Kitti] => {
+            serde_json::to_string_pretty(&doc.json())? + "\n"
+        }
+        ReportFormat::Json => {
+            let mut top = serde_json::Map::new();
+            if kitti {
+                top.insert("kitti".into(), doc.json());
+            }
+            if let Some(m) = &nuscenes {
+                let v = if several {
+                    serde_json::to_value(m)?
+                } else {
+                    serde_json::to_value(&m[0])?
+                };
+                top.insert("nuscenes".into(), v);
+            }
+            serde_json::to_string_pretty(&serde_json::Value::Object(top))? + "\n"
+        }
+        ReportFormat::Text => {
+            let mut t = if kitti {
+                doc.text(&split.name, setup.sweep)
+            } else {
+                String::new()
+            };
+            for (r, m) in runs.iter().zip(nuscenes.iter().flatten()) {
+                t.push_str(&format!(
+                    "\n==== nuScenes detection metrics: {} ====\n",
+                    r.dir.display()
+                ));
+                t.push_str(&crate::eval::nuscenes::render(m));
+            }
+            t
+        }
     };
     write_stdout(&text)?;
     if let Some(dir) = &args.out {

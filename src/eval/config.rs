@@ -31,6 +31,21 @@ crate::value_names!(DepthFilter {
     "both" => DepthFilter::Both;
 });
 
+/// A benchmark's figures `eval` computes (`--metric`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MetricKind {
+    /// KITTI's AP|R40 and AP|R11 (2D, BEV, 3D, AOS), the devkit's.
+    Kitti,
+    /// nuScenes' mAP, TP errors and NDS, nuscenes-devkit's
+    /// (`eval::nuscenes`).
+    Nuscenes,
+}
+
+crate::value_names!(MetricKind {
+    "kitti" => MetricKind::Kitti, help = "KITTI's AP (the devkit's evaluate_object.cpp)";
+    "nuscenes" => MetricKind::Nuscenes, help = "nuScenes' mAP, TP errors and NDS (nuscenes-devkit 1.2.0's detection eval; docs/eval.md)";
+});
+
 /// One evaluation's configuration; [`EvalConfig::new`] gives `eval`'s
 /// defaults (the flags' defaults).
 #[derive(Debug, Clone, PartialEq)]
@@ -66,6 +81,8 @@ pub struct EvalConfig {
     /// The dataset's conventions (`--dataset`): label rules, evaluated
     /// classes and their thresholds, difficulty levels.
     pub profile: &'static DatasetProfile,
+    /// The benchmarks' figures to compute (`--metric`), each once.
+    pub metrics: Vec<MetricKind>,
 }
 
 impl EvalConfig {
@@ -89,6 +106,7 @@ impl EvalConfig {
             out: None,
             matches: None,
             profile: DatasetProfile::kitti(),
+            metrics: vec![MetricKind::Kitti],
         }
     }
 
@@ -96,7 +114,24 @@ impl EvalConfig {
     pub fn with_profile(mut self, profile: &'static DatasetProfile) -> EvalConfig {
         self.profile = profile;
         self.classes = profile.evaluated_classes();
+        self.metrics = default_metrics(profile);
         self
+    }
+}
+
+/// A profile's benchmark metrics (`metrics` of its file), KITTI's when
+/// it names none or none known.
+pub fn default_metrics(profile: &DatasetProfile) -> Vec<MetricKind> {
+    use crate::names::Named as _;
+    let named: Vec<MetricKind> = profile
+        .metrics
+        .iter()
+        .filter_map(|n| MetricKind::from_name("metrics", n).ok())
+        .collect();
+    if named.is_empty() {
+        vec![MetricKind::Kitti]
+    } else {
+        named
     }
 }
 

@@ -36,6 +36,7 @@ pub mod depth_report;
 pub mod files;
 pub mod matches;
 pub mod matching;
+pub mod nuscenes;
 pub mod object_depths;
 pub mod oracle;
 pub mod overlap;

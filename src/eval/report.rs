@@ -33,7 +33,21 @@ impl crate::eval::run::EvalReport {
             .collect();
         let mut doc = with_sections(&self.sections, &|i| to_json(&evaluations[i]));
         add_oracles(&mut doc, &self.sections, &self.oracles);
-        doc
+        if self.metrics == [crate::eval::config::MetricKind::Kitti] {
+            return doc;
+        }
+        // One key per metric, as `eval --metric` writes it.
+        let mut top = serde_json::Map::new();
+        if self.metrics.contains(&crate::eval::config::MetricKind::Kitti) {
+            top.insert("kitti".into(), doc);
+        }
+        if let Some(n) = &self.nuscenes {
+            top.insert(
+                "nuscenes".into(),
+                serde_json::to_value(n).unwrap_or(Value::Null),
+            );
+        }
+        Value::Object(top)
     }
 }
 

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
+use crate::eval::config::MetricKind;
+use crate::eval::nuscenes::NuScenesMetrics;
 use crate::eval::config::{EvalConfig, Section, Setup};
 use crate::eval::files::{
     load_p2, load_results, load_truth, results_of, results_outside_split, LoadedResults,
@@ -68,6 +70,10 @@ pub struct EvalReport {
     pub problems: Vec<Problem>,
     /// Frames without a result file (counted as without detections).
     pub missing: usize,
+    /// The metrics asked for (`EvalConfig::metrics`).
+    pub metrics: Vec<MetricKind>,
+    /// nuScenes' figures, when asked for.
+    pub nuscenes: Option<NuScenesMetrics>,
 }
 
 impl EvalReport {
@@ -97,16 +103,26 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
         .map(|id| load_truth(&config.gt, id, config.profile))
         .collect();
     let mut problems: Vec<Problem> = truth.iter().flat_map(|t| t.problems.clone()).collect();
-    let (mut evaluations, oracles, missing) = match preds {
+    let nuscenes_of = |frames: &[Frame]| -> anyhow::Result<Option<NuScenesMetrics>> {
+        if !config.metrics.contains(&MetricKind::Nuscenes) {
+            return Ok(None);
+        }
+        crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
+            .map(Some)
+            .map_err(anyhow::Error::msg)
+    };
+    let (mut evaluations, oracles, missing, nuscenes) = match preds {
         Predictions::Dir(dir) => {
             let (run, run_problems) = load_run(dir, &setup, &truth)?;
             problems.extend(run_problems);
-            (run.evaluations, run.oracles, run.missing)
+            let n = nuscenes_of(&run.frames)?;
+            (run.evaluations, run.oracles, run.missing, n)
         }
         Predictions::Parsed(by_frame) => {
             let (run, run_problems) = parsed_run(by_frame, &setup, &truth);
             problems.extend(run_problems);
-            (run.evaluations, run.oracles, run.missing)
+            let n = nuscenes_of(&run.frames)?;
+            (run.evaluations, run.oracles, run.missing, n)
         }
         Predictions::Given(by_frame) => {
             let frames: Vec<Frame> = setup
@@ -122,7 +138,8 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
             let evaluations = evaluate_each(&frames, &setup.specs, &setup.option_sets);
             let (oracles, oracle_problems) = oracle_runs(&frames, &setup, &evaluations);
             problems.extend(oracle_problems);
-            (evaluations, oracles, 0)
+            let n = nuscenes_of(&frames)?;
+            (evaluations, oracles, 0, n)
         }
     };
     let by_section = evaluations.split_off(1);
@@ -135,6 +152,8 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
         oracles,
         problems,
         missing,
+        metrics: config.metrics.clone(),
+        nuscenes,
     })
 }
 

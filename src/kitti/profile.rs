@@ -168,6 +168,9 @@ pub struct DatasetProfile {
     /// `a b c d` line each (`denorm/`, roadside cameras): boxes stand on
     /// that plane, not on the camera's x-z plane.
     pub ground_dir: Option<String>,
+    /// The benchmarks' metrics `eval` computes by default (`--metric`
+    /// names: `kitti`, `nuscenes`).
+    pub metrics: Vec<String>,
     /// The distance ranges (metres, `(lo, hi]` in depth z, as `--depth-ranges`) the benchmark reports
     /// besides the overall figures: `eval`'s default `--depth-ranges`.
     pub distance_ranges: Vec<(f64, f64)>,
@@ -284,6 +287,7 @@ static KITTI: LazyLock<DatasetProfile> = LazyLock::new(|| {
         default_image_size: DEFAULT_IMAGE_SIZE,
         min_lidar_points: None,
         ground_dir: None,
+        metrics: vec!["kitti".into()],
         distance_ranges: Vec::new(),
     }
 });

@@ -150,6 +150,7 @@ struct ProfileFile {
     /// cameras.
     ground_dir: Option<String>,
     min_lidar_points: Option<LidarPointsFile>,
+    metrics: Option<Vec<String>>,
     distance_ranges: Option<Vec<[f64; 2]>>,
 }
 
@@ -521,6 +522,19 @@ impl ProfileFile {
                 default: check("min_lidar_points.default", m.default)?,
                 by_class,
             });
+        }
+        if let Some(metrics) = self.metrics {
+            const KNOWN: [&str; 2] = ["kitti", "nuscenes"];
+            if metrics.is_empty() {
+                return Err("metrics: no metric given".into());
+            }
+            if let Some(m) = metrics.iter().find(|m| !KNOWN.contains(&m.as_str())) {
+                return Err(format!(
+                    "metrics: '{m}' is not a metric of eval ({})",
+                    KNOWN.join(", ")
+                ));
+            }
+            p.metrics = metrics;
         }
         if let Some(g) = self.ground_dir {
             p.ground_dir = if g.is_empty() {

@@ -184,7 +184,14 @@ fn every_command_runs_under_every_profile() {
             &"exact",
         ]));
         r.expect_code(0);
-        let report = r.json();
+        let doc = r.json();
+        // A profile with more metrics than KITTI's (nuscenes) has one key
+        // each.
+        let report = if doc.get("kitti").is_some() {
+            doc["kitti"].clone()
+        } else {
+            doc
+        };
         // Labels as predictions find every evaluated object: 2D AP 100 at
         // the official IoU wherever the class has objects (exact recall
         // points: a handful of objects of equal score).

@@ -1033,3 +1033,77 @@ fn bad_result_folders_name_each_run_file_and_line() {
     };
     assert!(car(0) > 0.0 && car(1) > 0.0, "{} {}", car(0), car(1));
 }
+
+/// `--metric nuscenes`: labels as predictions give the metric's maximum
+/// for the classes they hold, JSON has one key per metric, and the KITTI
+/// figures under `kitti` are those of a KITTI-only run.
+#[test]
+fn metric_nuscenes_beside_kitti_from_one_run() {
+    let root = crate::common::repo().join("fixtures/datasets/nuscenes/mini_train");
+    let tmp = tempfile::tempdir().unwrap();
+    let pred = tmp.path().join("pred");
+    std::fs::create_dir_all(&pred).unwrap();
+    for e in std::fs::read_dir(root.join("label_2")).unwrap() {
+        let p = e.unwrap().path();
+        let text: String = std::fs::read_to_string(&p)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split_whitespace().take(15).collect();
+                format!("{} 0.9\n", f.join(" "))
+            })
+            .collect();
+        std::fs::write(pred.join(p.file_name().unwrap()), text).unwrap();
+    }
+    let gt = root.join("label_2");
+    let both = crate::common::run([
+        "eval".as_ref(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--pred".as_ref(),
+        pred.as_os_str(),
+        "--dataset".as_ref(),
+        "nuscenes".as_ref(),
+        "--format".as_ref(),
+        "json".as_ref(),
+    ] as [&std::ffi::OsStr; 9]);
+    both.expect_code(0);
+    let doc = both.json();
+    let n = &doc["nuscenes"];
+    // The only car within 50 m is found exactly: AP 1 at every threshold,
+    // translation, scale and orientation errors 0; velocity and
+    // attributes absent (errors 1).
+    for th in ["0.5", "1.0", "2.0", "4.0"] {
+        assert!((n["label_aps"]["car"][th].as_f64().unwrap() - 1.0).abs() < 1e-12, "{n}");
+    }
+    assert_eq!(n["label_tp_errors"]["car"]["trans_err"], 0.0);
+    assert_eq!(n["label_tp_errors"]["car"]["vel_err"], 1.0);
+    assert!(n["label_tp_errors"]["traffic_cone"]["orient_err"].is_null());
+    assert_eq!(n["absent"], serde_json::json!(["vel_err", "attr_err"]));
+    let kitti_only = crate::common::run([
+        "eval".as_ref(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--pred".as_ref(),
+        pred.as_os_str(),
+        "--dataset".as_ref(),
+        "nuscenes".as_ref(),
+        "--metric".as_ref(),
+        "kitti".as_ref(),
+        "--format".as_ref(),
+        "json".as_ref(),
+    ] as [&std::ffi::OsStr; 11]);
+    assert_eq!(doc["kitti"], kitti_only.json());
+    // A misspelt metric is a usage error naming the choices.
+    let bad = crate::common::run([
+        "eval".as_ref(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--pred".as_ref(),
+        pred.as_os_str(),
+        "--metric".as_ref(),
+        "nuscene".as_ref(),
+    ] as [&std::ffi::OsStr; 7]);
+    assert_eq!(bad.code, 2);
+    assert!(bad.stderr.contains("nuscenes"), "{}", bad.stderr);
+}
