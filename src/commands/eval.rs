@@ -11,10 +11,10 @@ use clap::Args;
 use rayon::prelude::*;
 
 use super::args::{DatasetArgs, ReportFormat};
-use crate::eval::config::MetricKind;
 use super::Outcome;
 use crate::errln;
 use crate::eval::bootstrap::{bootstrap, Resampler};
+use crate::eval::config::MetricKind;
 use crate::eval::config::{DepthFilter, EvalConfig};
 use crate::eval::curve::{R11Source, RecallPoints};
 use crate::eval::files::{load_truth, LoadedTruth};
@@ -359,7 +359,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
     let nuscenes = if config.metrics.contains(&MetricKind::Nuscenes) {
         let m = runs
             .iter()
-            .map(|r| crate::eval::nuscenes::evaluate(&r.frames, &crate::eval::nuscenes::detection_name))
+            .map(|r| {
+                crate::eval::nuscenes::evaluate(&r.frames, &crate::eval::nuscenes::detection_name)
+            })
             .collect::<Result<Vec<_>, _>>()
             .map_err(anyhow::Error::msg)?;
         Some(m)

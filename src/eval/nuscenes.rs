@@ -49,7 +49,13 @@ pub const MAX_BOXES_PER_SAMPLE: usize = 500;
 /// The recall axis: 101 points from 0 to 1.
 const NELEM: usize = 101;
 /// The TP metrics in the devkit's order.
-pub const TP_METRICS: [&str; 5] = ["trans_err", "scale_err", "orient_err", "vel_err", "attr_err"];
+pub const TP_METRICS: [&str; 5] = [
+    "trans_err",
+    "scale_err",
+    "orient_err",
+    "vel_err",
+    "attr_err",
+];
 
 /// A box as the metric sees it: ground-plane centre, size, yaw, score.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -157,10 +163,7 @@ impl MetricData {
     }
 
     fn max_recall_ind(&self) -> usize {
-        self.confidence
-            .iter()
-            .rposition(|c| *c != 0.0)
-            .unwrap_or(0)
+        self.confidence.iter().rposition(|c| *c != 0.0).unwrap_or(0)
     }
 }
 
@@ -274,11 +277,7 @@ fn round_index(x: f64) -> usize {
 /// `calc_ap`.
 fn calc_ap(md: &MetricData) -> f64 {
     let p = &md.precision[round_index(MIN_RECALL)..];
-    let mean = p
-        .iter()
-        .map(|v| (v - MIN_PRECISION).max(0.0))
-        .sum::<f64>()
-        / p.len() as f64;
+    let mean = p.iter().map(|v| (v - MIN_PRECISION).max(0.0)).sum::<f64>() / p.len() as f64;
     mean / (1.0 - MIN_PRECISION)
 }
 
@@ -396,10 +395,7 @@ pub fn evaluate(
     let mut tp_errors = BTreeMap::new();
     let mut tp_scores = BTreeMap::new();
     for metric in TP_METRICS {
-        let vals: Vec<f64> = label_tp_errors
-            .values()
-            .filter_map(|m| m[metric])
-            .collect();
+        let vals: Vec<f64> = label_tp_errors.values().filter_map(|m| m[metric]).collect();
         let err = vals.iter().sum::<f64>() / vals.len() as f64;
         tp_errors.insert(metric.to_string(), err);
         tp_scores.insert(metric.to_string(), (1.0 - err).max(0.0));
@@ -567,7 +563,13 @@ mod tests {
         };
         let m = run(&[Frame {
             ground_truth: vec![gt(car_at(2.0, 20.0))],
-            detections: vec![det(Box3d { y: 1.6 + 0.075, ..big }, 0.9)],
+            detections: vec![det(
+                Box3d {
+                    y: 1.6 + 0.075,
+                    ..big
+                },
+                0.9,
+            )],
         }]);
         let e = m.label_tp_errors["car"]["scale_err"].unwrap();
         assert!((e - (1.0 - 1.0 / 1.331)).abs() < 1e-9, "{e}");
@@ -578,7 +580,11 @@ mod tests {
         // Two cars, one found, a duplicate of it (a false positive), and a
         // car at 60 m: outside the class range, in neither count.
         let f = Frame {
-            ground_truth: vec![gt(car_at(2.0, 20.0)), gt(car_at(-3.0, 30.0)), gt(car_at(0.0, 60.0))],
+            ground_truth: vec![
+                gt(car_at(2.0, 20.0)),
+                gt(car_at(-3.0, 30.0)),
+                gt(car_at(0.0, 60.0)),
+            ],
             detections: vec![
                 det(car_at(2.0, 20.0), 0.9),
                 det(car_at(2.1, 20.0), 0.8),
@@ -598,7 +604,11 @@ mod tests {
     #[test]
     fn yaw_difference_and_interp_follow_the_devkit() {
         assert!((yaw_diff(0.1, -0.1, 2.0 * std::f64::consts::PI) - 0.2).abs() < 1e-12);
-        assert!((yaw_diff(3.0, -3.0, 2.0 * std::f64::consts::PI) - (2.0 * std::f64::consts::PI - 6.0)).abs() < 1e-12);
+        assert!(
+            (yaw_diff(3.0, -3.0, 2.0 * std::f64::consts::PI) - (2.0 * std::f64::consts::PI - 6.0))
+                .abs()
+                < 1e-12
+        );
         // A barrier seen backwards has no orientation error.
         assert!(yaw_diff(1.0, 1.0 + std::f64::consts::PI, std::f64::consts::PI) < 1e-12);
         let xp = [0.0, 0.5, 0.5, 1.0];

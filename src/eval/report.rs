@@ -38,7 +38,10 @@ impl crate::eval::run::EvalReport {
         }
         // One key per metric, as `eval --metric` writes it.
         let mut top = serde_json::Map::new();
-        if self.metrics.contains(&crate::eval::config::MetricKind::Kitti) {
+        if self
+            .metrics
+            .contains(&crate::eval::config::MetricKind::Kitti)
+        {
             top.insert("kitti".into(), doc);
         }
         if let Some(n) = &self.nuscenes {

@@ -7,12 +7,12 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use crate::eval::config::MetricKind;
-use crate::eval::nuscenes::NuScenesMetrics;
 use crate::eval::config::{EvalConfig, Section, Setup};
 use crate::eval::files::{
     load_p2, load_results, load_truth, results_of, results_outside_split, LoadedResults,
     LoadedTruth,
 };
+use crate::eval::nuscenes::NuScenesMetrics;
 use crate::eval::oracle::{substitute, OracleField};
 use crate::eval::{evaluate_each, evaluate_each_3d_changed, Detection, Evaluation, Frame};
 use crate::kitti::dataset::Split;

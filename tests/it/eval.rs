@@ -1074,7 +1074,10 @@ fn metric_nuscenes_beside_kitti_from_one_run() {
     // translation, scale and orientation errors 0; velocity and
     // attributes absent (errors 1).
     for th in ["0.5", "1.0", "2.0", "4.0"] {
-        assert!((n["label_aps"]["car"][th].as_f64().unwrap() - 1.0).abs() < 1e-12, "{n}");
+        assert!(
+            (n["label_aps"]["car"][th].as_f64().unwrap() - 1.0).abs() < 1e-12,
+            "{n}"
+        );
     }
     assert_eq!(n["label_tp_errors"]["car"]["trans_err"], 0.0);
     assert_eq!(n["label_tp_errors"]["car"]["vel_err"], 1.0);
