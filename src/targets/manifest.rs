@@ -1,5 +1,6 @@
 //! `manifest.json` of a `kitti-prep targets` run, as one typed schema that
-//! `targets` writes and `kitti-train` reads (schema `kitti-prep/targets/1`).
+//! `targets` writes and `kitti-train` reads (schema `kitti-prep/targets/2`;
+//! version 1 had no `options.dataset` and reads the same).
 //! Field order is the file's key order.
 
 use std::collections::BTreeMap;
@@ -14,7 +15,7 @@ use crate::kitti::profile::DatasetProfile;
 use crate::kitti::ObjectClass;
 
 /// The schema name written into every manifest.
-pub const SCHEMA: &str = "kitti-prep/targets/1";
+pub const SCHEMA: &str = "kitti-prep/targets/2";
 
 /// The whole manifest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -201,6 +201,42 @@ pub const PINNED: &[(&str, &str, u64)] = &[
         "kitti-train/depth-at-gt/1",
         0xe03be8d938b35465,
     ),
+    // 2026-12-22: kitti-prep/targets/2 (`options.dataset`, the profile).
+    (
+        "targets: `manifest.json`",
+        "kitti-prep/targets/2",
+        0x6e139fe6f373fd36,
+    ),
+    (
+        "targets: `manifest.json` `options`",
+        "kitti-prep/targets/2",
+        0xfe62de070e13b8f8,
+    ),
+    (
+        "targets: `manifest.json` `arrays[]`",
+        "kitti-prep/targets/2",
+        0xa3f8b94c837a1675,
+    ),
+    (
+        "targets: `manifest.json` `augment`",
+        "kitti-prep/targets/2",
+        0x913b3db31ab5842a,
+    ),
+    (
+        "targets: `manifest.json` `augment.samples[]`",
+        "kitti-prep/targets/2",
+        0x47f1fb76c652b1d7,
+    ),
+    (
+        "targets: the arrays (`arrays[].name`, a `NAME.npy` each)",
+        "kitti-prep/targets/2",
+        0xbf3cbe7870c235f8,
+    ),
+    (
+        "targets: `objects.csv`",
+        "kitti-prep/targets/2",
+        0x55c74ca36e92682,
+    ),
 ];
 
 /// The text between `` ` `` pairs, in order.

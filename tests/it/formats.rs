@@ -75,10 +75,15 @@ fn per_run<'a>(
 /// What `targets` writes, plainly, with `--augment 1` and with `--maps`.
 fn observe_targets(tmp: &Path, obs: &mut BTreeMap<String, Observed>) {
     let root = fixtures();
+    // A profile other than kitti's (a file with KITTI's conventions):
+    // the manifest names it.
+    let profile = tmp.join("profile.toml");
+    std::fs::write(&profile, "name = \"kitti-copy\"\n").unwrap();
     let runs: Vec<(&str, Vec<&str>)> = vec![
         ("", vec![]),
         ("--augment", vec!["--augment", "1"]),
         ("--maps", vec!["--maps"]),
+        ("--dataset", vec!["--dataset", profile.to_str().unwrap()]),
     ];
     let mut manifests = Vec::new();
     let mut headers = Vec::new();
