@@ -48,7 +48,7 @@ impl DialectGuess {
             .map(|p| format!(" (or --dataset {})", p.name))
             .collect();
         format!(
-            "the label files do not follow profile {} ({} of {} sampled lines are errors under it){}: they look like {}'s: try --dataset {}{others}",
+            "the label files do not follow profile {} ({} of {} sampled lines are errors under it){}: they read cleanly under profile {}: try --dataset {}{others}",
             given.name,
             self.error_lines,
             self.lines,
