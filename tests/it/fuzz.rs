@@ -2286,6 +2286,10 @@ fn run_command_case(
     }
     v.extend(split_args.clone());
     commands.push(("depth-eval", v));
+    let mut v = os(&[&"normalize", &f.ds, &"--out", &f.out.join("normalize")]);
+    v.extend(split_args.clone());
+    v.extend(size_args.clone());
+    commands.push(("normalize", v));
     if case.index % 3 == 0 {
         let mut v = os(&[
             &"eval",
