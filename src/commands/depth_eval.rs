@@ -178,13 +178,9 @@ impl TryFrom<&DepthEvalArgs> for DepthEvalConfig {
             .classes
             .clone()
             .unwrap_or_else(|| profile.evaluated_classes());
-        if let Some(c) = classes.iter().find(|c| profile.class(**c).is_none()) {
-            anyhow::bail!(
-                "--classes: '{c}' is not a class of profile {} ({})",
-                profile.name,
-                profile.class_names().join(", ")
-            );
-        }
+        profile
+            .check_classes(&classes)
+            .map_err(anyhow::Error::msg)?;
         let mut config =
             DepthEvalConfig::new(&classes, &ranges, args.matching.into(), args.objects.into())?;
         config.levels = profile.difficulty;

@@ -356,18 +356,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         sections: &setup.sections,
         boot: boot.as_ref(),
     };
-    let nuscenes = if config.metrics.contains(&MetricKind::Nuscenes) {
-        let m = runs
-            .iter()
-            .map(|r| {
-                crate::eval::nuscenes::evaluate(&r.frames, &crate::eval::nuscenes::detection_name)
-            })
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(anyhow::Error::msg)?;
-        Some(m)
-    } else {
-        None
-    };
+    let nuscenes: Option<Vec<_>> = runs
+        .iter()
+        .map(|r| crate::eval::run::nuscenes_metrics(&config, &r.frames))
+        .collect::<anyhow::Result<Vec<_>>>()?
+        .into_iter()
+        .collect();
     let kitti = config.metrics.contains(&MetricKind::Kitti);
     let text = match args.format {
         ReportFormat::Json if config.metrics == [MetricKind::Kitti] => {

@@ -175,13 +175,7 @@ impl StatsArgs {
             .classes
             .clone()
             .unwrap_or_else(|| profile.evaluated_classes());
-        if let Some(c) = chosen.iter().find(|c| profile.class(**c).is_none()) {
-            anyhow::bail!(
-                "--classes: '{c}' is not a class of profile {} ({})",
-                profile.name,
-                profile.class_names().join(", ")
-            );
-        }
+        profile.check_classes(&chosen).map_err(anyhow::Error::msg)?;
         // An empty list means every class.
         let classes: Vec<String> = if self.all_classes {
             Vec::new()

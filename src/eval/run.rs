@@ -103,14 +103,7 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
         .map(|id| load_truth(&config.gt, id, config.profile))
         .collect();
     let mut problems: Vec<Problem> = truth.iter().flat_map(|t| t.problems.clone()).collect();
-    let nuscenes_of = |frames: &[Frame]| -> anyhow::Result<Option<NuScenesMetrics>> {
-        if !config.metrics.contains(&MetricKind::Nuscenes) {
-            return Ok(None);
-        }
-        crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
-            .map(Some)
-            .map_err(anyhow::Error::msg)
-    };
+    let nuscenes_of = |frames: &[Frame]| nuscenes_metrics(config, frames);
     let (mut evaluations, oracles, missing, nuscenes) = match preds {
         Predictions::Dir(dir) => {
             let (run, run_problems) = load_run(dir, &setup, &truth)?;
@@ -224,6 +217,21 @@ fn oracle_runs(
         })
         .collect();
     (runs, problems)
+}
+
+/// nuScenes' figures of a run's frames when `config` asks for them
+/// (`--metric nuscenes`), `None` otherwise: `eval`'s and
+/// [`evaluate_split`]'s one rule.
+pub fn nuscenes_metrics(
+    config: &EvalConfig,
+    frames: &[Frame],
+) -> anyhow::Result<Option<NuScenesMetrics>> {
+    if !config.metrics.contains(&MetricKind::Nuscenes) {
+        return Ok(None);
+    }
+    crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
+        .map(Some)
+        .map_err(anyhow::Error::msg)
 }
 
 /// Reads one result folder for the split's frames and evaluates it: the

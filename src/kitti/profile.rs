@@ -336,6 +336,19 @@ impl DatasetProfile {
             })
     }
 
+    /// `Err` naming the first of `classes` outside the vocabulary, and the
+    /// vocabulary: the one check of every `--classes` value.
+    pub fn check_classes(&self, classes: &[ObjectClass]) -> Result<(), String> {
+        match classes.iter().find(|c| self.class(**c).is_none()) {
+            Some(c) => Err(format!(
+                "--classes: '{c}' is not a class of profile {} ({})",
+                self.name,
+                self.class_names().join(", ")
+            )),
+            None => Ok(()),
+        }
+    }
+
     /// The vocabulary's names, for messages.
     pub fn class_names(&self) -> Vec<&'static str> {
         self.classes.iter().map(|c| c.class.name()).collect()

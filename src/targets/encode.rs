@@ -236,6 +236,22 @@ impl Default for TargetConfig {
     }
 }
 
+/// `--merge-classes`: Van and Truck (those of the profile's vocabulary)
+/// drawn on the Car channel of `classes`; `None` without Car among them.
+pub fn merged_onto_car(
+    profile: &crate::kitti::profile::DatasetProfile,
+    classes: &[ObjectClass],
+) -> Option<Vec<(ObjectClass, usize)>> {
+    let car = classes.iter().position(|c| *c == ObjectClass::CAR)?;
+    Some(
+        [ObjectClass::VAN, ObjectClass::TRUCK]
+            .into_iter()
+            .filter(|c| profile.class(*c).is_some())
+            .map(|c| (c, car))
+            .collect(),
+    )
+}
+
 impl TargetConfig {
     /// The default configuration under `profile`: its heatmap classes,
     /// mean sizes and difficulty levels.

@@ -8,11 +8,12 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::encode::{BoxSource, CellRounding, CenterMode, MeanSizes, TargetConfig};
+use super::encode::{
+    merged_onto_car, BoxSource, CellRounding, CenterMode, MeanSizes, TargetConfig,
+};
 use crate::geometry::augment::{AugmentSampler, DepthConvention};
 use crate::geometry::projection::ClipMode;
 use crate::kitti::profile::DatasetProfile;
-use crate::kitti::ObjectClass;
 
 /// The schema name written into every manifest.
 pub const SCHEMA: &str = "kitti-prep/targets/2";
@@ -142,14 +143,9 @@ impl TargetOptions {
                     .ok_or_else(|| format!("options.classes: '{c}' unknown"))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let car = classes.iter().position(|c| *c == ObjectClass::CAR);
-        let merged = match (self.merge_classes, car) {
+        let merged = match (self.merge_classes, merged_onto_car(profile, &classes)) {
             (false, _) => vec![],
-            (true, Some(ch)) => [ObjectClass::VAN, ObjectClass::TRUCK]
-                .into_iter()
-                .filter(|c| profile.class(*c).is_some())
-                .map(|c| (c, ch))
-                .collect(),
+            (true, Some(m)) => m,
             (true, None) => {
                 return Err("options.merge_classes without Car among the classes".into())
             }

@@ -14,7 +14,7 @@ use crate::kitti::profile::DatasetProfile;
 use crate::kitti::repair::BoxSource;
 use crate::kitti::ObjectClass;
 use crate::limits::{at_most, MAX_AUGMENT_COPIES, MAX_OBJECT_SLOTS, MAX_RESOLUTION};
-use crate::targets::encode::{CellRounding, CenterMode, MeanSizes, TargetConfig};
+use crate::targets::encode::{merged_onto_car, CellRounding, CenterMode, MeanSizes, TargetConfig};
 
 /// The encoder's options (`targets` flags of the same names).
 #[derive(Debug, Clone, PartialEq)]
@@ -86,21 +86,12 @@ impl TargetSettings {
             anyhow::bail!("--classes is empty");
         }
         let profile = self.profile;
-        if let Some(c) = self.classes.iter().find(|c| profile.class(**c).is_none()) {
-            anyhow::bail!(
-                "--classes: '{c}' is not a class of profile {} ({})",
-                profile.name,
-                profile.class_names().join(", ")
-            );
-        }
-        let car = self.classes.iter().position(|c| *c == ObjectClass::CAR);
-        let merged = match (self.merge_classes, car) {
+        profile
+            .check_classes(&self.classes)
+            .map_err(anyhow::Error::msg)?;
+        let merged = match (self.merge_classes, merged_onto_car(profile, &self.classes)) {
             (false, _) => vec![],
-            (true, Some(ch)) => [ObjectClass::VAN, ObjectClass::TRUCK]
-                .into_iter()
-                .filter(|c| profile.class(*c).is_some())
-                .map(|c| (c, ch))
-                .collect(),
+            (true, Some(m)) => m,
             (true, None) => anyhow::bail!("--merge-classes needs Car among --classes"),
         };
         Ok(TargetConfig {
