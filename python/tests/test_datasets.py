@@ -62,5 +62,5 @@ def test_evaluate_gives_the_nuscenes_metric_beside_kitti(tmp_path):
     only = kitti_prep.evaluate(NUSC / "label_2", pred, dataset="nuscenes", metric=["nuscenes"])
     assert set(only) == {"nuscenes"}
     assert only["nuscenes"]["nd_score"] == pytest.approx(r["nuscenes"]["nd_score"])
-    with pytest.raises(ValueError, match="possible values: kitti, nuscenes"):
+    with pytest.raises(ValueError, match="possible values: kitti, nuscenes, waymo-let, rope3d"):
         kitti_prep.evaluate(NUSC / "label_2", pred, metric=["waymo"])

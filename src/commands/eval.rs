@@ -20,7 +20,7 @@ use crate::eval::curve::{R11Source, RecallPoints};
 use crate::eval::files::{load_truth, LoadedTruth};
 use crate::eval::oracle::OracleField;
 use crate::eval::report::{matches_format, write_curves, write_matches, Report};
-use crate::eval::run::{load_run, Run};
+use crate::eval::run::{benchmark_metrics, load_run, BenchmarkMetrics, Run};
 use crate::eval::DifficultyRules;
 use crate::geometry::binning::parse_range;
 use crate::io::write_stdout;
@@ -81,11 +81,14 @@ pub struct EvalArgs {
     #[command(flatten)]
     pub dataset: DatasetArgs,
 
-    /// The benchmarks' figures, comma-separated, computed on the same
-    /// matches of files read once: `kitti` (AP|R40, AP|R11) and
-    /// `nuscenes` (mAP, TP errors, NDS as nuscenes-devkit computes them;
-    /// docs/eval.md). JSON with more than `kitti` has one key per metric.
-    /// Default: the profile's (kitti: kitti; nuscenes: kitti,nuscenes).
+    /// The benchmarks' figures, comma-separated, from files read once:
+    /// `kitti` (AP|R40, AP|R11), `nuscenes` (mAP, TP errors, NDS as
+    /// nuscenes-devkit computes them), `waymo-let` (camera-only LET-3D-AP,
+    /// APL, APH as waymo-open-dataset computes them), `rope3d` (ACS, AOS,
+    /// AAS, AGS as Rope3D's eval_tools compute them); docs/eval.md. JSON
+    /// with more than `kitti` has one key per metric. Default: the
+    /// profile's (kitti: kitti; nuscenes: kitti,nuscenes; waymo:
+    /// kitti,waymo-let; rope3d: kitti,rope3d).
     #[arg(long, value_enum, value_name = "METRICS", value_delimiter = ',')]
     pub metric: Option<Vec<MetricKind>>,
 
@@ -356,12 +359,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
         sections: &setup.sections,
         boot: boot.as_ref(),
     };
-    let nuscenes: Option<Vec<_>> = runs
+    let benchmarks: Vec<BenchmarkMetrics> = runs
         .iter()
-        .map(|r| crate::eval::run::nuscenes_metrics(&config, &r.frames))
-        .collect::<anyhow::Result<Vec<_>>>()?
-        .into_iter()
-        .collect();
+        .map(|r| benchmark_metrics(&config, &setup, &r.frames, Some(&r.dir)))
+        .collect::<anyhow::Result<_>>()?;
     let kitti = config.metrics.contains(&MetricKind::Kitti);
     let text = match args.format {
         ReportFormat::Json if config.metrics == [MetricKind::Kitti] => {
@@ -372,13 +373,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
             if kitti {
                 top.insert("kitti".into(), doc.json());
             }
-            if let Some(m) = &nuscenes {
+            // One key per metric; with several result folders, each key
+            // holds a list in the folders' order.
+            let per_run: Vec<Vec<(&str, serde_json::Value)>> =
+                benchmarks.iter().map(|b| b.json_entries()).collect();
+            for (k, (name, _)) in per_run[0].iter().enumerate() {
                 let v = if several {
-                    serde_json::to_value(m)?
+                    serde_json::Value::Array(per_run.iter().map(|r| r[k].1.clone()).collect())
                 } else {
-                    serde_json::to_value(&m[0])?
+                    per_run[0][k].1.clone()
                 };
-                top.insert("nuscenes".into(), v);
+                top.insert((*name).into(), v);
             }
             serde_json::to_string_pretty(&serde_json::Value::Object(top))? + "\n"
         }
@@ -388,12 +393,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Outcome> {
             } else {
                 String::new()
             };
-            for (r, m) in runs.iter().zip(nuscenes.iter().flatten()) {
-                t.push_str(&format!(
-                    "\n==== nuScenes detection metrics: {} ====\n",
-                    r.dir.display()
-                ));
-                t.push_str(&crate::eval::nuscenes::render(m));
+            for (r, b) in runs.iter().zip(&benchmarks) {
+                t.push_str(&b.text(&r.dir.display().to_string()));
             }
             t
         }

@@ -39,11 +39,19 @@ pub enum MetricKind {
     /// nuScenes' mAP, TP errors and NDS, nuscenes-devkit's
     /// (`eval::nuscenes`).
     Nuscenes,
+    /// Waymo's camera-only LET-3D-AP, -APL and -APH, waymo-open-dataset's
+    /// (`eval::waymo_let`).
+    WaymoLet,
+    /// Rope3D's similarity scores (ACS, AOS, AAS, AGS, AGD4),
+    /// rope3d-dataset-tools' `eval_tools` (`eval::rope3d`).
+    Rope3d,
 }
 
 crate::value_names!(MetricKind {
     "kitti" => MetricKind::Kitti, help = "KITTI's AP (the devkit's evaluate_object.cpp)";
     "nuscenes" => MetricKind::Nuscenes, help = "nuScenes' mAP, TP errors and NDS (nuscenes-devkit 1.2.0's detection eval; docs/eval.md)";
+    "waymo-let" => MetricKind::WaymoLet, help = "Waymo's camera-only LET-3D-AP, APL and APH (waymo-open-dataset's metrics; docs/eval.md)";
+    "rope3d" => MetricKind::Rope3d, help = "Rope3D's ACS, AOS, AAS, AGS and AGD4 (rope3d-dataset-tools' eval_tools; docs/eval.md)";
 });
 
 /// One evaluation's configuration; [`EvalConfig::new`] gives `eval`'s
@@ -383,5 +391,17 @@ impl EvalConfig {
             oracles,
             dataset,
         })
+    }
+}
+
+#[cfg(test)]
+mod metric_name_tests {
+    use super::MetricKind;
+    use crate::names::Named as _;
+
+    #[test]
+    fn profile_files_take_exactly_the_metric_names() {
+        let names: Vec<&str> = MetricKind::NAMES.iter().map(|(n, _)| *n).collect();
+        assert_eq!(names, crate::kitti::profile_file::METRIC_NAMES);
     }
 }

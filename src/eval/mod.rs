@@ -43,6 +43,7 @@ pub mod overlap;
 pub mod pairing;
 pub mod report;
 pub mod run;
+pub mod waymo_let;
 
 use rayon::prelude::*;
 
@@ -67,6 +68,9 @@ pub struct GroundTruth {
     pub truncation: f64,
     pub occlusion: i32,
     pub box3d: Box3d,
+    /// Lidar points in the box, where the profile's 16th field holds them
+    /// (Waymo's difficulty levels).
+    pub lidar_points: Option<f64>,
 }
 
 impl GroundTruth {
@@ -83,6 +87,7 @@ impl GroundTruth {
             truncation: l.truncated,
             occlusion: l.occluded,
             box3d: l.box3d(),
+            lidar_points: l.lidar_points,
         })
     }
 }

@@ -495,6 +495,7 @@ mod tests {
     fn gt(b: Box3d) -> GroundTruth {
         GroundTruth {
             class: ObjectClass::CAR,
+            lidar_points: None,
             bbox: Rect::new(0.0, 0.0, 10.0, 10.0),
             alpha: 0.0,
             truncation: 0.0,

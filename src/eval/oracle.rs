@@ -176,6 +176,7 @@ mod tests {
     fn frame() -> Frame {
         let truth = GroundTruth {
             class: ObjectClass::CAR,
+            lidar_points: None,
             bbox: Rect::new(500.0, 150.0, 700.0, 250.0),
             alpha: -0.4,
             truncation: 0.0,

@@ -101,6 +101,7 @@ mod tests {
     fn gt(class: ObjectClass, bbox: Rect, z: f64) -> GroundTruth {
         GroundTruth {
             class,
+            lidar_points: None,
             bbox,
             alpha: 0.0,
             truncation: 0.0,

@@ -44,11 +44,8 @@ impl crate::eval::run::EvalReport {
         {
             top.insert("kitti".into(), doc);
         }
-        if let Some(n) = &self.nuscenes {
-            top.insert(
-                "nuscenes".into(),
-                serde_json::to_value(n).unwrap_or(Value::Null),
-            );
+        for (name, v) in self.benchmarks.json_entries() {
+            top.insert(name.into(), v);
         }
         Value::Object(top)
     }

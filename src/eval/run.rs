@@ -14,6 +14,7 @@ use crate::eval::files::{
 };
 use crate::eval::nuscenes::NuScenesMetrics;
 use crate::eval::oracle::{substitute, OracleField};
+use crate::eval::waymo_let::LetMetrics;
 use crate::eval::{evaluate_each, evaluate_each_3d_changed, Detection, Evaluation, Frame};
 use crate::kitti::dataset::Split;
 use crate::kitti::{LabelFile, ObjectClass};
@@ -72,8 +73,8 @@ pub struct EvalReport {
     pub missing: usize,
     /// The metrics asked for (`EvalConfig::metrics`).
     pub metrics: Vec<MetricKind>,
-    /// nuScenes' figures, when asked for.
-    pub nuscenes: Option<NuScenesMetrics>,
+    /// The other benchmarks' figures asked for.
+    pub benchmarks: BenchmarkMetrics,
 }
 
 impl EvalReport {
@@ -103,19 +104,18 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
         .map(|id| load_truth(&config.gt, id, config.profile))
         .collect();
     let mut problems: Vec<Problem> = truth.iter().flat_map(|t| t.problems.clone()).collect();
-    let nuscenes_of = |frames: &[Frame]| nuscenes_metrics(config, frames);
-    let (mut evaluations, oracles, missing, nuscenes) = match preds {
+    let (mut evaluations, oracles, missing, benchmarks) = match preds {
         Predictions::Dir(dir) => {
             let (run, run_problems) = load_run(dir, &setup, &truth)?;
             problems.extend(run_problems);
-            let n = nuscenes_of(&run.frames)?;
-            (run.evaluations, run.oracles, run.missing, n)
+            let b = benchmark_metrics(config, &setup, &run.frames, Some(dir))?;
+            (run.evaluations, run.oracles, run.missing, b)
         }
         Predictions::Parsed(by_frame) => {
             let (run, run_problems) = parsed_run(by_frame, &setup, &truth);
             problems.extend(run_problems);
-            let n = nuscenes_of(&run.frames)?;
-            (run.evaluations, run.oracles, run.missing, n)
+            let b = benchmark_metrics(config, &setup, &run.frames, None)?;
+            (run.evaluations, run.oracles, run.missing, b)
         }
         Predictions::Given(by_frame) => {
             let frames: Vec<Frame> = setup
@@ -131,8 +131,8 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
             let evaluations = evaluate_each(&frames, &setup.specs, &setup.option_sets);
             let (oracles, oracle_problems) = oracle_runs(&frames, &setup, &evaluations);
             problems.extend(oracle_problems);
-            let n = nuscenes_of(&frames)?;
-            (evaluations, oracles, 0, n)
+            let b = benchmark_metrics(config, &setup, &frames, None)?;
+            (evaluations, oracles, 0, b)
         }
     };
     let by_section = evaluations.split_off(1);
@@ -146,7 +146,7 @@ pub fn evaluate_split(config: &EvalConfig, preds: Predictions) -> anyhow::Result
         problems,
         missing,
         metrics: config.metrics.clone(),
-        nuscenes,
+        benchmarks,
     })
 }
 
@@ -219,19 +219,129 @@ fn oracle_runs(
     (runs, problems)
 }
 
-/// nuScenes' figures of a run's frames when `config` asks for them
-/// (`--metric nuscenes`), `None` otherwise: `eval`'s and
+/// The benchmark metrics beside KITTI's that `--metric` asks for, each
+/// `None` when not asked for.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BenchmarkMetrics {
+    pub nuscenes: Option<NuScenesMetrics>,
+    pub waymo_let: Option<LetMetrics>,
+}
+
+impl BenchmarkMetrics {
+    /// Each metric's JSON under its `--metric` name.
+    pub fn json_entries(&self) -> Vec<(&'static str, serde_json::Value)> {
+        let mut out = Vec::new();
+        let to_json =
+            |v: serde_json::Result<serde_json::Value>| v.unwrap_or(serde_json::Value::Null);
+        if let Some(m) = &self.nuscenes {
+            out.push(("nuscenes", to_json(serde_json::to_value(m))));
+        }
+        if let Some(m) = &self.waymo_let {
+            out.push(("waymo-let", to_json(serde_json::to_value(m))));
+        }
+        out
+    }
+
+    /// Each metric's text as its benchmark prints it, under a heading
+    /// naming `run` (a result folder).
+    pub fn text(&self, run: &str) -> String {
+        let mut t = String::new();
+        if let Some(m) = &self.nuscenes {
+            t.push_str(&format!("\n==== nuScenes detection metrics: {run} ====\n"));
+            t.push_str(&crate::eval::nuscenes::render(m));
+        }
+        if let Some(m) = &self.waymo_let {
+            t.push_str(&format!(
+                "\n==== Waymo camera-only LET metrics: {run} ====\n"
+            ));
+            t.push_str(&crate::eval::waymo_let::render(m));
+        }
+        t
+    }
+}
+
+/// The benchmark metrics `config` asks for, of a run's `frames` (read from
+/// the result folder `dir`, when there is one): `eval`'s and
 /// [`evaluate_split`]'s one rule.
-pub fn nuscenes_metrics(
+pub fn benchmark_metrics(
+    config: &EvalConfig,
+    setup: &Setup,
+    frames: &[Frame],
+    dir: Option<&Path>,
+) -> anyhow::Result<BenchmarkMetrics> {
+    let _ = (setup, dir);
+    if config.metrics.contains(&MetricKind::Rope3d) {
+        anyhow::bail!("--metric rope3d is not wired yet");
+    }
+    let mut out = BenchmarkMetrics::default();
+    if config.metrics.contains(&MetricKind::Nuscenes) {
+        out.nuscenes = Some(
+            crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
+                .map_err(anyhow::Error::msg)?,
+        );
+    }
+    if config.metrics.contains(&MetricKind::WaymoLet) {
+        let (let_frames, levels_from) = waymo_let_frames(config, frames);
+        out.waymo_let = Some(crate::eval::waymo_let::evaluate(&let_frames, &levels_from));
+    }
+    Ok(out)
+}
+
+/// The frames as Waymo's LET metric takes them: Car (or Vehicle),
+/// Pedestrian and Cyclist; ground truth's levels from its lidar points
+/// where the profile's 16th field holds them (Waymo's rule), else LEVEL_1
+/// for what the profile's moderate level keeps and LEVEL_2 for the rest.
+fn waymo_let_frames(
     config: &EvalConfig,
     frames: &[Frame],
-) -> anyhow::Result<Option<NuScenesMetrics>> {
-    if !config.metrics.contains(&MetricKind::Nuscenes) {
-        return Ok(None);
-    }
-    crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
-        .map(Some)
-        .map_err(anyhow::Error::msg)
+) -> (Vec<crate::eval::waymo_let::LetFrame>, String) {
+    use crate::eval::waymo_let::{LetFrame, LetObject, Level, WaymoType};
+    use crate::kitti::difficulty::Difficulty;
+    let levels = &config.profile.difficulty;
+    let mut by_points = false;
+    let out = frames
+        .iter()
+        .map(|f| LetFrame {
+            ground_truth: f
+                .ground_truth
+                .iter()
+                .filter_map(|g| {
+                    let kind = WaymoType::of_class(g.class)?;
+                    let level = match g.lidar_points {
+                        Some(points) => {
+                            by_points = true;
+                            Level::of_lidar_points(points)?
+                        }
+                        None if Difficulty::Moderate.excludes_ground_truth_in(
+                            levels,
+                            g.truncation,
+                            g.occlusion,
+                            &g.bbox,
+                        ) =>
+                        {
+                            Level::L2
+                        }
+                        None => Level::L1,
+                    };
+                    Some(LetObject::of_box(kind, &g.box3d, 0.0, level))
+                })
+                .collect(),
+            detections: f
+                .detections
+                .iter()
+                .filter_map(|d| {
+                    let kind = WaymoType::of_class(d.class?)?;
+                    Some(LetObject::of_box(kind, &d.box3d, d.score, Level::L1))
+                })
+                .collect(),
+        })
+        .collect();
+    let levels_from = if by_points {
+        "the lidar points in the box (none: not a target; 1-5: LEVEL_2; more: LEVEL_1)"
+    } else {
+        "the profile's moderate level (kept: LEVEL_1; the rest: LEVEL_2)"
+    };
+    (out, levels_from.to_string())
 }
 
 /// Reads one result folder for the split's frames and evaluates it: the

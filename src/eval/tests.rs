@@ -6,6 +6,7 @@ use curve::R11Source;
 pub(super) fn car_gt(x: f64, z: f64, bbox: Rect) -> GroundTruth {
     GroundTruth {
         class: ObjectClass::CAR,
+        lidar_points: None,
         bbox,
         alpha: 0.3,
         truncation: 0.0,
@@ -66,6 +67,7 @@ pub(super) fn random_frames(rng: &mut Rng, n: usize) -> Vec<Frame> {
                     let h = 700.0 * 1.6 / z;
                     GroundTruth {
                         class,
+                        lidar_points: None,
                         bbox: Rect::new(u - h, 180.0, u + h, 180.0 + h),
                         alpha: rng.range(-3.0, 3.0),
                         truncation: if rng.uniform() < 0.5 {

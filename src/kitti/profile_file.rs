@@ -46,6 +46,10 @@ static BUILT_IN: LazyLock<Vec<DatasetProfile>> = LazyLock::new(|| {
         .collect()
 });
 
+/// The names `metrics` takes: eval's `MetricKind` names (kitti sits below
+/// eval, so it lists them; a test in eval::config keeps the two equal).
+pub const METRIC_NAMES: [&str; 4] = ["kitti", "nuscenes", "waymo-let", "rope3d"];
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
     Toml,
@@ -524,14 +528,13 @@ impl ProfileFile {
             });
         }
         if let Some(metrics) = self.metrics {
-            const KNOWN: [&str; 2] = ["kitti", "nuscenes"];
             if metrics.is_empty() {
                 return Err("metrics: no metric given".into());
             }
-            if let Some(m) = metrics.iter().find(|m| !KNOWN.contains(&m.as_str())) {
+            if let Some(m) = metrics.iter().find(|m| !METRIC_NAMES.contains(&m.as_str())) {
                 return Err(format!(
                     "metrics: '{m}' is not a metric of eval ({})",
-                    KNOWN.join(", ")
+                    METRIC_NAMES.join(", ")
                 ));
             }
             p.metrics = metrics;

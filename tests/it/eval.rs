@@ -1110,3 +1110,87 @@ fn metric_nuscenes_beside_kitti_from_one_run() {
     assert_eq!(bad.code, 2);
     assert!(bad.stderr.contains("nuscenes"), "{}", bad.stderr);
 }
+
+/// `--metric waymo-let` on the Waymo fixture: labels as predictions give
+/// LET-AP, APL and APH 1 for the types they hold (the official code's
+/// single-precision sum gives 1.0000001) and 0 for a type without ground
+/// truth; every prediction moved 5 % farther along its line of sight keeps
+/// LET-AP 1 (the alignment forgives depth) but has longitudinal affinity
+/// 1 - 0.05 / 0.1 = 0.5, so LET-APL 0.5.
+#[test]
+fn metric_waymo_let_forgives_depth_in_ap_and_weighs_it_in_apl() {
+    let root = crate::common::repo().join("fixtures/datasets/waymo/validation");
+    let gt = root.join("label");
+    let tmp = tempfile::tempdir().unwrap();
+    let exact = tmp.path().join("exact");
+    let farther = tmp.path().join("farther");
+    for d in [&exact, &farther] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    for e in std::fs::read_dir(&gt).unwrap() {
+        let p = e.unwrap().path();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let mut same = String::new();
+        let mut moved = String::new();
+        for l in text.lines() {
+            // The 16th field of the labels is lidar points: a score here.
+            let mut f: Vec<String> = l.split_whitespace().take(15).map(String::from).collect();
+            f.push("0.9".into());
+            same.push_str(&(f.join(" ") + "\n"));
+            let v: Vec<f64> = f[8..14].iter().map(|s| s.parse().unwrap()).collect();
+            let (h, x, y, z) = (v[0], v[3], v[4], v[5]);
+            // Scale the box centre (bottom centre raised by h/2).
+            let k = 1.05;
+            f[11] = format!("{}", x * k);
+            f[12] = format!("{}", (y - h / 2.0) * k + h / 2.0);
+            f[13] = format!("{}", z * k);
+            moved.push_str(&(f.join(" ") + "\n"));
+        }
+        std::fs::write(exact.join(p.file_name().unwrap()), same).unwrap();
+        std::fs::write(farther.join(p.file_name().unwrap()), moved).unwrap();
+    }
+    let eval = |pred: &std::path::Path, format: &str| {
+        let args: Vec<std::ffi::OsString> = vec![
+            "eval".into(),
+            "--dataset".into(),
+            "waymo".into(),
+            "--gt".into(),
+            gt.clone().into(),
+            "--pred".into(),
+            pred.into(),
+            "--metric".into(),
+            "waymo-let".into(),
+            "--format".into(),
+            format.into(),
+        ];
+        let r = crate::common::run(args);
+        r.expect_code(0);
+        r
+    };
+    let near = |v: &serde_json::Value, want: f64| (v.as_f64().unwrap() - want).abs() < 1e-6;
+    let doc = eval(&exact, "json").json();
+    assert!(doc.get("kitti").is_none(), "only the metric asked for");
+    let b = &doc["waymo-let"]["breakdowns"];
+    for t in ["VEHICLE", "CYCLIST"] {
+        for f in ["let_map", "let_mapl", "let_maph"] {
+            let v = &b[format!("OBJECT_TYPE_TYPE_{t}_LEVEL_2")][f];
+            assert!(near(v, 1.0), "{t} {f}: {v}");
+        }
+    }
+    assert_eq!(b["OBJECT_TYPE_TYPE_PEDESTRIAN_LEVEL_2"]["let_map"], 0.0);
+    assert!(doc["waymo-let"]["levels_from"]
+        .as_str()
+        .unwrap()
+        .contains("lidar points"));
+    let moved = eval(&farther, "json").json();
+    let v = &moved["waymo-let"]["breakdowns"]["OBJECT_TYPE_TYPE_VEHICLE_LEVEL_2"];
+    assert!(near(&v["let_map"], 1.0), "{v}");
+    assert!(near(&v["let_maph"], 1.0), "{v}");
+    assert!((v["let_mapl"].as_f64().unwrap() - 0.5).abs() < 1e-4, "{v}");
+    // Text: one line per breakdown as the official tool prints them.
+    let text = eval(&exact, "text").stdout;
+    assert!(
+        text.contains("OBJECT_TYPE_TYPE_VEHICLE_LEVEL_2: [LET-mAPL 1.0000] [LET-mAP 1.0000] [LET-mAPH 1.0000]"),
+        "{text}"
+    );
+}
