@@ -64,3 +64,17 @@ def test_evaluate_gives_the_nuscenes_metric_beside_kitti(tmp_path):
     assert only["nuscenes"]["nd_score"] == pytest.approx(r["nuscenes"]["nd_score"])
     with pytest.raises(ValueError, match="possible values: kitti, nuscenes, waymo-let, rope3d"):
         kitti_prep.evaluate(NUSC / "label_2", pred, metric=["waymo"])
+
+
+def test_evaluate_gives_waymos_let_metric_under_the_waymo_profile(tmp_path):
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    for f in (WAYMO / "label").iterdir():
+        # The labels' 16th field is lidar points: a score in its place.
+        rows = [" ".join(l.split()[:15]) + " 0.9" for l in f.read_text().splitlines() if l.strip()]
+        (pred / f.name).write_text("".join(r + "\n" for r in rows))
+    r = kitti_prep.evaluate(WAYMO / "label", pred, dataset="waymo")
+    assert set(r) == {"kitti", "waymo-let"}
+    vehicle = r["waymo-let"]["breakdowns"]["OBJECT_TYPE_TYPE_VEHICLE_LEVEL_2"]
+    assert vehicle["let_mapl"] == pytest.approx(1.0, abs=1e-6)
+    assert r["waymo-let"]["breakdowns"]["OBJECT_TYPE_TYPE_PEDESTRIAN_LEVEL_2"]["let_map"] == 0.0
