@@ -348,8 +348,9 @@ def evaluate(
             (adds ``"by_range"``), ``depth_filter="gt"|"both"``,
             ``iou=[0.3, 0.5, 0.7]``, ``difficulty="kitti"|"height"|"none"``,
             ``oracle=["depth", "dims"]`` (adds ``"oracle"``), ``calib=DIR``,
-            ``metric=["kitti", "nuscenes"]`` (one key per metric, as
-            ``eval --metric``; default the profile's),
+            ``metric=["kitti", "nuscenes", "waymo-let", "rope3d"]`` (one
+            key per metric, as ``eval --metric``; default the profile's),
+            ``roi_mask=DIR`` (Rope3D's ROI masks for ``"rope3d"``),
             ``out=DIR`` (also writes the precision-recall curves' CSV files).
 
     Raises:

@@ -546,6 +546,7 @@ fn eval_config(gt: PathBuf, options: &mut Options) -> PyResult<EvalConfig> {
         c.metrics.dedup();
     }
     c.calib = options.path("calib")?;
+    c.roi_masks = options.path("roi_mask")?;
     c.out = options.path("out")?;
     Ok(c)
 }

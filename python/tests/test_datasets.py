@@ -78,3 +78,22 @@ def test_evaluate_gives_waymos_let_metric_under_the_waymo_profile(tmp_path):
     vehicle = r["waymo-let"]["breakdowns"]["OBJECT_TYPE_TYPE_VEHICLE_LEVEL_2"]
     assert vehicle["let_mapl"] == pytest.approx(1.0, abs=1e-6)
     assert r["waymo-let"]["breakdowns"]["OBJECT_TYPE_TYPE_PEDESTRIAN_LEVEL_2"]["let_map"] == 0.0
+
+
+def test_evaluate_gives_rope3ds_scores_under_the_rope3d_profile(tmp_path):
+    rope = REPO / "fixtures/datasets/rope3d/training"
+    # Labels as results (with a score; 2D-only rows, a zero 3D box, are
+    # not results): every object paired with itself.
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    for f in (rope / "label_2").iterdir():
+        rows = [l.rstrip() + " 0.9" for l in f.read_text().splitlines()
+                if l.strip() and any(float(v) != 0.0 for v in l.split()[8:11])]
+        (pred / f.name).write_text("".join(r + "\n" for r in rows))
+    r = kitti_prep.evaluate(rope / "label_2", pred, dataset="rope3d")
+    assert set(r) == {"kitti", "rope3d"}
+    car = next(c for c in r["rope3d"]["classes"] if c["class"] == "car")
+    assert car["all"]["acs"] == 1.0 and car["all"]["agd4_mean"] == 0.0
+    with pytest.raises(FileNotFoundError):
+        kitti_prep.evaluate(rope / "label_2", pred, dataset="rope3d",
+                            metric=["rope3d"], roi_mask=tmp_path / "absent")

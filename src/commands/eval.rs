@@ -216,10 +216,19 @@ pub struct EvalArgs {
     #[arg(long, value_enum, value_name = "FIELDS", value_delimiter = ',', num_args = 1..)]
     pub oracle: Vec<OracleField>,
 
-    /// Calibration folder (NNNNNN.txt) for `--oracle depth`; default
-    /// `calib/` beside LABEL_DIR.
+    /// Calibration folder (NNNNNN.txt) for `--oracle depth` and
+    /// `--roi-mask`; default `calib/` beside LABEL_DIR.
     #[arg(long, value_name = "DIR")]
     pub calib: Option<PathBuf>,
+
+    /// Rope3D's region-of-interest masks for `--metric rope3d` (its
+    /// eval_tools/mask/ folder): a frame's mask is the file whose name
+    /// starts with the first number of its calibration's P2 line, and
+    /// ground truth and results whose 2D box centre is not white in it (or
+    /// above row 200) are left out, as its roi_filter.py does. Default: no
+    /// ROI filter.
+    #[arg(long, value_name = "DIR")]
+    pub roi_mask: Option<PathBuf>,
 }
 
 impl EvalArgs {
@@ -263,6 +272,7 @@ impl EvalArgs {
                 }
                 None => crate::eval::config::default_metrics(profile),
             },
+            roi_masks: self.roi_mask.clone(),
         })
     }
 }

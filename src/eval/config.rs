@@ -91,6 +91,9 @@ pub struct EvalConfig {
     pub profile: &'static DatasetProfile,
     /// The benchmarks' figures to compute (`--metric`), each once.
     pub metrics: Vec<MetricKind>,
+    /// `--roi-mask`: the folder of Rope3D's region-of-interest masks for
+    /// `--metric rope3d`; `None`: no ROI filter.
+    pub roi_masks: Option<PathBuf>,
 }
 
 impl EvalConfig {
@@ -115,6 +118,7 @@ impl EvalConfig {
             matches: None,
             profile: DatasetProfile::kitti(),
             metrics: vec![MetricKind::Kitti],
+            roi_masks: None,
         }
     }
 

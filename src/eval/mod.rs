@@ -42,6 +42,7 @@ pub mod oracle;
 pub mod overlap;
 pub mod pairing;
 pub mod report;
+pub mod rope3d;
 pub mod run;
 pub mod waymo_let;
 

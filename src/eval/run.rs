@@ -14,6 +14,7 @@ use crate::eval::files::{
 };
 use crate::eval::nuscenes::NuScenesMetrics;
 use crate::eval::oracle::{substitute, OracleField};
+use crate::eval::rope3d::Rope3dScores;
 use crate::eval::waymo_let::LetMetrics;
 use crate::eval::{evaluate_each, evaluate_each_3d_changed, Detection, Evaluation, Frame};
 use crate::kitti::dataset::Split;
@@ -225,6 +226,7 @@ fn oracle_runs(
 pub struct BenchmarkMetrics {
     pub nuscenes: Option<NuScenesMetrics>,
     pub waymo_let: Option<LetMetrics>,
+    pub rope3d: Option<Rope3dScores>,
 }
 
 impl BenchmarkMetrics {
@@ -238,6 +240,9 @@ impl BenchmarkMetrics {
         }
         if let Some(m) = &self.waymo_let {
             out.push(("waymo-let", to_json(serde_json::to_value(m))));
+        }
+        if let Some(m) = &self.rope3d {
+            out.push(("rope3d", to_json(serde_json::to_value(m))));
         }
         out
     }
@@ -256,6 +261,10 @@ impl BenchmarkMetrics {
             ));
             t.push_str(&crate::eval::waymo_let::render(m));
         }
+        if let Some(m) = &self.rope3d {
+            t.push_str(&format!("\n==== Rope3D similarity scores: {run} ====\n"));
+            t.push_str(&crate::eval::rope3d::render(m));
+        }
         t
     }
 }
@@ -269,10 +278,6 @@ pub fn benchmark_metrics(
     frames: &[Frame],
     dir: Option<&Path>,
 ) -> anyhow::Result<BenchmarkMetrics> {
-    let _ = (setup, dir);
-    if config.metrics.contains(&MetricKind::Rope3d) {
-        anyhow::bail!("--metric rope3d is not wired yet");
-    }
     let mut out = BenchmarkMetrics::default();
     if config.metrics.contains(&MetricKind::Nuscenes) {
         out.nuscenes = Some(
@@ -284,7 +289,50 @@ pub fn benchmark_metrics(
         let (let_frames, levels_from) = waymo_let_frames(config, frames);
         out.waymo_let = Some(crate::eval::waymo_let::evaluate(&let_frames, &levels_from));
     }
+    if config.metrics.contains(&MetricKind::Rope3d) {
+        out.rope3d = Some(rope3d_scores(config, setup, dir)?);
+    }
     Ok(out)
+}
+
+/// Rope3D's scores of the result folder `dir`: read from the files as its
+/// toolkit reads them (the boxes in the file's camera frame, rotation_y as
+/// written, the frame's denorm plane), not from the levelled frames the
+/// other metrics take.
+fn rope3d_scores(
+    config: &EvalConfig,
+    setup: &Setup,
+    dir: Option<&Path>,
+) -> anyhow::Result<Rope3dScores> {
+    use anyhow::Context as _;
+    let dir = dir.context(
+        "--metric rope3d reads result folders as Rope3D's toolkit does: give the detections as a folder",
+    )?;
+    let ds = &setup.dataset;
+    let Some(ground) = ds.ground_path("x") else {
+        anyhow::bail!(
+            "--metric rope3d needs each frame's denorm plane: the profile '{}' has no ground-plane folder (the rope3d and dair-v2x profiles do)",
+            config.profile.name
+        );
+    };
+    let parent = |p: PathBuf| p.parent().map(Path::to_path_buf).unwrap_or_default();
+    let denorm_dir = parent(ground);
+    let calib_dir = config
+        .calib
+        .clone()
+        .unwrap_or_else(|| parent(ds.calib_path("x")));
+    let frames = crate::eval::rope3d::load_frames(
+        &config.gt,
+        dir,
+        &calib_dir,
+        &denorm_dir,
+        &setup.split.ids,
+        config.roi_masks.as_deref(),
+    )?;
+    Ok(crate::eval::rope3d::evaluate(
+        &frames,
+        crate::eval::rope3d::DEFAULT_IOU_THRESH,
+    ))
 }
 
 /// The frames as Waymo's LET metric takes them: Car (or Vehicle),

@@ -1194,3 +1194,107 @@ fn metric_waymo_let_forgives_depth_in_ap_and_weighs_it_in_apl() {
         "{text}"
     );
 }
+
+/// `--metric rope3d` on the Rope3D fixture (the real demo frame and four
+/// derived frames): labels as results pair every object with itself, so
+/// every score is 1 and AGD4 0; a mask folder whose one mask is black
+/// everywhere leaves nothing to score (the ROI filter), one that is white
+/// everywhere changes nothing; a profile without a denorm folder is an
+/// error naming the need.
+#[test]
+fn metric_rope3d_scores_and_its_roi_masks() {
+    let root = crate::common::repo().join("fixtures/datasets/rope3d/training");
+    let gt = root.join("label_2");
+    let tmp = tempfile::tempdir().unwrap();
+    // Result lines carry a score (the toolkit reads none); the demo
+    // frame's 2D-only rows (a zero 3D box) are not results.
+    let pred = tmp.path().join("pred");
+    std::fs::create_dir_all(&pred).unwrap();
+    for e in std::fs::read_dir(&gt).unwrap() {
+        let p = e.unwrap().path();
+        let text: String = std::fs::read_to_string(&p)
+            .unwrap()
+            .lines()
+            .filter(|l| {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                f.len() >= 15 && f[8..11].iter().any(|v| v.parse::<f64>().unwrap() != 0.0)
+            })
+            .map(|l| format!("{} 0.9\n", l.trim_end()))
+            .collect();
+        std::fs::write(pred.join(p.file_name().unwrap()), text).unwrap();
+    }
+    let run = |pred: &std::path::Path, extra: &[&std::ffi::OsStr]| {
+        let mut args: Vec<std::ffi::OsString> = vec![
+            "eval".into(),
+            "--dataset".into(),
+            "rope3d".into(),
+            "--gt".into(),
+            gt.clone().into(),
+            "--pred".into(),
+            pred.into(),
+            "--metric".into(),
+            "rope3d".into(),
+            "--format".into(),
+            "json".into(),
+        ];
+        args.extend(extra.iter().map(|a| a.to_os_string()));
+        crate::common::run(args)
+    };
+    let r = run(&pred, &[]);
+    r.expect_code(0);
+    let doc = r.json();
+    let classes = doc["rope3d"]["classes"].as_array().unwrap();
+    let car = classes.iter().find(|c| c["class"] == "car").unwrap();
+    assert!(car["matched"].as_u64().unwrap() >= 10, "{car}");
+    for f in ["acs", "aos", "aas", "ags", "added"] {
+        assert_eq!(car["all"][f], 1.0, "{f}: {car}");
+    }
+    assert_eq!(car["all"]["agd4_mean"], 0.0);
+    // Masks: named by the first number of each frame's P2 line.
+    let masks = |name: &str, white: bool| {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for e in std::fs::read_dir(root.join("calib")).unwrap() {
+            let text = std::fs::read_to_string(e.unwrap().path()).unwrap();
+            let fx = text.split_whitespace().nth(1).unwrap().to_string();
+            let v = if white { 255 } else { 0 };
+            let img = image::RgbImage::from_pixel(1920, 1080, image::Rgb([v, v, v]));
+            img.save_with_format(dir.join(format!("{fx}_mask.jpg")), image::ImageFormat::Png)
+                .unwrap();
+        }
+        dir
+    };
+    let black = masks("black", false);
+    let r = run(&pred, &["--roi-mask".as_ref(), black.as_os_str()]);
+    r.expect_code(0);
+    let classes = r.json()["rope3d"]["classes"].as_array().unwrap().clone();
+    assert!(classes.iter().all(|c| c["matched"] == 0), "{classes:?}");
+    let white = masks("white", true);
+    let r = run(&pred, &["--roi-mask".as_ref(), white.as_os_str()]);
+    r.expect_code(0);
+    let car_white = r.json()["rope3d"]["classes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["class"] == "car")
+        .cloned()
+        .unwrap();
+    // Only boxes centred below row 200 are kept, as the toolkit's filter.
+    assert!(car_white["matched"].as_u64().unwrap() <= car["matched"].as_u64().unwrap());
+    assert!(car_white["matched"].as_u64().unwrap() > 0, "{car_white}");
+    // The nuscenes profile has no denorm folder.
+    let nusc = crate::common::repo().join("fixtures/datasets/nuscenes/mini_train/label_2");
+    let r = crate::common::run([
+        "eval".as_ref(),
+        "--dataset".as_ref(),
+        "nuscenes".as_ref(),
+        "--gt".as_ref(),
+        nusc.as_os_str(),
+        "--pred".as_ref(),
+        nusc.as_os_str(),
+        "--metric".as_ref(),
+        "rope3d".as_ref(),
+    ] as [&std::ffi::OsStr; 9]);
+    assert_ne!(r.code, 0);
+    assert!(r.stderr.contains("denorm"), "{}", r.stderr);
+}
