@@ -491,8 +491,8 @@ fn the_profiles_of_docs_datasets_md_read_and_do_what_they_say() {
         .map(|b| b.split("```").next().unwrap())
         .collect();
     assert!(
-        blocks.len() >= 2,
-        "docs/datasets.md shows two profile files"
+        blocks.len() >= 3,
+        "docs/datasets.md shows three profile files"
     );
     let format = kitti_prep::kitti::profile_file::Format::Toml;
     let camera = kitti_prep::kitti::profile_file::parse_profile(blocks[0], format).unwrap();
@@ -501,6 +501,15 @@ fn the_profiles_of_docs_datasets_md_read_and_do_what_they_say() {
     // Its own vocabulary: classes KITTI does not have, evaluated.
     assert!(own.classes.iter().any(|c| c.class.rank() >= 9));
     assert!(own.evaluated.iter().all(|e| e.class.rank() >= 9));
+    // KITTI's classes at other thresholds keep the devkit's neighbours
+    // only when the file names them again, as the doc's third block does.
+    let ious = kitti_prep::kitti::profile_file::parse_profile(blocks[2], format).unwrap();
+    let kitti = kitti_prep::kitti::profile::DatasetProfile::kitti();
+    let neighbours = |p: &kitti_prep::kitti::profile::DatasetProfile| {
+        p.evaluated.iter().map(|e| e.neighbour).collect::<Vec<_>>()
+    };
+    assert_eq!(neighbours(&ious), neighbours(kitti));
+    assert_eq!(ious.evaluated[0].ious, [0.5, 0.7]);
     // A custom 1280x720 camera with f = 1000 beside a KITTI frame: each
     // frame's own size and calib are followed.
     let tmp = tempfile::tempdir().unwrap();
