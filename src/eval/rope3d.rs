@@ -140,6 +140,7 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context as _};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::kitti::label::{
@@ -868,8 +869,9 @@ impl MaskFolder {
         })
     }
 
-    /// The mask of a frame whose calib file is `calib_path`.
-    fn for_calib(&mut self, calib_path: &Path, id: &str) -> anyhow::Result<&RoiMask> {
+    /// The name of the mask of a frame whose calib file is `calib_path`,
+    /// decoded into `decoded` when it is the first frame to need it.
+    fn name_for_calib(&mut self, calib_path: &Path, id: &str) -> anyhow::Result<String> {
         let text = std::fs::read_to_string(calib_path)
             .with_context(|| format!("{}: cannot read the calib file", calib_path.display()))?;
         let token =
@@ -886,7 +888,7 @@ impl MaskFolder {
             let mask = read_mask(&self.dir.join(name))?;
             self.decoded.insert(name.to_string(), mask);
         }
-        Ok(&self.decoded[name])
+        Ok(name.to_string())
     }
 }
 
@@ -903,36 +905,59 @@ pub fn load_frames(
     ids: &[String],
     roi_masks: Option<&Path>,
 ) -> anyhow::Result<Vec<RopeFrame>> {
-    let mut masks = roi_masks.map(MaskFolder::open).transpose()?;
-    let mut frames = Vec::with_capacity(ids.len());
-    for id in ids {
-        let pred_path = pred_dir.join(format!("{id}.txt"));
-        let pred_bytes = match std::fs::read(&pred_path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-            Err(e) => {
-                return Err(e).with_context(|| format!("{}: cannot read", pred_path.display()))
-            }
-        };
-        let gt_path = gt_dir.join(format!("{id}.txt"));
-        let gt_bytes = std::fs::read(&gt_path)
-            .with_context(|| format!("{}: cannot read the label file", gt_path.display()))?;
-        let denorm_path = denorm_dir.join(format!("{id}.txt"));
-        let denorm_text = std::fs::read_to_string(&denorm_path)
-            .with_context(|| format!("{}: cannot read the denorm file", denorm_path.display()))?;
-        let denorm = parse_denorm_as_written(&denorm_text)
-            .map_err(|p| anyhow!("{}", p.in_file(&denorm_path, Some(id))))?;
-        let mask = match masks.as_mut() {
-            Some(m) => Some(m.for_calib(&calib_dir.join(format!("{id}.txt")), id)?),
-            None => None,
-        };
-        frames.push(RopeFrame {
-            ground_truth: objects_of(gt_bytes, &gt_path, id, mask)?,
-            detections: objects_of(pred_bytes, &pred_path, id, mask)?,
-            denorm,
-        });
-    }
-    Ok(frames)
+    let result_path = |id: &String| pred_dir.join(format!("{id}.txt"));
+    // The masks first, in order: each is decoded once, for all its frames.
+    let mut folder = roi_masks.map(MaskFolder::open).transpose()?;
+    let mask_names: Vec<Option<String>> = match folder.as_mut() {
+        Some(m) => ids
+            .iter()
+            .map(|id| {
+                if !result_path(id).exists() {
+                    return Ok(None);
+                }
+                m.name_for_calib(&calib_dir.join(format!("{id}.txt")), id)
+                    .map(Some)
+            })
+            .collect::<anyhow::Result<_>>()?,
+        None => vec![None; ids.len()],
+    };
+    let folder = folder;
+    let frames: Vec<Option<RopeFrame>> = ids
+        .par_iter()
+        .zip(&mask_names)
+        .map(|(id, mask_name)| -> anyhow::Result<Option<RopeFrame>> {
+            let pred_path = result_path(id);
+            let pred_bytes = match std::fs::read(&pred_path) {
+                Ok(b) => b,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+                Err(e) => {
+                    return Err(e).with_context(|| format!("{}: cannot read", pred_path.display()))
+                }
+            };
+            let gt_path = gt_dir.join(format!("{id}.txt"));
+            let gt_bytes = std::fs::read(&gt_path)
+                .with_context(|| format!("{}: cannot read the label file", gt_path.display()))?;
+            let denorm_path = denorm_dir.join(format!("{id}.txt"));
+            let denorm_text = std::fs::read_to_string(&denorm_path).with_context(|| {
+                format!("{}: cannot read the denorm file", denorm_path.display())
+            })?;
+            let denorm = parse_denorm_as_written(&denorm_text)
+                .map_err(|p| anyhow!("{}", p.in_file(&denorm_path, Some(id))))?;
+            let mask = match (&folder, mask_name) {
+                (Some(f), Some(name)) => Some(&f.decoded[name]),
+                _ => None,
+            };
+            Ok(Some(RopeFrame {
+                ground_truth: objects_of(gt_bytes, &gt_path, id, mask)?,
+                detections: objects_of(pred_bytes, &pred_path, id, mask)?,
+                denorm,
+            }))
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        // The first bad frame in the order given, whatever the threads did.
+        .collect::<anyhow::Result<_>>()?;
+    Ok(frames.into_iter().flatten().collect())
 }
 
 #[cfg(test)]

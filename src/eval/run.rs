@@ -278,21 +278,35 @@ pub fn benchmark_metrics(
     frames: &[Frame],
     dir: Option<&Path>,
 ) -> anyhow::Result<BenchmarkMetrics> {
-    let mut out = BenchmarkMetrics::default();
-    if config.metrics.contains(&MetricKind::Nuscenes) {
-        out.nuscenes = Some(
-            crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
-                .map_err(anyhow::Error::msg)?,
-        );
-    }
-    if config.metrics.contains(&MetricKind::WaymoLet) {
-        let (let_frames, levels_from) = waymo_let_frames(config, frames);
-        out.waymo_let = Some(crate::eval::waymo_let::evaluate(&let_frames, &levels_from));
-    }
-    if config.metrics.contains(&MetricKind::Rope3d) {
-        out.rope3d = Some(rope3d_scores(config, setup, dir)?);
-    }
-    Ok(out)
+    let wants = |m: MetricKind| config.metrics.contains(&m);
+    // Independent of each other: side by side, so that each one's serial
+    // parts overlap the others' parallel ones.
+    let nuscenes = || -> anyhow::Result<Option<NuScenesMetrics>> {
+        if !wants(MetricKind::Nuscenes) {
+            return Ok(None);
+        }
+        crate::eval::nuscenes::evaluate(frames, &crate::eval::nuscenes::detection_name)
+            .map(Some)
+            .map_err(anyhow::Error::msg)
+    };
+    let waymo_let = || {
+        wants(MetricKind::WaymoLet).then(|| {
+            let (let_frames, levels_from) = waymo_let_frames(config, frames);
+            crate::eval::waymo_let::evaluate(&let_frames, &levels_from)
+        })
+    };
+    let rope3d = || -> anyhow::Result<Option<Rope3dScores>> {
+        if !wants(MetricKind::Rope3d) {
+            return Ok(None);
+        }
+        rope3d_scores(config, setup, dir).map(Some)
+    };
+    let (nuscenes, (waymo_let, rope3d)) = rayon::join(nuscenes, || rayon::join(waymo_let, rope3d));
+    Ok(BenchmarkMetrics {
+        nuscenes: nuscenes?,
+        waymo_let,
+        rope3d: rope3d?,
+    })
 }
 
 /// Rope3D's scores of the result folder `dir`: read from the files as its
