@@ -207,6 +207,7 @@ impl StatsArgs {
             spread_heights_m: self.spread_heights.clone(),
             spread_top: self.spread_top,
             plots: !self.no_plots,
+            profile,
         };
         config.check()?;
         Ok(config)
@@ -288,8 +289,7 @@ fn read_frames(
 
 pub fn run(args: &StatsArgs) -> anyhow::Result<Outcome> {
     let config = args.config()?;
-    let (ds, split) =
-        Dataset::open_split(&args.root, args.dataset.profile()?, args.split.as_deref())?;
+    let (ds, split) = Dataset::open_split(&args.root, config.profile, args.split.as_deref())?;
     let inputs = dataset_inputs(&ds, &split, args.sizes.image_sizes.as_deref());
     let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
     check_output("--out", &args.out, OutputKind::Dir, &inputs)?;

@@ -892,10 +892,10 @@ impl MaskFolder {
     }
 }
 
-/// Reads the frames `ids` (ground truth from gt_dir/<id>.txt, results from
-/// pred_dir/<id>.txt — a frame without a result file is skipped, as the
-/// toolkit iterates the result folder — denorm_dir/<id>.txt,
-/// calib_dir/<id>.txt when a mask folder is given) and applies the ROI
+/// Reads the frames `ids` (ground truth from `gt_dir/<id>.txt`, results
+/// from `pred_dir/<id>.txt` — a frame without a result file is skipped, as
+/// the toolkit iterates the result folder — `denorm_dir/<id>.txt`,
+/// `calib_dir/<id>.txt` when a mask folder is given) and applies the ROI
 /// filter when `roi_masks` is Some.
 pub fn load_frames(
     gt_dir: &Path,

@@ -35,6 +35,8 @@ pub struct StatsConfig {
     pub spread_top: usize,
     /// Write the PNG plots.
     pub plots: bool,
+    /// The dataset's conventions (`--dataset`), read once.
+    pub profile: &'static crate::kitti::profile::DatasetProfile,
 }
 
 impl Default for StatsConfig {
@@ -46,6 +48,7 @@ impl Default for StatsConfig {
             spread_heights_m: vec![1.49, 1.50, 1.51, 1.52],
             spread_top: 10,
             plots: true,
+            profile: crate::kitti::profile::DatasetProfile::kitti(),
         }
     }
 }
