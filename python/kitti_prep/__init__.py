@@ -363,6 +363,8 @@ def evaluate(
         raise ValueError(f"on_error must be 'raise' or 'warn', not {on_error!r}")
     pred = _fspath(pred_dir)
     _need_dir(pred, "result folder")
+    if options.get("roi_mask") is not None:
+        _need_dir(_fspath(options["roi_mask"]), "ROI mask folder")
     gt, opts = _eval_options(gt_dir, split, classes, dataset, options, "evaluate")
     return _eval_result(_native.evaluate(gt, pred, opts), on_error)
 

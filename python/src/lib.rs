@@ -626,8 +626,16 @@ fn evaluate_arrays<'py>(
     options: &Bound<'py, PyDict>,
 ) -> PyResult<EvalOutput> {
     let mut opts = Options::new("evaluate_arrays", options)?;
-    let config = eval_config(gt, &mut opts)?;
+    let mut config = eval_config(gt, &mut opts)?;
     opts.finish()?;
+    // Rope3D's scores read result folders (the files as its toolkit reads
+    // them): by default, arrays get the profile's other metrics.
+    if !options.contains("metric")? {
+        config.metrics.retain(|m| *m != MetricKind::Rope3d);
+        if config.metrics.is_empty() {
+            config.metrics.push(MetricKind::Kitti);
+        }
+    }
     let cols = LABEL_COLUMNS + 1;
     let mut files: HashMap<String, LabelFile> = HashMap::with_capacity(predictions.len());
     for (id, (types, values)) in &predictions {

@@ -97,3 +97,26 @@ def test_evaluate_gives_rope3ds_scores_under_the_rope3d_profile(tmp_path):
     with pytest.raises(FileNotFoundError):
         kitti_prep.evaluate(rope / "label_2", pred, dataset="rope3d",
                             metric=["rope3d"], roi_mask=tmp_path / "absent")
+
+
+def test_evaluate_arrays_under_rope3d_leaves_out_the_folder_only_metric(tmp_path):
+    import numpy as np
+    rope = REPO / "fixtures/datasets/rope3d/training"
+    demo = "148711_yz2n151d20211124air_420_1637216135_1637217683_60_obstacle"
+    split = tmp_path / "demo.txt"
+    split.write_text(demo + "\n")
+    # The demo frame's second object (a car), as a detection.
+    preds = {demo: {
+        "type": ["car"], "alpha": np.array([-1.51435750826211]),
+        "bbox": np.array([[895.239136, 100.040535, 960.173889, 160.525208]]),
+        "dimensions": np.array([[1.428957, 1.79933, 4.26636]]),
+        "location": np.array([[-1.32246069157, -11.8048037747, 87.6414740421]]),
+        "rotation_y": np.array([-1.52944580235]), "score": np.array([0.9]),
+    }}
+    # The profile's default is kitti and rope3d; Rope3D's scores read the
+    # result files as its toolkit does, so arrays get KITTI's AP only.
+    got = kitti_prep.evaluate_arrays(rope / "label_2", preds, split=split, dataset="rope3d")
+    assert "Car" in got and "rope3d" not in got
+    with pytest.raises(ValueError, match="result folders"):
+        kitti_prep.evaluate_arrays(rope / "label_2", preds, split=split, dataset="rope3d",
+                                   metric=["rope3d"])
