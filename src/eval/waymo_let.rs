@@ -646,6 +646,11 @@ pub struct LetMetrics {
     pub sensor: &'static str,
     /// How ground truth got its level.
     pub levels_from: String,
+    /// Detections scored below 0 or above 1, and all detections: the
+    /// cutoffs span [0, 1], so a detector scoring in logits has most of
+    /// its detections in the last cutoff (as in the official code).
+    pub scores_outside_0_1: usize,
+    pub detections: usize,
 }
 
 /// The breakdown names in Waymo's order (`GetBreakdownNamesFromConfig`):
@@ -726,11 +731,14 @@ pub fn evaluate(frames: &[LetFrame], levels_from: &str) -> LetMetrics {
             },
         );
     }
+    let scores = frames.iter().flat_map(|f| &f.detections).map(|d| d.score);
     LetMetrics {
         breakdowns,
         mean,
         sensor: "the camera, at the origin of the KITTI-format boxes",
         levels_from: levels_from.to_string(),
+        scores_outside_0_1: scores.clone().filter(|s| !(0.0..=1.0).contains(s)).count(),
+        detections: scores.count(),
     }
 }
 
@@ -759,6 +767,13 @@ pub fn render(m: &LetMetrics) -> String {
         "(sensor: {}; ground-truth levels: {})",
         m.sensor, m.levels_from
     );
+    if m.scores_outside_0_1 > 0 {
+        let _ = writeln!(
+            s,
+            "note: {} of {} detection scores are outside [0, 1]: the score cutoffs are 0, 0.01, ..., 1, so every score of 1 or more falls in the last one",
+            m.scores_outside_0_1, m.detections
+        );
+    }
     s
 }
 
@@ -836,6 +851,20 @@ mod tests {
         assert_near(a.let_map, 1.0);
         // Precision at every recall up to 1 is the mean affinity.
         assert!((a.let_mapl - expected).abs() < 1e-6, "{a:?}");
+    }
+
+    #[test]
+    fn scores_outside_the_cutoffs_are_counted_and_said() {
+        let g = obj(WaymoType::Vehicle, 2.0, 20.0, 0.0);
+        let m = one(
+            vec![g],
+            vec![LetObject { score: 7.5, ..g }, LetObject { score: 0.5, ..g }],
+        );
+        assert_eq!((m.scores_outside_0_1, m.detections), (1, 2));
+        assert!(render(&m).contains("1 of 2 detection scores are outside [0, 1]"));
+        let m = one(vec![g], vec![LetObject { score: 1.0, ..g }]);
+        assert_eq!(m.scores_outside_0_1, 0);
+        assert!(!render(&m).contains("note:"));
     }
 
     #[test]

@@ -2290,6 +2290,22 @@ fn run_command_case(
     v.extend(split_args.clone());
     v.extend(size_args.clone());
     commands.push(("normalize", v));
+    // The other benchmarks' metrics on the same files (rope3d needs a
+    // denorm folder, which a KITTI root has not: its error is checked in
+    // tests/it/eval.rs).
+    let mut v = os(&[
+        &"eval",
+        &"--gt",
+        &training.join("label_2"),
+        &"--pred",
+        &f.pred,
+        &"--metric",
+        &"kitti,nuscenes,waymo-let",
+        &"--format",
+        &"json",
+    ]);
+    v.extend(split_args.clone());
+    commands.push(("eval --metric", v));
     if case.index % 3 == 0 {
         let mut v = os(&[
             &"eval",
@@ -2466,6 +2482,7 @@ const NEWER_COMMANDS: &[&str] = &[
     "validate --results",
     "depth-eval",
     "eval (options)",
+    "eval --metric",
     "check-aug",
     "targets --augment",
 ];
