@@ -1409,7 +1409,7 @@ mod tests {
 
     /// Decodes every .jpg of ROPE3D_MASK_DIR with the `image` crate and
     /// writes its raw RGB bytes to ROPE3D_MASK_OUT/<name>.rgb, for the
-    /// pixel comparison with PIL (benches/rope3d_compare.py --mask-check).
+    /// pixel comparison with PIL (`benches/rope3d_compare.py mask-check`).
     #[test]
     #[ignore]
     fn decode_masks() {
