@@ -277,3 +277,35 @@ pub fn assert_only_boxes_changed(input: &[u8], output: &[u8], what: &str) -> usi
     }
     changed
 }
+
+/// A result folder of a label folder's lines with score 0.9 (every
+/// `.txt`), for `eval`: the 16th field of a ground-truth line is not a
+/// score everywhere (Waymo's lidar points), so it is replaced, and a
+/// 2D-only row (no 3D box) is no detection.
+pub fn labels_as_results(label_dir: &Path, out: &Path) {
+    std::fs::create_dir_all(out).unwrap();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(label_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "txt"))
+        .collect();
+    files.sort();
+    for path in files {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = String::new();
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            let n = line.split_whitespace().count();
+            let fields: Vec<&str> = line.split_whitespace().take(15).collect();
+            assert!(n >= 15, "{line}");
+            if fields[8..11]
+                .iter()
+                .all(|v| v.parse::<f64>().unwrap() <= 0.0)
+            {
+                continue;
+            }
+            lines.push_str(&fields.join(" "));
+            lines.push_str(" 0.9\n");
+        }
+        std::fs::write(out.join(path.file_name().unwrap()), lines).unwrap();
+    }
+}

@@ -68,32 +68,6 @@ fn os(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Vec<std::ffi::OsString> {
     args.iter().map(|a| a.as_ref().to_owned()).collect()
 }
 
-/// A result folder of the root's labels with a score, for `eval`.
-fn labels_as_results(ds: &Dataset, out: &Path) {
-    std::fs::create_dir_all(out).unwrap();
-    for id in ds.frame_ids_on_disk() {
-        let text = std::fs::read_to_string(ds.label_path(&id)).unwrap();
-        let mut lines = String::new();
-        for line in text.lines().filter(|l| !l.trim().is_empty()) {
-            let n = line.split_whitespace().count();
-            // The 16th field of a ground-truth line is not a score
-            // everywhere (Waymo's lidar points): replace it.
-            let fields: Vec<&str> = line.split_whitespace().take(15).collect();
-            assert!(n >= 15, "{line}");
-            // A 2D-only row is no detection (a detector gives a 3D box).
-            if fields[8..11]
-                .iter()
-                .all(|v| v.parse::<f64>().unwrap() <= 0.0)
-            {
-                continue;
-            }
-            lines.push_str(&fields.join(" "));
-            lines.push_str(" 0.9\n");
-        }
-        std::fs::write(out.join(format!("{id}.txt")), lines).unwrap();
-    }
-}
-
 #[test]
 fn every_command_runs_under_every_profile() {
     for (name, root) in roots() {
@@ -171,7 +145,7 @@ fn every_command_runs_under_every_profile() {
         ]))
         .expect_code(0);
         let preds = t.join("preds");
-        labels_as_results(&ds, &preds);
+        crate::common::labels_as_results(&ds.label_dir, &preds);
         let r = run(with(&[
             &"eval",
             &"--gt",

@@ -1034,39 +1034,30 @@ fn bad_result_folders_name_each_run_file_and_line() {
     assert!(car(0) > 0.0 && car(1) > 0.0, "{} {}", car(0), car(1));
 }
 
+/// `kitti-prep eval --gt GT --pred PRED` and `extra`, through the common
+/// runner (a failed expectation prints the whole command).
+fn eval_with(gt: &Path, pred: &Path, extra: &[&str]) -> crate::common::Run {
+    let mut args: Vec<std::ffi::OsString> = vec![
+        "eval".into(),
+        "--gt".into(),
+        gt.into(),
+        "--pred".into(),
+        pred.into(),
+    ];
+    args.extend(extra.iter().map(std::ffi::OsString::from));
+    crate::common::run(args)
+}
+
 /// `--metric nuscenes`: labels as predictions give the metric's maximum
 /// for the classes they hold, JSON has one key per metric, and the KITTI
 /// figures under `kitti` are those of a KITTI-only run.
 #[test]
 fn metric_nuscenes_beside_kitti_from_one_run() {
-    let root = crate::common::repo().join("fixtures/datasets/nuscenes/mini_train");
+    let gt = crate::common::repo().join("fixtures/datasets/nuscenes/mini_train/label_2");
     let tmp = tempfile::tempdir().unwrap();
     let pred = tmp.path().join("pred");
-    std::fs::create_dir_all(&pred).unwrap();
-    for e in std::fs::read_dir(root.join("label_2")).unwrap() {
-        let p = e.unwrap().path();
-        let text: String = std::fs::read_to_string(&p)
-            .unwrap()
-            .lines()
-            .map(|l| {
-                let f: Vec<&str> = l.split_whitespace().take(15).collect();
-                format!("{} 0.9\n", f.join(" "))
-            })
-            .collect();
-        std::fs::write(pred.join(p.file_name().unwrap()), text).unwrap();
-    }
-    let gt = root.join("label_2");
-    let both = crate::common::run([
-        "eval".as_ref(),
-        "--gt".as_ref(),
-        gt.as_os_str(),
-        "--pred".as_ref(),
-        pred.as_os_str(),
-        "--dataset".as_ref(),
-        "nuscenes".as_ref(),
-        "--format".as_ref(),
-        "json".as_ref(),
-    ] as [&std::ffi::OsStr; 9]);
+    crate::common::labels_as_results(&gt, &pred);
+    let both = eval_with(&gt, &pred, &["--dataset", "nuscenes", "--format", "json"]);
     both.expect_code(0);
     let doc = both.json();
     let n = &doc["nuscenes"];
@@ -1083,30 +1074,21 @@ fn metric_nuscenes_beside_kitti_from_one_run() {
     assert_eq!(n["label_tp_errors"]["car"]["vel_err"], 1.0);
     assert!(n["label_tp_errors"]["traffic_cone"]["orient_err"].is_null());
     assert_eq!(n["absent"], serde_json::json!(["vel_err", "attr_err"]));
-    let kitti_only = crate::common::run([
-        "eval".as_ref(),
-        "--gt".as_ref(),
-        gt.as_os_str(),
-        "--pred".as_ref(),
-        pred.as_os_str(),
-        "--dataset".as_ref(),
-        "nuscenes".as_ref(),
-        "--metric".as_ref(),
-        "kitti".as_ref(),
-        "--format".as_ref(),
-        "json".as_ref(),
-    ] as [&std::ffi::OsStr; 11]);
+    let kitti_only = eval_with(
+        &gt,
+        &pred,
+        &[
+            "--dataset",
+            "nuscenes",
+            "--metric",
+            "kitti",
+            "--format",
+            "json",
+        ],
+    );
     assert_eq!(doc["kitti"], kitti_only.json());
     // A misspelt metric is a usage error naming the choices.
-    let bad = crate::common::run([
-        "eval".as_ref(),
-        "--gt".as_ref(),
-        gt.as_os_str(),
-        "--pred".as_ref(),
-        pred.as_os_str(),
-        "--metric".as_ref(),
-        "nuscene".as_ref(),
-    ] as [&std::ffi::OsStr; 7]);
+    let bad = eval_with(&gt, &pred, &["--metric", "nuscene"]);
     assert_eq!(bad.code, 2);
     assert!(bad.stderr.contains("nuscenes"), "{}", bad.stderr);
 }
@@ -1124,19 +1106,15 @@ fn metric_waymo_let_forgives_depth_in_ap_and_weighs_it_in_apl() {
     let tmp = tempfile::tempdir().unwrap();
     let exact = tmp.path().join("exact");
     let farther = tmp.path().join("farther");
-    for d in [&exact, &farther] {
-        std::fs::create_dir_all(d).unwrap();
-    }
-    for e in std::fs::read_dir(&gt).unwrap() {
+    // The labels' 16th field is lidar points: a score in its place.
+    crate::common::labels_as_results(&gt, &exact);
+    std::fs::create_dir_all(&farther).unwrap();
+    for e in std::fs::read_dir(&exact).unwrap() {
         let p = e.unwrap().path();
         let text = std::fs::read_to_string(&p).unwrap();
-        let mut same = String::new();
         let mut moved = String::new();
         for l in text.lines() {
-            // The 16th field of the labels is lidar points: a score here.
-            let mut f: Vec<String> = l.split_whitespace().take(15).map(String::from).collect();
-            f.push("0.9".into());
-            same.push_str(&(f.join(" ") + "\n"));
+            let mut f: Vec<String> = l.split_whitespace().map(String::from).collect();
             let v: Vec<f64> = f[8..14].iter().map(|s| s.parse().unwrap()).collect();
             let (h, x, y, z) = (v[0], v[3], v[4], v[5]);
             // Scale the box centre (bottom centre raised by h/2).
@@ -1146,24 +1124,21 @@ fn metric_waymo_let_forgives_depth_in_ap_and_weighs_it_in_apl() {
             f[13] = format!("{}", z * k);
             moved.push_str(&(f.join(" ") + "\n"));
         }
-        std::fs::write(exact.join(p.file_name().unwrap()), same).unwrap();
         std::fs::write(farther.join(p.file_name().unwrap()), moved).unwrap();
     }
-    let eval = |pred: &std::path::Path, format: &str| {
-        let args: Vec<std::ffi::OsString> = vec![
-            "eval".into(),
-            "--dataset".into(),
-            "waymo".into(),
-            "--gt".into(),
-            gt.clone().into(),
-            "--pred".into(),
-            pred.into(),
-            "--metric".into(),
-            "waymo-let".into(),
-            "--format".into(),
-            format.into(),
-        ];
-        let r = crate::common::run(args);
+    let eval = |pred: &Path, format: &str| {
+        let r = eval_with(
+            &gt,
+            pred,
+            &[
+                "--dataset",
+                "waymo",
+                "--metric",
+                "waymo-let",
+                "--format",
+                format,
+            ],
+        );
         r.expect_code(0);
         r
     };
@@ -1209,38 +1184,20 @@ fn metric_rope3d_scores_and_its_roi_masks() {
     // Result lines carry a score (the toolkit reads none); the demo
     // frame's 2D-only rows (a zero 3D box) are not results.
     let pred = tmp.path().join("pred");
-    std::fs::create_dir_all(&pred).unwrap();
-    for e in std::fs::read_dir(&gt).unwrap() {
-        let p = e.unwrap().path();
-        let text: String = std::fs::read_to_string(&p)
-            .unwrap()
-            .lines()
-            .filter(|l| {
-                let f: Vec<&str> = l.split_whitespace().collect();
-                f.len() >= 15 && f[8..11].iter().any(|v| v.parse::<f64>().unwrap() != 0.0)
-            })
-            .map(|l| format!("{} 0.9\n", l.trim_end()))
-            .collect();
-        std::fs::write(pred.join(p.file_name().unwrap()), text).unwrap();
-    }
-    let run = |pred: &std::path::Path, extra: &[&std::ffi::OsStr]| {
-        let mut args: Vec<std::ffi::OsString> = vec![
-            "eval".into(),
-            "--dataset".into(),
-            "rope3d".into(),
-            "--gt".into(),
-            gt.clone().into(),
-            "--pred".into(),
-            pred.into(),
-            "--metric".into(),
-            "rope3d".into(),
-            "--format".into(),
-            "json".into(),
+    crate::common::labels_as_results(&gt, &pred);
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "--dataset",
+            "rope3d",
+            "--metric",
+            "rope3d",
+            "--format",
+            "json",
         ];
-        args.extend(extra.iter().map(|a| a.to_os_string()));
-        crate::common::run(args)
+        args.extend_from_slice(extra);
+        eval_with(&gt, &pred, &args)
     };
-    let r = run(&pred, &[]);
+    let r = run(&[]);
     r.expect_code(0);
     let doc = r.json();
     let classes = doc["rope3d"]["classes"].as_array().unwrap();
@@ -1265,12 +1222,12 @@ fn metric_rope3d_scores_and_its_roi_masks() {
         dir
     };
     let black = masks("black", false);
-    let r = run(&pred, &["--roi-mask".as_ref(), black.as_os_str()]);
+    let r = run(&["--roi-mask", black.to_str().unwrap()]);
     r.expect_code(0);
     let classes = r.json()["rope3d"]["classes"].as_array().unwrap().clone();
     assert!(classes.iter().all(|c| c["matched"] == 0), "{classes:?}");
     let white = masks("white", true);
-    let r = run(&pred, &["--roi-mask".as_ref(), white.as_os_str()]);
+    let r = run(&["--roi-mask", white.to_str().unwrap()]);
     r.expect_code(0);
     let car_white = r.json()["rope3d"]["classes"]
         .as_array()
@@ -1284,17 +1241,11 @@ fn metric_rope3d_scores_and_its_roi_masks() {
     assert!(car_white["matched"].as_u64().unwrap() > 0, "{car_white}");
     // The nuscenes profile has no denorm folder.
     let nusc = crate::common::repo().join("fixtures/datasets/nuscenes/mini_train/label_2");
-    let r = crate::common::run([
-        "eval".as_ref(),
-        "--dataset".as_ref(),
-        "nuscenes".as_ref(),
-        "--gt".as_ref(),
-        nusc.as_os_str(),
-        "--pred".as_ref(),
-        nusc.as_os_str(),
-        "--metric".as_ref(),
-        "rope3d".as_ref(),
-    ] as [&std::ffi::OsStr; 9]);
+    let r = eval_with(
+        &nusc,
+        &nusc,
+        &["--dataset", "nuscenes", "--metric", "rope3d"],
+    );
     assert_ne!(r.code, 0);
     assert!(r.stderr.contains("denorm"), "{}", r.stderr);
 }

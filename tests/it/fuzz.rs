@@ -2217,15 +2217,16 @@ fn run_command_case(
     v.extend(split_args.clone());
     v.extend(size_args.clone());
     commands.push(("stats", v));
-    let mut v = os(&[
+    // Every eval case reads the same label and result folders.
+    let eval_base = os(&[
         &"eval",
         &"--gt",
         &training.join("label_2"),
         &"--pred",
         &f.pred,
-        &"--format",
-        &"json",
     ]);
+    let mut v = eval_base.clone();
+    v.extend(os(&[&"--format", &"json"]));
     v.extend(split_args.clone());
     commands.push(("eval", v));
     let sh_out = f.out.join("show");
@@ -2293,29 +2294,18 @@ fn run_command_case(
     // The other benchmarks' metrics on the same files (rope3d needs a
     // denorm folder, which a KITTI root has not: its error is checked in
     // tests/it/eval.rs).
-    let mut v = os(&[
-        &"eval",
-        &"--gt",
-        &training.join("label_2"),
-        &"--pred",
-        &f.pred,
+    let mut v = eval_base.clone();
+    v.extend(os(&[
         &"--metric",
         &"kitti,nuscenes,waymo-let",
         &"--format",
         &"json",
-    ]);
+    ]));
     v.extend(split_args.clone());
     commands.push(("eval --metric", v));
     if case.index % 3 == 0 {
-        let mut v = os(&[
-            &"eval",
-            &"--gt",
-            &training.join("label_2"),
-            &"--pred",
-            &f.pred,
-            &"--depth-ranges",
-            &"0-30,0-60",
-        ]);
+        let mut v = eval_base.clone();
+        v.extend(os(&[&"--depth-ranges", &"0-30,0-60"]));
         // --oracle and --bootstrap exclude each other: alternate them.
         if case.index % 2 == 0 {
             v.extend(os(&[
